@@ -1,0 +1,279 @@
+"""The batched environment: B worlds of one profile stepped together, with auto-reset.
+
+    env = BatchedEnv(load_profile("paper-2m1c"), num_envs=1024, seed=0)
+    obs = env.reset()
+    result = env.step(actions)          # actions (B, U, 2) in [-1, 1]
+
+Observations (:class:`Observation`): ``muav`` (B, M, Dm) and ``cuav`` (B, C, Dc) float32, laid out
+as ``env.specs`` says; ``graph`` (B, U, 2, Dn) / ``graph_mask`` (B, U, 2), the HGAM actor's local
+graph (closest MUAV, closest CUAV in view); ``alive`` (B, U).
+
+Episodes are seeded one by one: the ``k``-th episode this env starts uses
+:func:`~hgam_fly.world.layout.training_episode_seed` ``(seed, k)``; ``reset(seeds=...)`` starts
+chosen episodes instead (evaluation). The same seeds give bit-identical episodes.
+
+With ``auto_reset=True`` a world that ends starts its next episode at once; the step's result
+then carries the ended episode's last observation in ``final`` and its metrics in ``episodes``.
+With ``auto_reset=False`` an ended world stays frozen until the next ``reset``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hgam_fly.dynamics.kinematic import check_actions, make_motion
+from hgam_fly.errors import EnvUsageError
+from hgam_fly.profile import NewPoisEvent, ObstacleEvent, Profile, UavLostEvent
+from hgam_fly.world.layout import (
+    episode_rng,
+    points_clearance,
+    sample_layout,
+    training_episode_seed,
+)
+from hgam_fly.world.metrics import episode_metrics
+from hgam_fly.world.step import (
+    TERMS,
+    World,
+    allocate_out,
+    allocate_scratch,
+    allocate_state,
+    observe_worlds,
+    step_worlds,
+)
+
+
+@dataclass
+class Observation:
+    muav: np.ndarray        # (B, M, Dm) float32
+    cuav: np.ndarray        # (B, C, Dc) float32
+    graph: np.ndarray       # (B, U, 2, Dn) float32
+    graph_mask: np.ndarray  # (B, U, 2) bool
+    alive: np.ndarray       # (B, U) bool
+
+
+@dataclass
+class EpisodeRecord:
+    """One finished episode: which world, which seed, how it ended, and its metrics."""
+
+    env: int
+    seed: int
+    length: int
+    terminated: bool
+    cause: str              # "collision", "depleted" or "time limit"
+    metrics: dict[str, float]
+    returns: np.ndarray     # (U,) undiscounted sum of rewards per UAV
+
+
+@dataclass
+class StepResult:
+    obs: Observation        # after auto-reset for worlds that ended
+    reward: np.ndarray      # (B, U)
+    terminated: np.ndarray  # (B,) collision or depletion
+    truncated: np.ndarray   # (B,) step limit
+    terms: np.ndarray       # (B, U, len(TERMS)), reward = terms.sum(-1)
+    final: Observation | None = None  # last observation of worlds that ended (others: copies)
+    episodes: list[EpisodeRecord] = field(default_factory=list)
+    info: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+class BatchedEnv:
+    """B worlds of one profile, stepped together."""
+
+    def __init__(self, profile: Profile, num_envs: int = 1, seed: int = 0,
+                 motion: str = "kinematic", auto_reset: bool = True):
+        if num_envs < 1:
+            raise EnvUsageError(f"num_envs must be at least 1, got {num_envs}.")
+        self.profile = profile
+        self.num_envs = num_envs
+        self.seed = int(seed)
+        self.auto_reset = auto_reset
+        self.world = World(profile)
+        self.specs = self.world.specs
+        self.motion = make_motion(motion, profile)
+        self.state = allocate_state(profile, num_envs)
+        self.out = allocate_out(profile, num_envs)
+        self.scratch = allocate_scratch(profile, num_envs)
+        self.n_muav, self.n_cuav = profile.team.muavs, profile.team.cuavs
+        self.n_uav = profile.team.size
+        self.altitudes = np.linspace(*profile.world.altitude, self.n_uav) if self.n_uav > 1 else np.array([profile.world.altitude[0]])
+        self._rngs: list[np.random.Generator | None] = [None] * num_envs
+        self.episode_seed = np.zeros(num_envs, np.int64)
+        self._started = 0
+        self._done = np.ones(num_envs, bool)
+        self._returns = np.zeros((num_envs, self.n_uav))
+        self._all = np.arange(num_envs, dtype=np.int64)
+
+    # --- public API --------------------------------------------------------------------
+    def reset(self, seeds: list[int] | np.ndarray | None = None) -> Observation:
+        """Start an episode in every world; ``seeds`` (B,) picks them (else the run's stream)."""
+        if seeds is not None:
+            seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+            if seeds.shape != (self.num_envs,):
+                raise EnvUsageError(f"reset needs one seed per world ({self.num_envs}), got {seeds.shape[0]}.")
+        for b in range(self.num_envs):
+            self._reset_world(b, None if seeds is None else int(seeds[b]))
+        observe_worlds(self.state, self.world.rules, self.world.obs, self.world.dirs, self._all, self.out, self.scratch)
+        self._done[:] = False
+        return self._observation()
+
+    def step(self, actions: np.ndarray) -> StepResult:
+        """Advance every running world by one step. actions (B, U, 2), finite, in [-1, 1]."""
+        if self._started == 0:
+            raise EnvUsageError("step() was called before reset(); call env.reset() first.")
+        actions = check_actions(actions, (self.num_envs, self.n_uav, 2))
+        envs = self._all[~self._done]
+        s = self.state
+        self._apply_events(envs)
+        prev = s.pos.copy()
+        moved = self.motion.move(s, actions, envs)
+        step_worlds(s, prev, moved, self.world.rules, self.world.obs, self.world.dirs, envs, self.out,
+                    self.scratch)
+        out = self.out
+        running = np.zeros(self.num_envs, bool)
+        running[envs] = True
+        reward = np.where(running[:, None], out.reward, 0.0)
+        self._returns += reward
+        alive = s.alive
+        collided = (out.collided & alive).any(1) & running
+        depleted = (out.depleted & alive[:, : self.n_muav]).any(1) & running
+        terminated = collided | depleted
+        truncated = running & ~terminated & (s.t >= self.profile.world.max_steps)
+        ended = np.flatnonzero(terminated | truncated)
+        result = StepResult(
+            obs=None, reward=reward, terminated=terminated, truncated=truncated,
+            terms=np.where(running[:, None, None], out.terms, 0.0),
+            info={"collected": out.collected.copy(), "stored": out.stored.copy(),
+                  "wasted": out.wasted.copy(), "charge_target": out.target.copy(),
+                  "dilemma": out.dilemma.copy(), "moved": moved},
+        )
+        if len(ended):
+            result.final = self._observation()
+            for b in ended:
+                cause = "collision" if collided[b] else ("depleted" if depleted[b] else "time limit")
+                result.episodes.append(self._record(int(b), bool(terminated[b]), cause))
+            self._done[ended] = True
+            if self.auto_reset:
+                for b in ended:
+                    self._reset_world(int(b), None)
+                observe_worlds(s, self.world.rules, self.world.obs, self.world.dirs,
+                               ended.astype(np.int64), self.out, self.scratch)
+                self._done[ended] = False
+        result.obs = self._observation()
+        return result
+
+    @property
+    def done(self) -> np.ndarray:
+        """(B,) True for worlds whose episode has ended and that wait for a reset."""
+        return self._done.copy()
+
+    @property
+    def obs_sizes(self) -> dict[str, int]:
+        return {role: spec.size for role, spec in self.specs.items()}
+
+    # --- internals --------------------------------------------------------------------
+    def _observation(self) -> Observation:
+        o = self.out
+        return Observation(o.obs_muav.copy(), o.obs_cuav.copy(), o.graph.copy(),
+                           o.graph_mask.copy(), self.state.alive.copy())
+
+    def _record(self, b: int, terminated: bool, cause: str) -> EpisodeRecord:
+        s = self.state
+        metrics = episode_metrics(
+            s.poi_data0[b], s.poi_data[b], s.poi_on[b], s.e_init[b], s.e_con[b], s.e_chg[b],
+            s.c_active[b], int(s.t[b]), self.profile.energy.battery_max,
+        )
+        return EpisodeRecord(b, int(self.episode_seed[b]), int(s.t[b]), terminated, cause,
+                             metrics, self._returns[b].copy())
+
+    def _reset_world(self, b: int, seed: int | None) -> None:
+        if seed is None:
+            seed = training_episode_seed(self.seed, self._started)
+        self._started += 1
+        self.episode_seed[b] = seed
+        rng = episode_rng(seed)
+        self._rngs[b] = rng
+        lay = sample_layout(self.profile, rng)
+        s, p = self.state, self.profile
+        kc, kb = len(lay.cylinders), len(lay.boxes)
+        s.pos[b] = lay.start
+        s.vel[b] = 0.0
+        s.alive[b] = True
+        s.poi_pos[b] = lay.poi_pos
+        s.poi_data0[b] = lay.poi_data
+        s.poi_data[b] = lay.poi_data
+        s.poi_appear[b] = lay.poi_appear
+        s.poi_on[b] = lay.poi_appear == 0
+        s.cyl[b] = 0.0
+        s.cyl_on[b] = False
+        s.cyl[b, :kc] = lay.cylinders
+        s.cyl_on[b, :kc] = True
+        s.box[b] = 0.0
+        s.box_on[b] = False
+        s.box[b, :kb] = lay.boxes
+        s.box_on[b, :kb] = True
+        s.e_rem[b] = p.energy.battery_initial
+        s.e_init[b] = p.energy.battery_initial
+        s.e_chg[b] = 0.0
+        s.e_con[b] = 0.0
+        s.c_stored[b] = 0.0
+        s.c_wasted[b] = 0.0
+        s.c_active[b] = 0
+        s.collected[b] = 0.0
+        s.t[b] = 0
+        s.hist[b] = 0.0
+        s.n_hist[b] = 0
+        s.target_poi[b] = -1
+        self._returns[b] = 0.0
+
+    def _apply_events(self, envs: np.ndarray) -> None:
+        if not self.profile.events:
+            return
+        s = self.state
+        next_step = s.t[envs] + 1
+        for event in self.profile.events:
+            for b in envs[next_step == event.step]:
+                self._apply_event(int(b), event)
+
+    def _apply_event(self, b: int, event) -> None:
+        s = self.state
+        if isinstance(event, NewPoisEvent):
+            s.poi_on[b] |= s.poi_appear[b] == event.step
+        elif isinstance(event, UavLostEvent):
+            role, index = event.uav.split("_")
+            j = int(index) + (0 if role == "muav" else self.n_muav)
+            s.alive[b, j] = False
+            s.vel[b, j] = 0.0
+        elif isinstance(event, ObstacleEvent):
+            self._place_obstacle(b, event)
+
+    def _place_obstacle(self, b: int, event: ObstacleEvent) -> None:
+        s, p = self.state, self.profile
+        rng = self._rngs[b]
+        width, height, _ = p.world.size
+        size = event.size
+        alive_pos = s.pos[b][s.alive[b]]
+        keep_off = p.obstacles.clearance_from_start + p.uav.radius
+        if event.at is not None:
+            cx, cy = event.at
+        else:
+            # Anywhere it does not swallow a UAV: an obstacle that appears is a surprise to
+            # avoid, not an instant collision.
+            for _ in range(1000):
+                cx, cy = rng.uniform(size, width - size), rng.uniform(size, height - size)
+                shape = np.array([[cx, cy, size]]) if event.shape == "cylinder" else np.zeros((0, 3))
+                boxes = np.array([[cx, cy, size, size]]) if event.shape == "box" else np.zeros((0, 4))
+                if points_clearance(alive_pos, shape, boxes).min() >= keep_off:
+                    break
+        if event.shape == "cylinder":
+            k = int(np.argmin(s.cyl_on[b]))
+            s.cyl[b, k] = (cx, cy, size)
+            s.cyl_on[b, k] = True
+        else:
+            k = int(np.argmin(s.box_on[b]))
+            s.box[b, k] = (cx, cy, size, size)
+            s.box_on[b, k] = True
+
+
+__all__ = ["TERMS", "BatchedEnv", "EpisodeRecord", "Observation", "StepResult"]

@@ -1,0 +1,385 @@
+"""Mission profiles: the typed, validated description of one mission family.
+
+A profile is a YAML file (``mission_profiles/<name>.yaml``) read into :class:`Profile`. Every
+parameter of the world, the rewards and the observation lives here and nowhere else. Loading
+refuses unknown keys, wrong types and out-of-range values with a :class:`ProfileError` whose
+message names the file, the field and what was expected.
+
+Units: positions and lengths in mission units (the paper's workspace is 16 x 16 x 3 units), time
+in steps, energy in battery units (``energy.battery_max`` is a full battery), data in data units
+(each PoI starts with ``pois.data`` data).
+
+The team string ``<M>m<C>c`` (``2m1c``, ``4m2c``) is read by :func:`parse_team` and overrides a
+profile's team through :meth:`Profile.with_team`.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from hgam_fly.errors import ProfileError, TeamSpecError
+from hgam_fly.resources import resource_dir, shipped_profiles
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegFloat = Annotated[float, Field(ge=0)]
+Fraction = Annotated[float, Field(ge=0, le=1)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+def _check_range(name: str, lo: float, hi: float) -> None:
+    if lo > hi:
+        raise ValueError(f"{name} must be [low, high] with low <= high, got [{lo}, {hi}]")
+
+
+class Team(_Strict):
+    muavs: Annotated[int, Field(ge=1, le=64)]
+    cuavs: Annotated[int, Field(ge=0, le=64)]
+
+    @property
+    def size(self) -> int:
+        return self.muavs + self.cuavs
+
+    def __str__(self) -> str:
+        return f"{self.muavs}m{self.cuavs}c"
+
+
+_TEAM_RE = re.compile(r"^\s*(\d+)\s*m\s*(\d+)\s*c\s*$", re.IGNORECASE)
+
+
+def parse_team(text: str) -> Team:
+    """Read a team string ``<M>m<C>c``: ``"2m1c"`` is 2 MUAVs and 1 CUAV."""
+    match = _TEAM_RE.match(text)
+    if match is None:
+        raise TeamSpecError(
+            f"Team {text!r} is not of the form <M>m<C>c, e.g. '2m1c' (2 MUAVs, 1 CUAV) or '4m2c'."
+        )
+    muavs, cuavs = int(match.group(1)), int(match.group(2))
+    try:
+        return Team(muavs=muavs, cuavs=cuavs)
+    except ValidationError as err:
+        raise TeamSpecError(
+            f"Team {text!r} is out of range: it needs 1 to 64 MUAVs and 0 to 64 CUAVs ({err.errors()[0]['msg']})."
+        ) from None
+
+
+class WorldSpec(_Strict):
+    size: tuple[PositiveFloat, PositiveFloat, PositiveFloat]
+    max_steps: Annotated[int, Field(ge=1, le=100_000)]
+    altitude: tuple[NonNegFloat, NonNegFloat]
+    start_region: tuple[float, float, float, float]
+
+    @model_validator(mode="after")
+    def _inside(self) -> WorldSpec:
+        _check_range("altitude", *self.altitude)
+        if self.altitude[1] > self.size[2]:
+            raise ValueError(f"altitude high {self.altitude[1]} is above the ceiling {self.size[2]}")
+        x0, y0, x1, y1 = self.start_region
+        if not (0 <= x0 < x1 <= self.size[0] and 0 <= y0 < y1 <= self.size[1]):
+            raise ValueError(
+                f"start_region {list(self.start_region)} must be [x0, y0, x1, y1] inside the "
+                f"workspace 0..{self.size[0]} x 0..{self.size[1]} with x0 < x1 and y0 < y1"
+            )
+        return self
+
+
+class UavSpec(_Strict):
+    radius: PositiveFloat
+    step_length: PositiveFloat
+    hover_below_norm: Fraction
+    view_range: PositiveFloat
+
+
+class MuavSpec(_Strict):
+    sensing_radius: PositiveFloat
+
+
+class CuavSpec(_Strict):
+    charging_radius: PositiveFloat
+    charge_per_step: PositiveFloat
+
+
+class PoiSpec(_Strict):
+    count: Annotated[int, Field(ge=1, le=10_000)]
+    radius: PositiveFloat
+    data: tuple[NonNegFloat, PositiveFloat]
+    collect_rate: PositiveFloat
+    clearance: NonNegFloat
+
+    @model_validator(mode="after")
+    def _range(self) -> PoiSpec:
+        _check_range("data", *self.data)
+        return self
+
+
+class EnergySpec(_Strict):
+    battery_max: PositiveFloat
+    battery_initial: PositiveFloat
+    beta: NonNegFloat
+    kappa: NonNegFloat
+
+    @model_validator(mode="after")
+    def _initial(self) -> EnergySpec:
+        if self.battery_initial > self.battery_max:
+            raise ValueError(
+                f"battery_initial {self.battery_initial} exceeds battery_max {self.battery_max}"
+            )
+        return self
+
+
+class CylinderSpec(_Strict):
+    count: Annotated[int, Field(ge=0, le=64)]
+    radius: tuple[PositiveFloat, PositiveFloat]
+
+    @model_validator(mode="after")
+    def _range(self) -> CylinderSpec:
+        _check_range("radius", *self.radius)
+        return self
+
+
+class BoxSpec(_Strict):
+    count: Annotated[int, Field(ge=0, le=64)]
+    half_size: tuple[PositiveFloat, PositiveFloat]
+
+    @model_validator(mode="after")
+    def _range(self) -> BoxSpec:
+        _check_range("half_size", *self.half_size)
+        return self
+
+
+class ObstacleSpec(_Strict):
+    cylinders: CylinderSpec
+    boxes: BoxSpec
+    clearance_from_start: NonNegFloat
+    spacing: NonNegFloat
+
+
+class SensorSpec(_Strict):
+    laser_beams: Annotated[int, Field(ge=1, le=360)]
+    laser_warning: NonNegFloat
+
+
+class ObservationSpecConfig(_Strict):
+    view: Literal["local", "global"]
+    poi_slots: Annotated[int, Field(ge=0, le=64)]
+    neighbour_slots: Annotated[int, Field(ge=0, le=64)]
+    sectors: Annotated[int, Field(ge=0, le=64)]
+
+
+class MuavRewardSpec(_Strict):
+    w_c: NonNegFloat
+    w_l: NonNegFloat
+    w_approach: NonNegFloat
+    p_idle: NonNegFloat
+    p_dilemma: NonNegFloat
+
+
+class CuavRewardSpec(_Strict):
+    w_e: NonNegFloat
+    w_f: Fraction
+    w_d: NonNegFloat
+    w_u: NonNegFloat
+    plow: NonNegFloat
+    critical_battery: Fraction
+    critical_factor: Annotated[float, Field(ge=1)]
+
+
+class RewardSpec(_Strict):
+    muav: MuavRewardSpec
+    cuav: CuavRewardSpec
+    collision: NonNegFloat
+    laser_warning: NonNegFloat
+
+
+class DilemmaSpec(_Strict):
+    window: Annotated[int, Field(ge=2, le=1000)]
+
+
+class NewPoisEvent(_Strict):
+    kind: Literal["new_pois"]
+    step: Annotated[int, Field(ge=1)]
+    count: Annotated[int, Field(ge=1, le=10_000)]
+    region: tuple[float, float, float, float] | None = None
+
+
+class ObstacleEvent(_Strict):
+    kind: Literal["obstacle"]
+    step: Annotated[int, Field(ge=1)]
+    shape: Literal["cylinder", "box"]
+    size: PositiveFloat
+    at: tuple[float, float] | None = None
+
+
+class UavLostEvent(_Strict):
+    kind: Literal["uav_lost"]
+    step: Annotated[int, Field(ge=1)]
+    uav: Annotated[str, Field(pattern=r"^(muav|cuav)_\d+$")]
+
+
+Event = Annotated[NewPoisEvent | ObstacleEvent | UavLostEvent, Field(discriminator="kind")]
+EVENT_KINDS = ("new_pois", "obstacle", "uav_lost")
+
+
+class Profile(_Strict):
+    """One mission family: world, team, energy, rewards, observation, events."""
+
+    name: str
+    description: str
+    team: Team
+    world: WorldSpec
+    uav: UavSpec
+    muav: MuavSpec
+    cuav: CuavSpec
+    pois: PoiSpec
+    energy: EnergySpec
+    obstacles: ObstacleSpec
+    sensors: SensorSpec
+    observation: ObservationSpecConfig
+    rewards: RewardSpec
+    dilemma: DilemmaSpec
+    events: tuple[Event, ...] = ()
+
+    @model_validator(mode="after")
+    def _events_fit(self) -> Profile:
+        for i, event in enumerate(self.events):
+            if event.step > self.world.max_steps:
+                raise ValueError(
+                    f"events[{i}] at step {event.step} is after the last step {self.world.max_steps}"
+                )
+            if isinstance(event, UavLostEvent):
+                role, index = event.uav.split("_")
+                count = self.team.muavs if role == "muav" else self.team.cuavs
+                if int(index) >= count:
+                    raise ValueError(
+                        f"events[{i}] loses {event.uav}, but the team {self.team} has only "
+                        f"{count} {role.upper()}s (indices 0..{count - 1})"
+                    )
+        return self
+
+    # --- derived quantities ---------------------------------------------------------------
+    @property
+    def extra_pois(self) -> int:
+        """PoI slots kept inactive until a ``new_pois`` event fills them."""
+        return sum(e.count for e in self.events if isinstance(e, NewPoisEvent))
+
+    @property
+    def extra_cylinders(self) -> int:
+        return sum(1 for e in self.events if isinstance(e, ObstacleEvent) and e.shape == "cylinder")
+
+    @property
+    def extra_boxes(self) -> int:
+        return sum(1 for e in self.events if isinstance(e, ObstacleEvent) and e.shape == "box")
+
+    @property
+    def view_range(self) -> float:
+        """How far a UAV sees: ``uav.view_range`` locally, the whole workspace globally."""
+        if self.observation.view == "global":
+            w, h, _ = self.world.size
+            return float((w * w + h * h) ** 0.5)
+        return self.uav.view_range
+
+    def with_team(self, team: Team | str) -> Profile:
+        """A copy with another team (``"4m2c"`` or a :class:`Team`), re-validated."""
+        if isinstance(team, str):
+            team = parse_team(team)
+        return _revalidate(self, {"team": team.model_dump()})
+
+    def with_view(self, view: str) -> Profile:
+        """A copy with ``observation.view`` set to ``"local"`` or ``"global"``."""
+        if view not in ("local", "global"):
+            raise ProfileError(f"view must be 'local' or 'global', got {view!r}.")
+        obs = self.observation.model_dump()
+        obs["view"] = view
+        return _revalidate(self, {"observation": obs})
+
+
+def _revalidate(profile: Profile, changes: dict[str, Any]) -> Profile:
+    data = profile.model_dump(mode="python")
+    data.update(changes)
+    return _validate(data, source=f"profile {profile.name!r} (modified)")
+
+
+def _team_from_yaml(raw: Any, source: str) -> Any:
+    if isinstance(raw, str):
+        try:
+            return parse_team(raw).model_dump()
+        except TeamSpecError as err:
+            raise ProfileError(f"{source}: field 'team': {err}") from None
+    return raw
+
+
+def _lists_to_tuples(value: Any) -> Any:
+    # YAML has no tuples; strict pydantic wants them for fixed-length fields.
+    if isinstance(value, list):
+        return tuple(_lists_to_tuples(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _lists_to_tuples(v) for k, v in value.items()}
+    return value
+
+
+def _validate(data: dict[str, Any], source: str) -> Profile:
+    try:
+        return Profile.model_validate(_lists_to_tuples(data))
+    except ValidationError as err:
+        raise ProfileError(_describe(err, source)) from None
+
+
+def _describe(err: ValidationError, source: str) -> str:
+    lines = [f"{source}: the profile is invalid ({err.error_count()} problem(s)):"]
+    for problem in err.errors():
+        loc = ".".join(str(p) for p in problem["loc"]) or "<top level>"
+        kind = problem["type"]
+        if kind == "extra_forbidden":
+            msg = "unknown field; remove it or check its spelling"
+        elif kind == "missing":
+            msg = "required field is missing"
+        else:
+            msg = problem["msg"]
+            if "input" in problem and kind not in ("model_type", "dict_type"):
+                msg += f" (got {problem['input']!r})"
+        lines.append(f"  - field '{loc}': {msg}")
+    return "\n".join(lines)
+
+
+def load_profile(name_or_path: str | Path, team: str | None = None, view: str | None = None) -> Profile:
+    """Load a profile by shipped name (``"paper-2m1c"``) or by path to a YAML file.
+
+    ``team`` (``"4m2c"``) and ``view`` (``"local"``/``"global"``) override the file's values.
+    """
+    path = _resolve(name_or_path)
+    try:
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as err:
+        raise ProfileError(f"{path}: is not valid YAML ({err}).") from None
+    if not isinstance(raw, dict):
+        raise ProfileError(f"{path}: a profile is a YAML mapping of fields, got {type(raw).__name__}.")
+    if "team" in raw:
+        raw["team"] = _team_from_yaml(raw["team"], str(path))
+    profile = _validate(raw, source=str(path))
+    if team is not None:
+        profile = profile.with_team(team)
+    if view is not None:
+        profile = profile.with_view(view)
+    return profile
+
+
+def _resolve(name_or_path: str | Path) -> Path:
+    candidate = Path(name_or_path)
+    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
+        if not candidate.is_file():
+            raise ProfileError(f"{candidate}: no such profile file.")
+        return candidate
+    shipped = resource_dir("mission_profiles") / f"{name_or_path}.yaml"
+    if shipped.is_file():
+        return shipped
+    raise ProfileError(
+        f"No profile named {str(name_or_path)!r}. Shipped profiles: {', '.join(shipped_profiles())}; "
+        "or pass a path to a .yaml file."
+    )
