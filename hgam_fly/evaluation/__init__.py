@@ -1,0 +1,1 @@
+"""Evaluating policies: many seeded episodes, the paper's metrics with intervals, figures."""

@@ -1,0 +1,192 @@
+"""The ``hgam-fly`` command line: a thin layer over the library.
+
+    hgam-fly eval  --profile paper-2m1c --policy greedy,planner --episodes 100 --seed 0
+    hgam-fly bench env --num-envs 1024 --steps 200
+    hgam-fly profiles
+
+Errors we raise on purpose (:class:`hgam_fly.errors.HgamFlyError`) are printed as one sentence
+and exit with status 2; anything else is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from hgam_fly.errors import HgamFlyError
+
+console = Console(stderr=True)
+out = Console()
+
+METRIC_LABELS = {"C": "C", "omega": "ω", "upsilon": "υ", "D": "D", "F": "F"}
+
+# The paper's Table 2 (local view) and Table 3 (global view), for reference beside ours.
+PAPER_TABLES = {
+    "local": {
+        "greedy": {"C": 0.333, "omega": 0.374, "upsilon": 0.273, "D": 0.127, "F": 0.590},
+        "maddpg": {"C": 0.630, "omega": 0.633, "upsilon": 0.333, "D": 0.429, "F": 0.957},
+        "maac": {"C": 0.185, "omega": 0.222, "upsilon": 0.042, "D": 0.521, "F": 0.500},
+        "hgam": {"C": 0.928, "omega": 0.929, "upsilon": 0.298, "D": 0.613, "F": 0.969},
+    },
+    "global": {
+        "greedy": {"C": 0.333, "omega": 0.374, "upsilon": 0.273, "D": 0.127, "F": 0.590},
+        "maddpg": {"C": 0.492, "omega": 0.540, "upsilon": 0.305, "D": 0.403, "F": 0.905},
+        "maac": {"C": 0.285, "omega": 0.136, "upsilon": 0.023, "D": 0.000, "F": 1.000},
+        "hgam": {"C": 0.582, "omega": 0.610, "upsilon": 0.422, "D": 0.370, "F": 0.989},
+    },
+}
+
+
+def _fmt(stat: dict) -> str:
+    mean, ci = stat["mean"], stat["ci95"]
+    if math.isnan(mean):
+        return "n/a"
+    return f"{mean:.3f}" if math.isnan(ci) else f"{mean:.3f} ± {ci:.3f}"
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from hgam_fly.baselines import make_policy
+    from hgam_fly.evaluation.runner import evaluate
+    from hgam_fly.profile import load_profile
+
+    profile = load_profile(args.profile, team=args.uavs, view=args.view)
+    names = [n.strip() for n in args.policy.split(",") if n.strip()]
+    policies = [make_policy(n, profile) for n in names]  # fail on a bad name before running
+    results = {}
+    started = time.perf_counter()
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), console=console, transient=False) as bar:
+        for name, policy in zip(names, policies, strict=True):
+            task = bar.add_task(f"{name:>8} on {profile.name}", total=args.episodes)
+            results[name] = evaluate(profile, policy, args.episodes, seed=args.seed, batch=args.batch,
+                                     progress=lambda n, t=task: bar.update(t, completed=n))
+    wall = time.perf_counter() - started
+
+    view = profile.observation.view
+    table = Table(title=f"{profile.name} ({profile.team}, {view} view): {args.episodes} episodes, "
+                        f"seeds {args.seed}..{args.seed + args.episodes - 1}, mean ± 95% interval")
+    table.add_column("metric ↑")
+    for name in names:
+        table.add_column(name, justify="right")
+    paper = PAPER_TABLES[view] if profile.name.startswith("paper-2m1c") else {}
+    paper_cols = [n for n in names if n in paper]
+    for name in paper_cols:
+        table.add_column(f"paper {name}", justify="right", style="dim")
+    for key, label in METRIC_LABELS.items():
+        row = [label] + [_fmt(results[n].summary[key]) for n in names]
+        row += [f"{paper[n][key]:.3f}" for n in paper_cols]
+        table.add_row(*row)
+    table.add_row("episode length", *[f"{results[n].extra['mean_length']:.0f}" for n in names],
+                  *["" for _ in paper_cols])
+    table.add_row("ended by collision / depletion",
+                  *[f"{results[n].extra['collisions']:.0f} / {results[n].extra['depletions']:.0f}" for n in names],
+                  *["" for _ in paper_cols])
+    out.print(table)
+    console.print(f"evaluated in {wall:.1f} s")
+
+    if args.json:
+        payload = {
+            "profile": profile.name, "team": str(profile.team), "view": view,
+            "episodes": args.episodes, "seed": args.seed, "wall_s": round(wall, 3),
+            "results": {
+                n: {**{k: {"mean": r.summary[k]["mean"], "ci95": r.summary[k]["ci95"]} for k in METRIC_LABELS},
+                    "mean_length": r.extra["mean_length"], "collisions": r.extra["collisions"],
+                    "depletions": r.extra["depletions"]}
+                for n, r in results.items()
+            },
+        }
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(payload, indent=2, allow_nan=True) + "\n")
+        console.print(f"wrote {args.json}")
+    if args.plot:
+        from hgam_fly.evaluation.plot import plot_traces
+
+        traces = [results[n].trace for n in names if results[n].trace is not None]
+        path = plot_traces(traces, args.plot, title=f"{profile.name}: episode seed {args.seed}")
+        console.print(f"wrote {path}")
+    return 0
+
+
+def cmd_bench_env(args: argparse.Namespace) -> int:
+    from hgam_fly.bench.env_bench import format_bench, run_env_bench
+
+    result = run_env_bench(profile=args.profile, num_envs=args.num_envs, steps=args.steps,
+                           with_vmas=not args.no_vmas, seed=args.seed)
+    out.print(format_bench(result))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+        console.print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_profiles(args: argparse.Namespace) -> int:
+    from hgam_fly.profile import load_profile
+    from hgam_fly.resources import shipped_profiles
+
+    table = Table(title="shipped mission profiles")
+    for col in ("name", "team", "view", "workspace", "PoIs", "steps", "events", "description"):
+        table.add_column(col)
+    for name in shipped_profiles():
+        p = load_profile(name)
+        w, h, z = p.world.size
+        table.add_row(name, str(p.team), p.observation.view, f"{w:g}x{h:g}x{z:g}", str(p.pois.count),
+                      str(p.world.max_steps), str(len(p.events)), p.description)
+    out.print(table)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hgam-fly", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    ev = sub.add_parser("eval", help="evaluate policies over seeded episodes (the paper's tables)")
+    ev.add_argument("--profile", default="paper-2m1c", help="shipped profile name or path to a YAML file")
+    ev.add_argument("--policy", default="greedy,planner", help="comma-separated policy names")
+    ev.add_argument("--episodes", type=int, default=100)
+    ev.add_argument("--seed", type=int, default=0, help="first episode seed; episode i uses seed+i")
+    ev.add_argument("--view", choices=("local", "global"), default=None, help="override the profile's view")
+    ev.add_argument("--uavs", default=None, metavar="TEAM", help="team override, e.g. 2m1c or 4m2c")
+    ev.add_argument("--batch", type=int, default=100, help="episodes run side by side")
+    ev.add_argument("--json", default=None, metavar="FILE", help="write the results as JSON")
+    ev.add_argument("--plot", default=None, metavar="FILE", help="draw the first episode of each policy (PNG)")
+    ev.set_defaults(func=cmd_eval)
+
+    bench = sub.add_parser("bench", help="benchmarks that print figures")
+    bsub = bench.add_subparsers(dest="what", required=True)
+    be = bsub.add_parser("env", help="batched env throughput, side by side with VMAS navigation")
+    be.add_argument("--profile", default="paper-2m1c")
+    be.add_argument("--num-envs", type=int, default=1024)
+    be.add_argument("--steps", type=int, default=200)
+    be.add_argument("--seed", type=int, default=0)
+    be.add_argument("--no-vmas", action="store_true", help="skip the VMAS comparison")
+    be.add_argument("--json", default=None, metavar="FILE")
+    be.set_defaults(func=cmd_bench_env)
+
+    pr = sub.add_parser("profiles", help="list the shipped mission profiles")
+    pr.set_defaults(func=cmd_profiles)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except HgamFlyError as err:
+        console.print(f"[red]error:[/red] {err}")
+        return 2
+    except KeyboardInterrupt:
+        console.print("interrupted")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
