@@ -115,6 +115,34 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        console.print("[red]error:[/red] training needs PyTorch: pip install 'hgam-fly[train]' (and torch for your machine).")
+        return 2
+    from hgam_fly.learning.train import TrainConfig, train
+
+    out_dir = args.out or f"runs/{args.profile}-{args.algo}-s{args.seed}"
+    cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=args.budget, out=out_dir,
+                      view=args.view, team=args.uavs, num_envs=args.num_envs)
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
+        task = bar.add_task(f"{args.algo} on {args.profile}", total=args.budget, status="collecting")
+
+        def show(tr, row):
+            bar.update(task, completed=tr.env_steps, status=(
+                f"C {row['charts/C']:.3f}  len {row['charts/episode_length']:.0f}  "
+                f"R_muav {row['charts/return_muav']:.1f}  R_cuav {row['charts/return_cuav']:.1f}  "
+                f"ep {tr.episodes}  upd {tr.updates}"))
+
+        tr = train(cfg, resume=args.resume, progress=show)
+        bar.update(task, completed=tr.env_steps)
+    console.print(f"run folder: {out_dir} (progress.csv, checkpoint.pt); {tr.episodes} episodes, "
+                  f"{tr.updates} updates, {tr.wall:.0f} s")
+    return 0
+
+
 def cmd_bench_env(args: argparse.Namespace) -> int:
     from hgam_fly.bench.env_bench import format_bench, run_env_bench
 
@@ -159,6 +187,18 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", default=None, metavar="FILE", help="write the results as JSON")
     ev.add_argument("--plot", default=None, metavar="FILE", help="draw the first episode of each policy (PNG)")
     ev.set_defaults(func=cmd_eval)
+
+    tr = sub.add_parser("train", help="train HGAM or a learned baseline in the batched env")
+    tr.add_argument("--profile", default="paper-2m1c")
+    tr.add_argument("--algo", choices=("hgam", "maddpg"), default="hgam")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--budget", type=int, default=2_000_000, help="env steps to collect (worlds x steps)")
+    tr.add_argument("--out", default=None, help="run folder (default runs/PROFILE-ALGO-sSEED)")
+    tr.add_argument("--view", choices=("local", "global"), default=None)
+    tr.add_argument("--uavs", default=None, metavar="TEAM")
+    tr.add_argument("--num-envs", type=int, default=16)
+    tr.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
+    tr.set_defaults(func=cmd_train)
 
     bench = sub.add_parser("bench", help="benchmarks that print figures")
     bsub = bench.add_subparsers(dest="what", required=True)

@@ -32,7 +32,7 @@ def policy_names() -> tuple[str, ...]:
 
 
 def make_policy(name: str, profile) -> Policy:
-    """A baseline policy by name: ``greedy``, ``planner`` or ``random``."""
+    """A policy by name (``greedy``, ``planner``, ``random``) or a training run folder / checkpoint path."""
     if name == "greedy":
         from hgam_fly.baselines.greedy import GreedyPolicy
 
@@ -43,6 +43,12 @@ def make_policy(name: str, profile) -> Policy:
         return PlannerPolicy(profile)
     if name == "random":
         return RandomPolicy(profile)
+    from pathlib import Path
+
+    if Path(name).exists():
+        from hgam_fly.learning.policy import CheckpointPolicy
+
+        return CheckpointPolicy(name, profile)
     raise PolicyError(
         f"Unknown policy {name!r}. Non-learned policies: {', '.join(policy_names())}; learned ones "
         "are given by name from policies/ or by path once trained."

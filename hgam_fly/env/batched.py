@@ -85,6 +85,8 @@ class BatchedEnv:
                  motion: str = "kinematic", auto_reset: bool = True):
         if num_envs < 1:
             raise EnvUsageError(f"num_envs must be at least 1, got {num_envs}.")
+        if not 0 <= int(seed) < 2**20:
+            raise EnvUsageError(f"the run seed must be in [0, 2**20) so runs never share episodes, got {seed}.")
         self.profile = profile
         self.num_envs = num_envs
         self.seed = int(seed)
@@ -97,7 +99,8 @@ class BatchedEnv:
         self.scratch = allocate_scratch(profile, num_envs)
         self.n_muav, self.n_cuav = profile.team.muavs, profile.team.cuavs
         self.n_uav = profile.team.size
-        self.altitudes = np.linspace(*profile.world.altitude, self.n_uav) if self.n_uav > 1 else np.array([profile.world.altitude[0]])
+        self.altitudes = (np.linspace(*profile.world.altitude, self.n_uav) if self.n_uav > 1
+                          else np.array([profile.world.altitude[0]]))
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         self.episode_seed = np.zeros(num_envs, np.int64)
         self._started = 0
@@ -109,7 +112,10 @@ class BatchedEnv:
     def reset(self, seeds: list[int] | np.ndarray | None = None) -> Observation:
         """Start an episode in every world; ``seeds`` (B,) picks them (else the run's stream)."""
         if seeds is not None:
-            seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+            seeds = np.asarray(seeds).reshape(-1)
+            if seeds.dtype.kind not in "iu" or (seeds < 0).any() or (seeds >= 2**63).any():
+                raise EnvUsageError(f"episode seeds must be integers in [0, 2**63), got {seeds[:4].tolist()}...")
+            seeds = seeds.astype(np.int64)
             if seeds.shape != (self.num_envs,):
                 raise EnvUsageError(f"reset needs one seed per world ({self.num_envs}), got {seeds.shape[0]}.")
         for b in range(self.num_envs):
@@ -258,14 +264,23 @@ class BatchedEnv:
         if event.at is not None:
             cx, cy = event.at
         else:
-            # Anywhere it does not swallow a UAV: an obstacle that appears is a surprise to
-            # avoid, not an instant collision.
+            # Anywhere it neither swallows a UAV nor buries PoIs that still hold data: an obstacle
+            # that appears is a surprise to avoid, not an instant collision or lost data. If no
+            # such place turns up in 1000 draws, the draw that kept farthest from both is used.
+            pois = s.poi_pos[b][s.poi_on[b] & (s.poi_data[b] > 0)]
+            best, best_score = None, -np.inf
             for _ in range(1000):
                 cx, cy = rng.uniform(size, width - size), rng.uniform(size, height - size)
                 shape = np.array([[cx, cy, size]]) if event.shape == "cylinder" else np.zeros((0, 3))
                 boxes = np.array([[cx, cy, size, size]]) if event.shape == "box" else np.zeros((0, 4))
-                if points_clearance(alive_pos, shape, boxes).min() >= keep_off:
+                # initial=inf: with every UAV lost, any place will do (and min() of nothing raises).
+                score = min(points_clearance(alive_pos, shape, boxes).min(initial=np.inf) - keep_off,
+                            points_clearance(pois, shape, boxes).min(initial=np.inf) - p.pois.clearance)
+                if score > best_score:
+                    best, best_score = (cx, cy), score
+                if score >= 0:
                     break
+            cx, cy = best
         if event.shape == "cylinder":
             k = int(np.argmin(s.cyl_on[b]))
             s.cyl[b, k] = (cx, cy, size)

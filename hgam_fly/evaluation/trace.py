@@ -43,6 +43,7 @@ class EpisodeTrace:
     lost: np.ndarray
     metrics: dict[str, float] = field(default_factory=dict)
     cause: str = ""
+    poi_appear: np.ndarray | None = None   # (P,) step at which each PoI appeared (0: from the start)
 
 
 class TraceRecorder:
@@ -95,4 +96,5 @@ class TraceRecorder:
             cylinders=s.cyl[b][s.cyl_on[b]].copy(), boxes=s.box[b][s.box_on[b]].copy(),
             cylinders_t0=self.cyl0, boxes_t0=self.box0, size=(float(w), float(h)), lost=self.lost,
             metrics=(self.final or {}).get("metrics", {}), cause=(self.final or {}).get("cause", ""),
+            poi_appear=s.poi_appear[b].copy(),
         )

@@ -23,8 +23,14 @@ TRAINING_SEED_BASE = 2**32
 
 
 def training_episode_seed(run_seed: int, episode: int) -> int:
-    """Seed of the ``episode``-th training episode of a run; always >= 2**32."""
-    return TRAINING_SEED_BASE + (int(run_seed) % 2**20) * 2**32 + int(episode)
+    """Seed of the ``episode``-th training episode of a run; always >= 2**32.
+
+    Run seeds are below 2**20 and a run has fewer than 2**32 episodes, so two runs with
+    different seeds never share an episode.
+    """
+    if not 0 <= int(run_seed) < 2**20 or not 0 <= int(episode) < 2**32:
+        raise ValueError(f"run seed must be in [0, 2**20) and episode in [0, 2**32); got {run_seed}, {episode}")
+    return TRAINING_SEED_BASE + int(run_seed) * 2**32 + int(episode)
 
 
 def episode_rng(seed: int) -> np.random.Generator:
