@@ -334,6 +334,12 @@ def _step_env(s, b, prev_pos, moved, p, op, dirs, out, w):
             s.c_active[b, k] += 1
 
     # 4. dilemma, against positions before this step, then push the new ones
+    if s.n_hist[b] == 0:
+        # the start position opens the history, so a loop back to it counts like any other
+        for j in range(m):
+            s.hist[b, j, 0, 0] = prev_pos[b, j, 0]
+            s.hist[b, j, 0, 1] = prev_pos[b, j, 1]
+        s.n_hist[b] = 1
     for j in range(m):
         out.dilemma[b, j] = muav_ok[j] and dilemma(s.pos[b, j], s.hist[b, j], s.n_hist[b])
     slot = s.n_hist[b] % s.hist.shape[2]
