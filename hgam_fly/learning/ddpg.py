@@ -1,0 +1,154 @@
+"""Multi-agent DDPG with centralized critics: HGAM (graph attention) and MADDPG (MLPs).
+
+CTDE as in paper §4.3: one actor per role (shared by every UAV of that role) acts on local
+observations; one critic per role sees every UAV's observation and action. For each role:
+
+    y   = R^(N) + gamma^h * Q'_role(o', mu'(o'))        (no bootstrap after a termination)
+    L_Q = mean_i  w_i * (y - Q_role(o, a))^2            (w: PER importance weights)
+    L_mu = -mean  Q_role(o, a with the role's actions replaced by mu_role(o))
+
+(one batch per update for every role, drawn from the PER tree of role ``update % roles``, as
+Algorithm 1 draws from tree ``m_{t % U}``), then soft target updates ``theta' <- tau theta + (1 - tau) theta'`` (every update, or every
+``target_every_episodes`` episodes as in the paper's Algorithm 1) and new priorities
+``|y - Q|`` averaged over the role's UAVs.
+
+Batches are dicts of tensors: ``obs_*``/``next_*`` bundles (muav (K, M, Dm), cuav (K, C, Dc),
+graph (K, U, 2, Dn), graph_mask (K, U, 2), alive (K, U)), act (K, U, 2), ret (K, U), disc (K,).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from hgam_fly.learning.networks import HgamActor, HgamCritic, MlpActor, MlpCritic
+from hgam_fly.world.observation import N_NBR
+
+
+@dataclass
+class DdpgSettings:
+    lr_actor: float = 1e-4
+    lr_critic: float = 1e-3
+    gamma: float = 0.98
+    tau: float = 0.01
+    hidden_actor: int = 64
+    hidden_critic: int = 128
+    grad_clip: float = 10.0
+    action_l2: float = 1e-3      # keeps tanh pre-activations off saturation
+
+
+def build_networks(algo: str, sizes: dict[str, int], n_muav: int, n_cuav: int, s: DdpgSettings):
+    """Actors and critics for ``algo`` ('hgam' or 'maddpg'): lists indexed by role."""
+    dm, dc = sizes["muav"], sizes["cuav"]
+    roles = [0, 1] if n_cuav > 0 else [0]
+    if algo == "hgam":
+        actors = [HgamActor(dm if r == 0 else dc, N_NBR, r, s.hidden_actor) for r in roles]
+        critics = [HgamCritic(dm, dc, n_muav, n_cuav, r, s.hidden_critic) for r in roles]
+    elif algo == "maddpg":
+        actors = [MlpActor(dm if r == 0 else dc, s.hidden_actor) for r in roles]
+        critics = [MlpCritic(dm, dc, n_muav, n_cuav, r, s.hidden_critic) for r in roles]
+    else:
+        raise ValueError(f"unknown algorithm {algo!r}; expected 'hgam' or 'maddpg'")
+    return actors, critics
+
+
+_ROLE_NAMES = ("muav", "cuav")
+
+
+class MultiAgentDdpg(nn.Module):
+    """Actors, critics, their targets and optimizers for one team."""
+
+    def __init__(self, algo: str, sizes: dict[str, int], n_muav: int, n_cuav: int, settings: DdpgSettings):
+        super().__init__()
+        self.algo = algo
+        self.s = settings
+        self.n_muav, self.n_cuav = n_muav, n_cuav
+        actors, critics = build_networks(algo, sizes, n_muav, n_cuav, settings)
+        self.actors = nn.ModuleList(actors)
+        self.critics = nn.ModuleList(critics)
+        self.target_actors = copy.deepcopy(self.actors).requires_grad_(False)
+        self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
+        self.actor_opt = [torch.optim.Adam(a.parameters(), lr=settings.lr_actor, foreach=True) for a in self.actors]
+        self.critic_opt = [torch.optim.Adam(c.parameters(), lr=settings.lr_critic, foreach=True) for c in self.critics]
+
+    @property
+    def roles(self) -> list[int]:
+        return list(range(len(self.actors)))
+
+    def role_slice(self, role: int) -> slice:
+        return slice(0, self.n_muav) if role == 0 else slice(self.n_muav, self.n_muav + self.n_cuav)
+
+    def act(self, bundle: dict[str, torch.Tensor], target: bool = False) -> torch.Tensor:
+        """Actions (K, U, 2) of every UAV from an observation bundle."""
+        actors = self.target_actors if target else self.actors
+        out = []
+        for role in self.roles:
+            obs = bundle["muav"] if role == 0 else bundle["cuav"]
+            k, n, d = obs.shape
+            sl = self.role_slice(role)
+            graph = bundle["graph"][:, sl].reshape(k * n, 2, -1)
+            mask = bundle["graph_mask"][:, sl].reshape(k * n, 2)
+            out.append(actors[role](obs.reshape(k * n, d), graph, mask).reshape(k, n, 2))
+        return torch.cat(out, dim=1)
+
+    def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor) -> dict[str, float | torch.Tensor]:
+        """One critic step and one actor step for every role on one batch (Algorithm 1 samples one
+        batch per step for all UAVs). Returns losses and, per role, |TD| per sample (K,)."""
+        obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
+        nxt = {k[5:]: v for k, v in batch.items() if k.startswith("next_")}
+        with torch.no_grad():
+            a_next = self.act(nxt, target=True)
+        logs: dict[str, float | torch.Tensor] = {}
+        critic_loss = torch.zeros(())
+        alive = {}
+        for role in self.roles:
+            sl = self.role_slice(role)
+            alive_r = obs["alive"][:, sl].float()
+            alive[role] = alive_r
+            with torch.no_grad():
+                q_next = self.target_critics[role](nxt["muav"], nxt["cuav"], a_next, nxt["alive"])
+                y = batch["ret"][:, sl] + batch["disc"].unsqueeze(-1) * q_next
+            q = self.critics[role](obs["muav"], obs["cuav"], batch["act"], obs["alive"])
+            td = (y - q) * alive_r
+            denom = alive_r.sum().clamp_min(1.0)
+            loss = (weights.unsqueeze(-1) * td.pow(2)).sum() / denom
+            critic_loss = critic_loss + loss
+            name = _ROLE_NAMES[role]
+            logs[f"{name}_critic_loss"] = float(loss.detach())
+            logs[f"{name}_q_mean"] = float((q.detach() * alive_r).sum() / denom)
+            logs[f"{name}_td_abs"] = td.detach().abs().sum(-1) / alive_r.sum(-1).clamp_min(1.0)
+        for opt in self.critic_opt:
+            opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        for role in self.roles:
+            nn.utils.clip_grad_norm_(self.critics[role].parameters(), self.s.grad_clip)
+            self.critic_opt[role].step()
+
+        pi_all = self.act(obs)
+        actor_loss = torch.zeros(())
+        for role in self.roles:
+            sl = self.role_slice(role)
+            act = batch["act"].clone()
+            act[:, sl] = pi_all[:, sl]
+            q_pi = self.critics[role](obs["muav"], obs["cuav"], act, obs["alive"])
+            denom = alive[role].sum().clamp_min(1.0)
+            loss = -(q_pi * alive[role]).sum() / denom + self.s.action_l2 * pi_all[:, sl].pow(2).mean()
+            actor_loss = actor_loss + loss
+            logs[f"{_ROLE_NAMES[role]}_actor_loss"] = float(loss.detach())
+        for opt in self.actor_opt:
+            opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        for role in self.roles:
+            nn.utils.clip_grad_norm_(self.actors[role].parameters(), self.s.grad_clip)
+            self.actor_opt[role].step()
+        return logs
+
+    @torch.no_grad()
+    def soft_update(self, tau: float | None = None) -> None:
+        tau = self.s.tau if tau is None else tau
+        for net, tgt in ((self.actors, self.target_actors), (self.critics, self.target_critics)):
+            for p, tp in zip(net.parameters(), tgt.parameters(), strict=True):
+                tp.mul_(1.0 - tau).add_(p, alpha=tau)

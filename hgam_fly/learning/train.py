@@ -1,0 +1,269 @@
+"""The training loop: collect with the batched env, learn with N-step prioritized replay.
+
+    run = train(TrainConfig(profile="paper-2m1c", algo="hgam", seed=0, budget=2_000_000, out="runs/x"))
+
+A run folder holds ``config.json``, ``progress.csv`` (one row per finished episode batch and per
+log interval, self-explaining columns), TensorBoard events (when ``tensorboard`` is installed),
+``checkpoint.pt`` (networks, optimizers, counters, RNG states; written atomically every
+``checkpoint_every_s``) and ``replay.npz`` beside it, so ``resume=True`` continues after a kill.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hgam_fly.env.batched import BatchedEnv
+from hgam_fly.learning.ddpg import DdpgSettings, MultiAgentDdpg
+from hgam_fly.learning.replay import OBS_KEYS, NStepAssembler, PrioritizedReplay, obs_bundle
+from hgam_fly.profile import load_profile
+from hgam_fly.world.observation import N_NBR
+
+
+@dataclass
+class TrainConfig:
+    profile: str = "paper-2m1c"
+    algo: str = "hgam"
+    seed: int = 0
+    budget: int = 2_000_000            # env steps (worlds x steps) to collect
+    out: str = "runs/hgam"
+    view: str | None = None
+    team: str | None = None
+    num_envs: int = 16
+    n_step: int = 3                    # (paper)
+    buffer: int = 100_000              # (paper)
+    batch: int = 128                   # (paper)
+    alpha: float = 0.6                 # (paper) PER priority exponent
+    beta0: float = 0.4                 # PER importance exponent, annealed to 1 over the budget
+    start_episodes: int = 50           # (paper) learning starts after this many episodes
+    updates_per_step: float = 1.0      # learner updates (each role) per batched env step
+    noise_start: float = 0.5           # Gaussian exploration noise on the heading
+    noise_end: float = 0.05
+    noise_decay_steps: int = 1_000_000
+    target_every_episodes: int = 0     # 0: soft update after every learner update (§5.3)
+    checkpoint_every_s: float = 300.0
+    log_every_s: float = 20.0
+    ddpg: DdpgSettings = field(default_factory=DdpgSettings)
+
+
+def _bundle_shapes(env: BatchedEnv) -> dict:
+    m, c, u = env.n_muav, env.n_cuav, env.n_uav
+    dm, dc = env.obs_sizes["muav"], env.obs_sizes["cuav"]
+    obs = {"muav": ((m, dm), np.float32), "cuav": ((c, dc), np.float32),
+           "graph": ((u, 2, N_NBR), np.float32), "graph_mask": ((u, 2), np.bool_), "alive": ((u,), np.bool_)}
+    shapes = {f"obs_{k}": v for k, v in obs.items()}
+    shapes.update({f"next_{k}": v for k, v in obs.items()})
+    shapes.update({"act": ((u, 2), np.float32), "ret": ((u,), np.float32), "disc": ((), np.float32)})
+    return shapes
+
+
+def _flatten(transitions: list[dict]) -> dict[str, np.ndarray]:
+    out: dict[str, list] = {}
+    for t in transitions:
+        for key, arrs in (("obs", t["obs"]), ("next", t["next_obs"])):
+            for name, a in zip(OBS_KEYS, arrs, strict=True):
+                out.setdefault(f"{key}_{name}", []).append(a)
+        for name in ("act", "ret", "disc"):
+            out.setdefault(name, []).append(t[name])
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def _atomic_torch_save(obj, path: Path) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig):
+        self.cfg = cfg
+        self.out = Path(cfg.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.profile = load_profile(cfg.profile, team=cfg.team, view=cfg.view)
+        torch.manual_seed(cfg.seed)
+        self.env = BatchedEnv(self.profile, num_envs=cfg.num_envs, seed=cfg.seed)
+        self.agent = MultiAgentDdpg(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg)
+        self.replay = PrioritizedReplay(cfg.buffer, _bundle_shapes(self.env), roles=len(self.agent.roles),
+                                        alpha=cfg.alpha, seed=cfg.seed)
+        self.nstep = NStepAssembler(cfg.n_step, cfg.ddpg.gamma)
+        self.rng = np.random.default_rng(cfg.seed + 1)
+        self.env_steps = 0
+        self.updates = 0
+        self.episodes = 0
+        self.wall = 0.0
+        self.recent: list[dict] = []
+
+    # --- acting ------------------------------------------------------------------------
+    def noise_std(self) -> float:
+        c = self.cfg
+        frac = min(self.env_steps / max(c.noise_decay_steps, 1), 1.0)
+        return c.noise_start + (c.noise_end - c.noise_start) * frac
+
+    def act(self, obs) -> np.ndarray:
+        bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
+        with torch.no_grad():
+            a = self.agent.act(bundle).numpy().astype(np.float64)
+        a += self.rng.normal(0.0, self.noise_std(), a.shape)
+        return np.clip(a, -1.0, 1.0)
+
+    # --- learning ----------------------------------------------------------------------
+    def learn(self) -> dict[str, float]:
+        c = self.cfg
+        beta = c.beta0 + (1.0 - c.beta0) * min(self.env_steps / max(c.budget, 1), 1.0)
+        role_tree = self.updates % len(self.agent.roles)
+        idx, w = self.replay.sample(c.batch, role_tree, beta)
+        batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
+        res = self.agent.update(batch, torch.from_numpy(w))
+        logs: dict[str, float] = {}
+        for role in self.agent.roles:
+            name = "muav" if role == 0 else "cuav"
+            self.replay.update_priorities(idx, res.pop(f"{name}_td_abs").numpy(), role)
+        logs.update({f"losses/{k}": v for k, v in res.items()})
+        if c.target_every_episodes == 0:
+            self.agent.soft_update()
+        self.updates += 1
+        return logs
+
+    # --- checkpoints -------------------------------------------------------------------
+    def save(self) -> None:
+        state = {
+            "config": asdict(self.cfg), "agent": self.agent.state_dict(),
+            "actor_opt": [o.state_dict() for o in self.agent.actor_opt],
+            "critic_opt": [o.state_dict() for o in self.agent.critic_opt],
+            "counters": {"env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
+                         "wall": self.wall, "env_started": self.env._started},
+            "rng": {"np": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
+                    "replay": self.replay.rng.bit_generator.state},
+            "replay_meta": {"cursor": self.replay.cursor, "count": self.replay.count,
+                            "max_priority": self.replay.max_priority},
+        }
+        tmp = self.out / "replay.tmp.npz"
+        np.savez(tmp, **self.replay.data, **{f"tree{r}": t.tree for r, t in enumerate(self.replay.trees)})
+        os.replace(tmp, self.out / "replay.npz")
+        _atomic_torch_save(state, self.out / "checkpoint.pt")
+
+    def load(self) -> None:
+        state = torch.load(self.out / "checkpoint.pt", weights_only=False)
+        self.agent.load_state_dict(state["agent"])
+        for o, s in zip(self.agent.actor_opt, state["actor_opt"], strict=True):
+            o.load_state_dict(s)
+        for o, s in zip(self.agent.critic_opt, state["critic_opt"], strict=True):
+            o.load_state_dict(s)
+        cnt = state["counters"]
+        self.env_steps, self.updates, self.episodes, self.wall = cnt["env_steps"], cnt["updates"], cnt["episodes"], cnt["wall"]
+        self.rng.bit_generator.state = state["rng"]["np"]
+        torch.set_rng_state(state["rng"]["torch"])
+        self.replay.rng.bit_generator.state = state["rng"]["replay"]
+        meta = state["replay_meta"]
+        self.replay.cursor, self.replay.count, self.replay.max_priority = meta["cursor"], meta["count"], meta["max_priority"]
+        with np.load(self.out / "replay.npz") as data:
+            for k in self.replay.data:
+                self.replay.data[k][...] = data[k]
+            for r, t in enumerate(self.replay.trees):
+                t.tree[...] = data[f"tree{r}"]
+        # The interrupted episodes are not resumed: the env starts fresh episodes, further along
+        # the run's seed stream so they are new ones.
+        self.env._started = cnt["env_started"]
+
+
+def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
+    """Run (or resume) a training run; ``progress(trainer, row)`` is called at each log."""
+    torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+    tr = Trainer(cfg)
+    if resume and (tr.out / "checkpoint.pt").exists():
+        tr.load()
+    (tr.out / "config.json").write_text(json.dumps(asdict(cfg), indent=2) + "\n")
+    writer = _tensorboard(tr.out)
+    csv_path = tr.out / "progress.csv"
+    fields = ["env_steps", "updates", "episodes", "wall_s", "charts/C", "charts/omega", "charts/upsilon", "charts/D",
+              "charts/F", "charts/episode_length", "charts/return_muav", "charts/return_cuav", "charts/noise_std",
+              "losses/muav_critic_loss", "losses/muav_actor_loss", "losses/cuav_critic_loss", "losses/cuav_actor_loss",
+              "losses/muav_q_mean", "losses/cuav_q_mean"]
+    new_file = not csv_path.exists() or not resume
+    fh = open(csv_path, "w" if new_file else "a", newline="")
+    log = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
+    if new_file:
+        log.writeheader()
+    obs = tr.env.reset()
+    last_ckpt = last_log = time.perf_counter()
+    start_wall = time.perf_counter() - tr.wall
+    losses: dict[str, float] = {}
+    debt = 0.0
+    try:
+        while tr.env_steps < cfg.budget:
+            action = tr.act(obs)
+            before = obs_bundle(obs)
+            res = tr.env.step(action)
+            after = obs_bundle(res.final) if res.final is not None else obs_bundle(res.obs)
+            if res.final is not None:
+                # Where an episode ended, the transition's next observation is its last one.
+                ended = res.terminated | res.truncated
+                after = tuple(np.where(ended.reshape((-1,) + (1,) * (f.ndim - 1)), f, o)
+                              for f, o in zip(obs_bundle(res.final), obs_bundle(res.obs), strict=True))
+            done_tr = tr.nstep.push(before, action.astype(np.float32), res.reward, res.terminated, res.truncated, after)
+            if done_tr:
+                tr.replay.add(_flatten(done_tr))
+            obs = res.obs
+            tr.env_steps += cfg.num_envs
+            for ep in res.episodes:
+                tr.episodes += 1
+                tr.recent.append({**ep.metrics, "length": ep.length, "ret_m": float(ep.returns[: tr.env.n_muav].mean()),
+                                  "ret_c": float(ep.returns[tr.env.n_muav:].mean()) if tr.env.n_cuav else 0.0})
+            if tr.episodes >= cfg.start_episodes and len(tr.replay) >= cfg.batch:
+                debt += cfg.updates_per_step
+                while debt >= 1.0:
+                    losses = tr.learn()
+                    debt -= 1.0
+                    if cfg.target_every_episodes and tr.episodes % cfg.target_every_episodes == 0:
+                        tr.agent.soft_update()
+            now = time.perf_counter()
+            tr.wall = now - start_wall
+            if now - last_log >= cfg.log_every_s and tr.recent:
+                row = _row(tr, losses)
+                log.writerow(row)
+                fh.flush()
+                if writer is not None:
+                    for k, v in row.items():
+                        if "/" in k and isinstance(v, float) and math.isfinite(v):
+                            writer.add_scalar(k, v, tr.env_steps)
+                if progress is not None:
+                    progress(tr, row)
+                tr.recent = tr.recent[-200:]
+                last_log = now
+            if now - last_ckpt >= cfg.checkpoint_every_s:
+                tr.save()
+                last_ckpt = now
+    finally:
+        tr.save()
+        fh.close()
+        if writer is not None:
+            writer.close()
+    return tr
+
+
+def _row(tr: Trainer, losses: dict[str, float]) -> dict:
+    recent = tr.recent[-100:]
+    def mean(k):
+        vals = [r[k] for r in recent if not (isinstance(r[k], float) and math.isnan(r[k]))]
+        return float(np.mean(vals)) if vals else float("nan")
+    return {"env_steps": tr.env_steps, "updates": tr.updates, "episodes": tr.episodes, "wall_s": round(tr.wall, 1),
+            "charts/C": mean("C"), "charts/omega": mean("omega"), "charts/upsilon": mean("upsilon"),
+            "charts/D": mean("D"), "charts/F": mean("F"), "charts/episode_length": mean("length"),
+            "charts/return_muav": mean("ret_m"), "charts/return_cuav": mean("ret_c"),
+            "charts/noise_std": tr.noise_std(), **losses}
+
+
+def _tensorboard(out: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except Exception:  # tensorboard is optional: the CSV log always exists
+        return None
+    return SummaryWriter(str(out / "tb"))

@@ -1,0 +1,45 @@
+"""Soft updates, one learner step, checkpoints and resume."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from hgam_fly.learning.ddpg import DdpgSettings, MultiAgentDdpg  # noqa: E402
+from hgam_fly.learning.train import TrainConfig, Trainer, train  # noqa: E402
+
+
+def test_soft_update_arithmetic():
+    agent = MultiAgentDdpg("hgam", {"muav": 6, "cuav": 5}, 2, 1, DdpgSettings(hidden_actor=4, hidden_critic=4))
+    with torch.no_grad():
+        for p in agent.actors.parameters():
+            p.fill_(1.0)
+        for p in agent.target_actors.parameters():
+            p.fill_(0.0)
+    agent.soft_update(tau=0.25)
+    agent.soft_update(tau=0.25)
+    # 0 -> 0.25 -> 0.25 + 0.25 * (1 - 0.25) = 0.4375
+    for p in agent.target_actors.parameters():
+        assert torch.allclose(p, torch.full_like(p, 0.4375))
+
+
+@pytest.mark.slow
+def test_checkpoint_round_trip_and_resume(tmp_path):
+    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=3, budget=8 * 60, out=str(tmp_path / "run"),
+                      num_envs=8, start_episodes=0, batch=16, buffer=2000, checkpoint_every_s=1e9,
+                      log_every_s=1e9)
+    first = train(cfg)
+    assert (tmp_path / "run" / "checkpoint.pt").exists() and first.updates > 0
+    again = Trainer(cfg)
+    again.load()
+    for a, b in zip(first.agent.state_dict().values(), again.agent.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    assert again.env_steps == first.env_steps and len(again.replay) == len(first.replay)
+    assert np.array_equal(again.replay.data["ret"], first.replay.data["ret"])
+    # resume continues the counters instead of starting over
+    cfg2 = TrainConfig(**{**cfg.__dict__, "budget": first.env_steps + 8 * 10})
+    resumed = train(cfg2, resume=True)
+    assert resumed.env_steps == first.env_steps + 8 * 10
+    assert resumed.updates > first.updates
