@@ -171,6 +171,7 @@ class ObservationSpecConfig(_Strict):
     poi_slots: Annotated[int, Field(ge=0, le=64)]
     neighbour_slots: Annotated[int, Field(ge=0, le=64)]
     sectors: Annotated[int, Field(ge=0, le=64)]
+    coverage_grid: Annotated[int, Field(ge=0, le=32)] = 0
 
 
 class MuavRewardSpec(_Strict):

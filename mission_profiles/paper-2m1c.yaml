@@ -44,6 +44,7 @@ observation:
   poi_slots: 8                     # the 8 nearest PoIs with data in view are listed one by one
   neighbour_slots: 2               # every other UAV of a 2m1c team fits
   sectors: 8                       # remaining data in view summed over 8 world-angle sectors: where the data is, beyond the nearest few
+  coverage_grid: 8                 # the team's shared memory of where MUAVs have flown, 8 x 8 cells (1 = not yet visited): a memoryless actor cannot otherwise tell explored ground from new ground beyond its view. Built on board from the team's own positions, so it needs nothing a real team lacks
 rewards:
   muav:
     w_c: 0.5                       # (paper) collection reward weight

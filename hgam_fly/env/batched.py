@@ -33,6 +33,7 @@ from hgam_fly.world.layout import (
     training_episode_seed,
 )
 from hgam_fly.world.metrics import episode_metrics
+from hgam_fly.world.observation import mark_visited
 from hgam_fly.world.step import (
     TERMS,
     World,
@@ -231,6 +232,8 @@ class BatchedEnv:
         s.hist[b] = 0.0
         s.n_hist[b] = 0
         s.target_poi[b] = -1
+        s.visited[b] = False
+        mark_visited(s.visited[b], lay.start[: self.n_muav], np.ones(self.n_muav, bool), p.world.size[0], p.world.size[1])
         self._returns[b] = 0.0
 
     def _apply_events(self, envs: np.ndarray) -> None:

@@ -15,6 +15,8 @@ Perception of one UAV (inputs of :func:`encode_muav` / :func:`encode_cuav`):
   1 CUAV) and a validity mask ``(K,)``. Only those within the view range are encoded;
 - PoIs it knows of: positions ``(P, 2)``, remaining data ``(P,)``, validity ``(P,)``. Only PoIs
   with data left and within the view range are encoded;
+- the team's coverage map ``(G, G)`` bool, indexed ``[ix, iy]``: cells some MUAV has been in,
+  kept on board from the team's shared positions;
 - a CUAV also gets the team's MUAV states (energy remaining and charged, position), shared over
   the team link, which the paper makes global ("a global communication link covering the entire
   workspace"). Local view limits lasers, PoIs and neighbours, not this radio link.
@@ -99,12 +101,14 @@ def observation_specs(profile: Profile) -> dict[str, ObservationSpec]:
         ObsField("neighbours", o.neighbour_slots * N_NBR, nbr),
         ObsField("pois", o.poi_slots * N_POI, f"{o.poi_slots} nearest PoIs with data in view, each {POI_FEATURES}: offsets over view range, data over data max, 1 if used"),
         ObsField("sectors", o.sectors, f"remaining data in view per {o.sectors} world-angle sectors, over the data expected in a sector"),
+        ObsField("coverage", o.coverage_grid**2, f"team coverage map, {o.coverage_grid} x {o.coverage_grid} cells, row iy * G + ix: 1 = no MUAV has been in that cell yet"),
     ]
     cuav = [
         *common,
         ObsField("role", 2, "one-hot (muav, cuav) = (0, 1)"),
         ObsField("neighbours", o.neighbour_slots * N_NBR, nbr),
         ObsField("team", profile.team.muavs * N_TEAM, f"every MUAV in index order, each {TEAM_FEATURES}: energy over battery_max, offsets/dist over workspace diagonal, 1 if alive"),
+        ObsField("coverage", o.coverage_grid**2, f"team coverage map, {o.coverage_grid} x {o.coverage_grid} cells, row iy * G + ix: 1 = no MUAV has been in that cell yet"),
     ]
     return {"muav": ObservationSpec("muav", tuple(muav)), "cuav": ObservationSpec("cuav", tuple(cuav))}
 
@@ -129,6 +133,7 @@ class ObsParams(NamedTuple):
     n_nbr_slots: int
     n_poi_slots: int
     n_sectors: int
+    coverage_grid: int
     # offsets into the MUAV vector
     m_laser: int
     m_pos: int
@@ -139,6 +144,7 @@ class ObsParams(NamedTuple):
     m_nbr: int
     m_poi: int
     m_sec: int
+    m_cov: int
     # offsets into the CUAV vector
     c_laser: int
     c_pos: int
@@ -147,6 +153,7 @@ class ObsParams(NamedTuple):
     c_role: int
     c_nbr: int
     c_team: int
+    c_cov: int
 
 
 def obs_params(profile: Profile) -> ObsParams:
@@ -165,13 +172,13 @@ def obs_params(profile: Profile) -> ObsParams:
         battery_max=float(profile.energy.battery_max), max_steps=float(profile.world.max_steps),
         data_max=float(profile.pois.data[1]), sector_norm=float(sector_norm),
         n_nbr_slots=profile.observation.neighbour_slots, n_poi_slots=profile.observation.poi_slots,
-        n_sectors=sectors,
+        n_sectors=sectors, coverage_grid=profile.observation.coverage_grid,
         m_laser=m.offset("laser"), m_pos=m.offset("position"), m_vel=m.offset("velocity"),
         m_time=m.offset("time"), m_energy=m.offset("energy"), m_role=m.offset("role"),
-        m_nbr=m.offset("neighbours"), m_poi=m.offset("pois"), m_sec=m.offset("sectors"),
+        m_nbr=m.offset("neighbours"), m_poi=m.offset("pois"), m_sec=m.offset("sectors"), m_cov=m.offset("coverage"),
         c_laser=c.offset("laser"), c_pos=c.offset("position"), c_vel=c.offset("velocity"),
         c_time=c.offset("time"), c_role=c.offset("role"), c_nbr=c.offset("neighbours"),
-        c_team=c.offset("team"),
+        c_team=c.offset("team"), c_cov=c.offset("coverage"),
     )
 
 
@@ -184,6 +191,26 @@ def _write_common(out, p, o_laser, o_pos, o_vel, o_time, laser, pos, vel, t):
     out[o_vel] = vel[0] / p.step_length
     out[o_vel + 1] = vel[1] / p.step_length
     out[o_time] = t / p.max_steps
+
+
+@njit(cache=True)
+def _write_coverage(out, at, visited):
+    g = visited.shape[0]
+    for iy in range(g):
+        for ix in range(g):
+            out[at + iy * g + ix] = 0.0 if visited[ix, iy] else 1.0
+
+
+@njit(cache=True)
+def mark_visited(visited, pos, ok, width, height):
+    """Mark the coverage cells (G, G) indexed [ix, iy] holding the positions ``pos`` (K, 2)
+    where ``ok`` (K,)."""
+    g = visited.shape[0]
+    for j in range(pos.shape[0]):
+        if ok[j] and g > 0:
+            ix = min(max(int(pos[j, 0] / width * g), 0), g - 1)
+            iy = min(max(int(pos[j, 1] / height * g), 0), g - 1)
+            visited[ix, iy] = True
 
 
 @njit(cache=True)
@@ -238,7 +265,7 @@ def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, othe
 @njit(cache=True)
 def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
                 others_pos, others_vel, others_batt, others_role, others_ok,
-                poi_pos, poi_data, poi_ok, scratch_f, scratch_i):
+                poi_pos, poi_data, poi_ok, visited, scratch_f, scratch_i):
     """Write one MUAV's observation into ``out`` (Dm,) and its local graph into ``graph``
     (2, Dn) / ``graph_mask`` (2,). Returns the index of the nearest PoI with data in view, or -1.
 
@@ -263,6 +290,7 @@ def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
         best_i[s] = -1
     for s in range(p.n_sectors):
         out[p.m_sec + s] = 0.0
+    _write_coverage(out, p.m_cov, visited)
     sector_width = 2.0 * math.pi / max(p.n_sectors, 1)
     view2 = p.view_range * p.view_range
     for i in range(n):
@@ -308,7 +336,7 @@ def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
 @njit(cache=True)
 def encode_cuav(out, graph, graph_mask, p, laser, pos, vel, t,
                 others_pos, others_vel, others_batt, others_role, others_ok,
-                team_pos, team_energy, team_ok, scratch_f, scratch_i):
+                team_pos, team_energy, team_ok, visited, scratch_f, scratch_i):
     """Write one CUAV's observation into ``out`` (Dc,) and its local graph.
 
     ``team_pos`` (M, 2), ``team_energy`` (M, 2) remaining and charged energy, ``team_ok`` (M,).
@@ -318,6 +346,7 @@ def encode_cuav(out, graph, graph_mask, p, laser, pos, vel, t,
     out[p.c_role + 1] = 1.0
     _neighbours(out, p.c_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
                 others_role, others_ok, scratch_f, scratch_i)
+    _write_coverage(out, p.c_cov, visited)
     for m in range(team_pos.shape[0]):
         base = p.c_team + m * N_TEAM
         if team_ok[m]:

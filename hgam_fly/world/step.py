@@ -47,6 +47,7 @@ from hgam_fly.world.observation import (
     ObsParams,
     encode_cuav,
     encode_muav,
+    mark_visited,
     obs_params,
     observation_specs,
     scratch_size,
@@ -148,6 +149,7 @@ class WorldState(NamedTuple):
     n_hist: np.ndarray       # (B,) int64, positions pushed into hist
     target_poi: np.ndarray   # (B, M) int64, nearest PoI with data in view at the last observation
     lasers: np.ndarray       # (B, U, N) laser ranges at the last observation
+    visited: np.ndarray      # (B, G, G) bool, coverage cells [ix, iy] some MUAV has been in
 
 
 class StepOut(NamedTuple):
@@ -187,6 +189,7 @@ def allocate_state(profile: Profile, num_envs: int) -> WorldState:
         c_active=np.zeros((b, c), i), collected=np.zeros((b, m), f), t=np.zeros(b, i),
         hist=np.zeros((b, m, w, 2), f), n_hist=np.zeros(b, i), target_poi=np.full((b, m), -1, i),
         lasers=np.zeros((b, u, n), f),
+        visited=np.zeros((b, profile.observation.coverage_grid, profile.observation.coverage_grid), bool),
     )
 
 
@@ -270,12 +273,12 @@ def _observe_env(s, b, p, op, dirs, out, w):
             s.target_poi[b, j] = encode_muav(
                 out.obs_muav[b, j], out.graph[b, j], out.graph_mask[b, j], op, s.lasers[b, j],
                 s.pos[b, j], s.vel[b, j], t, energy, s.pos[b], s.vel[b], batt, w.role, others_ok,
-                s.poi_pos[b], s.poi_data[b], s.poi_on[b], w.enc_f[b], w.enc_i[b])
+                s.poi_pos[b], s.poi_data[b], s.poi_on[b], s.visited[b], w.enc_f[b], w.enc_i[b])
         else:
             encode_cuav(
                 out.obs_cuav[b, j - m], out.graph[b, j], out.graph_mask[b, j], op, s.lasers[b, j],
                 s.pos[b, j], s.vel[b, j], t, s.pos[b], s.vel[b], batt, w.role, others_ok,
-                s.pos[b, :m], team_energy, s.alive[b, :m], w.enc_f[b], w.enc_i[b])
+                s.pos[b, :m], team_energy, s.alive[b, :m], s.visited[b], w.enc_f[b], w.enc_i[b])
 
 
 @njit(cache=True, parallel=True)
@@ -357,7 +360,8 @@ def _step_env(s, b, prev_pos, moved, p, op, dirs, out, w):
             progress = min(max((d0 - d1) / p.step_length, -1.0), 1.0)
             terms[j, T_APPROACH] = p.w_approach * progress
 
-    # 6. time, lasers and observations at the new state
+    # 6. coverage, time, lasers and observations at the new state
+    mark_visited(s.visited[b], s.pos[b, :m], muav_ok, p.width, p.height)
     s.t[b] += 1
     _observe_env(s, b, p, op, dirs, out, w)
 

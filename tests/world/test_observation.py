@@ -27,16 +27,16 @@ from hgam_fly.world.observation import (
 
 def test_observation_sizes_of_the_paper_profile_follow_from_its_fields(profile):
     o, n_beams = profile.observation, profile.sensors.laser_beams
-    # laser, position, velocity, time, energy, role, neighbours, pois, sectors
+    # laser, position, velocity, time, energy, role, neighbours, pois, sectors, coverage
     muav = n_beams + 2 + 2 + 1 + 3 + 2 + o.neighbour_slots * len(NEIGHBOUR_FEATURES) \
-        + o.poi_slots * len(POI_FEATURES) + o.sectors
-    # laser, position, velocity, time, role, neighbours, team
+        + o.poi_slots * len(POI_FEATURES) + o.sectors + o.coverage_grid**2
+    # laser, position, velocity, time, role, neighbours, team, coverage
     cuav = n_beams + 2 + 2 + 1 + 2 + o.neighbour_slots * len(NEIGHBOUR_FEATURES) \
-        + profile.team.muavs * len(TEAM_FEATURES)
+        + profile.team.muavs * len(TEAM_FEATURES) + o.coverage_grid**2
     specs = observation_specs(profile)
     assert (specs["muav"].size, specs["cuav"].size) == (muav, cuav)
-    # 16 + 5 + 3 + 2 + 2 * 9 + 8 * 4 + 8 and 16 + 5 + 2 + 2 * 9 + 2 * 6, today
-    assert (muav, cuav) == (84, 53)
+    # 16 + 5 + 3 + 2 + 2 * 9 + 8 * 4 + 8 + 8 * 8 and 16 + 5 + 2 + 2 * 9 + 2 * 6 + 8 * 8, today
+    assert (muav, cuav) == (148, 117)
 
 
 @pytest.mark.parametrize("role", ["muav", "cuav"])
@@ -70,9 +70,9 @@ def test_the_team_block_grows_with_the_team():
 def test_the_env_observations_have_the_spec_sizes(profile):
     env = BatchedEnv(profile, num_envs=2, seed=0)
     obs = env.reset(seeds=[0, 1])
-    assert obs.muav.shape == (2, 2, 84) and obs.cuav.shape == (2, 1, 53)
+    assert obs.muav.shape == (2, 2, 148) and obs.cuav.shape == (2, 1, 117)
     assert obs.graph.shape == (2, 3, len(GRAPH_SLOTS), N_NBR) and obs.graph_mask.shape == (2, 3, 2)
-    assert env.obs_sizes == {"muav": 84, "cuav": 53}
+    assert env.obs_sizes == {"muav": 148, "cuav": 117}
     # the position block is (x / W, y / H) of the UAV itself
     pos = observation_specs(profile)["muav"].slice("position")
     np.testing.assert_allclose(obs.muav[:, :, pos], env.state.pos[:, :2] / 16.0, rtol=1e-6)
@@ -109,6 +109,8 @@ class Perception:
         size = scratch_size(profile)
         self.scratch_f = np.zeros(size)
         self.scratch_i = np.zeros(size, dtype=np.int64)
+        g = profile.observation.coverage_grid
+        self.visited = np.zeros((g, g), dtype=bool)
 
 
 def encode_as_muav(profile, per):
@@ -118,7 +120,7 @@ def encode_as_muav(profile, per):
     mask = np.zeros(2, dtype=bool)
     nearest = encode_muav(out, graph, mask, obs_params(profile), per.laser, per.pos, per.vel, per.t,
                           per.energy, per.o_pos, per.o_vel, per.o_batt, per.o_role, per.o_ok,
-                          per.p_pos, per.p_data, per.p_ok, per.scratch_f, per.scratch_i)
+                          per.p_pos, per.p_data, per.p_ok, per.visited, per.scratch_f, per.scratch_i)
     return spec, out, graph, mask, nearest
 
 
@@ -130,7 +132,7 @@ def encode_as_cuav(profile, per, team_pos, team_energy, team_ok):
     encode_cuav(out, graph, mask, obs_params(profile), per.laser, per.pos, per.vel, per.t,
                 per.o_pos, per.o_vel, per.o_batt, per.o_role, per.o_ok,
                 np.asarray(team_pos, dtype=np.float64), np.asarray(team_energy, dtype=np.float64),
-                np.asarray(team_ok, dtype=bool), per.scratch_f, per.scratch_i)
+                np.asarray(team_ok, dtype=bool), per.visited, per.scratch_f, per.scratch_i)
     return spec, out, graph, mask
 
 
@@ -257,3 +259,21 @@ def test_a_cuav_sees_every_muav_over_the_team_link_beyond_its_view(profile):
     assert mask.tolist() == [False, False]      # nobody in view: the graph stays local
     assert (graph == 0.0).all()
     assert not np.isnan(out).any()
+
+
+def test_coverage_map_marks_the_cells_muavs_have_been_in(profile):
+    from hgam_fly.env.batched import BatchedEnv
+
+    env = BatchedEnv(profile, num_envs=1, seed=0, auto_reset=False)
+    env.reset(seeds=[3])
+    g = profile.observation.coverage_grid
+    cell = profile.world.size[0] / g                      # 2 units
+    start = env.state.pos[0, :2].copy()
+    spec = observation_specs(profile)["muav"]
+    cov = env.step(np.zeros((1, 3, 2))).obs.muav[0, 0, spec.slice("coverage")]
+    visited = {(int(x // cell), int(y // cell)) for x, y in start}
+    for iy in range(g):
+        for ix in range(g):
+            assert cov[iy * g + ix] == (0.0 if (ix, iy) in visited else 1.0)
+    # the CUAV's own position does not count: only MUAVs collect
+    assert cov.sum() == g * g - len(visited)
