@@ -119,7 +119,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         import torch  # noqa: F401
     except ImportError:
-        console.print("[red]error:[/red] training needs PyTorch: pip install 'hgam-fly[train]' (and torch for your machine).")
+        console.print("[red]error:[/red] training needs PyTorch: pip install 'hgam-fly[train]' "
+                      "(and the torch build for your machine).")
         return 2
     from hgam_fly.learning.train import TrainConfig, train
 

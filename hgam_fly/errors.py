@@ -2,6 +2,7 @@
 
     HgamFlyError                 everything below; catch this to catch all of ours
     ├── ProfileError             a mission profile is missing, malformed or out of range
+    ├── AirframeError            an airframe or sim world file is missing, malformed or out of range
     ├── TeamSpecError            a team string such as "2m1c" cannot be read
     ├── ResourceNotFoundError    a shipped default (profile, policy, airframe) cannot be found
     ├── PolicyError              a policy name or file cannot be resolved or does not fit the env
@@ -19,6 +20,10 @@ class HgamFlyError(Exception):
 
 class ProfileError(HgamFlyError, ValueError):
     """A mission profile is missing, malformed, or holds a value out of range."""
+
+
+class AirframeError(HgamFlyError, ValueError):
+    """An airframe file (``sim/airframes/*.yaml``) or sim world file is missing, malformed, or out of range."""
 
 
 class TeamSpecError(HgamFlyError, ValueError):

@@ -65,9 +65,11 @@ rewards:
 dilemma:
   window: 20                       # a MUAV is in a rotation loop if it comes back closer to where it was 2..20 steps ago than one step of travel: loops up to 2.6 units long (radius ~0.4)
 events:
-  # 25 new PoIs appear in the far quadrant at step 150: a plan made at take-off does not know them.
-  - {kind: new_pois, step: 150, count: 25, region: [8.0, 8.0, 16.0, 16.0]}
-  # A cylinder of radius 1.0 appears at step 250 somewhere clear of every UAV.
-  - {kind: obstacle, step: 250, shape: cylinder, size: 1.0}
-  # MUAV 1 is lost at step 400: its share of the work falls to the others.
-  - {kind: uav_lost, step: 400, uav: muav_1}
+  # The events fall in the first half of the mission, while a pre-planned route (which finishes
+  # around step 340 on paper-2m1c) still has work left, so its plan meets a changed world.
+  # 30 new PoIs appear anywhere at step 120: a plan made at take-off does not know them.
+  - {kind: new_pois, step: 120, count: 30}
+  # A cylinder of radius 1.0 appears at step 150 somewhere clear of every UAV and of the PoIs.
+  - {kind: obstacle, step: 150, shape: cylinder, size: 1.0}
+  # MUAV 1 is lost at step 200: its share of the remaining work falls to the other MUAV.
+  - {kind: uav_lost, step: 200, uav: muav_1}

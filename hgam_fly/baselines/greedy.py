@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from hgam_fly.baselines.steering import steer
 from hgam_fly.world.geometry import beam_directions
 from hgam_fly.world.observation import N_POI, N_TEAM, observation_specs
-from hgam_fly.baselines.steering import steer
 
 
 class GreedyPolicy:

@@ -118,6 +118,20 @@ def peak_rss_bytes() -> int:
 
 
 def _vmas_steps_per_s(num_envs: int, steps: int, seed: int) -> float | None:
+    """VMAS's rate, measured in a fresh interpreter right after ours: in this process numba's
+    worker threads (still spinning after our env ran) would slow torch's and understate VMAS."""
+    import json
+    import subprocess
+
+    code = (f"import json, hgam_fly.bench.env_bench as b; "
+            f"print(json.dumps(b._vmas_in_process({num_envs}, {steps}, {seed})))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
+    if done.returncode != 0:
+        raise RuntimeError(f"the VMAS benchmark process failed:\n{done.stderr[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _vmas_in_process(num_envs: int, steps: int, seed: int) -> float | None:
     try:
         import torch
         import vmas

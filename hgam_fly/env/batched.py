@@ -13,7 +13,8 @@ Episodes are seeded one by one: the ``k``-th episode this env starts uses
 chosen episodes instead (evaluation). The same seeds give bit-identical episodes.
 
 With ``auto_reset=True`` a world that ends starts its next episode at once; the step's result
-then carries the ended episode's last observation in ``final`` and its metrics in ``episodes``.
+then carries the ended episodes' last observations in ``final`` (one row per world listed in
+``final_envs``) and their metrics in ``episodes``.
 With ``auto_reset=False`` an ended world stays frozen until the next ``reset``.
 """
 
@@ -32,7 +33,7 @@ from hgam_fly.world.layout import (
     sample_layout,
     training_episode_seed,
 )
-from hgam_fly.world.metrics import episode_metrics
+from hgam_fly.world.metrics import batch_episode_metrics
 from hgam_fly.world.observation import mark_visited
 from hgam_fly.world.step import (
     TERMS,
@@ -74,7 +75,8 @@ class StepResult:
     terminated: np.ndarray  # (B,) collision or depletion
     truncated: np.ndarray   # (B,) step limit
     terms: np.ndarray       # (B, U, len(TERMS)), reward = terms.sum(-1)
-    final: Observation | None = None  # last observation of worlds that ended (others: copies)
+    final: Observation | None = None  # last observation of the worlds that ended, rows as in final_envs
+    final_envs: np.ndarray | None = None  # (K,) indices of the worlds that ended this step
     episodes: list[EpisodeRecord] = field(default_factory=list)
     info: dict[str, np.ndarray] = field(default_factory=dict)
 
@@ -156,10 +158,9 @@ class BatchedEnv:
                   "dilemma": out.dilemma.copy(), "moved": moved},
         )
         if len(ended):
-            result.final = self._observation()
-            for b in ended:
-                cause = "collision" if collided[b] else ("depleted" if depleted[b] else "time limit")
-                result.episodes.append(self._record(int(b), bool(terminated[b]), cause))
+            result.final = self._observation(ended)
+            result.final_envs = ended
+            result.episodes = self._records(ended, terminated, collided, depleted)
             self._done[ended] = True
             if self.auto_reset:
                 for b in ended:
@@ -180,19 +181,27 @@ class BatchedEnv:
         return {role: spec.size for role, spec in self.specs.items()}
 
     # --- internals --------------------------------------------------------------------
-    def _observation(self) -> Observation:
+    def _observation(self, rows: np.ndarray | None = None) -> Observation:
         o = self.out
-        return Observation(o.obs_muav.copy(), o.obs_cuav.copy(), o.graph.copy(),
-                           o.graph_mask.copy(), self.state.alive.copy())
+        if rows is None:
+            return Observation(o.obs_muav.copy(), o.obs_cuav.copy(), o.graph.copy(),
+                               o.graph_mask.copy(), self.state.alive.copy())
+        return Observation(o.obs_muav[rows], o.obs_cuav[rows], o.graph[rows], o.graph_mask[rows],
+                           self.state.alive[rows])
 
-    def _record(self, b: int, terminated: bool, cause: str) -> EpisodeRecord:
+    def _records(self, ended: np.ndarray, terminated, collided, depleted) -> list[EpisodeRecord]:
         s = self.state
-        metrics = episode_metrics(
-            s.poi_data0[b], s.poi_data[b], s.poi_on[b], s.e_init[b], s.e_con[b], s.e_chg[b],
-            s.c_active[b], int(s.t[b]), self.profile.energy.battery_max,
+        metrics = batch_episode_metrics(
+            s.poi_data0[ended], s.poi_data[ended], s.poi_on[ended], s.e_init[ended], s.e_con[ended],
+            s.e_chg[ended], s.c_active[ended], s.t[ended], self.profile.energy.battery_max,
         )
-        return EpisodeRecord(b, int(self.episode_seed[b]), int(s.t[b]), terminated, cause,
-                             metrics, self._returns[b].copy())
+        records = []
+        for k, b in enumerate(ended.tolist()):
+            cause = "collision" if collided[b] else ("depleted" if depleted[b] else "time limit")
+            records.append(EpisodeRecord(b, int(self.episode_seed[b]), int(s.t[b]), bool(terminated[b]), cause,
+                                         {name: float(v[k]) for name, v in metrics.items()},
+                                         self._returns[b].copy()))
+        return records
 
     def _reset_world(self, b: int, seed: int | None) -> None:
         if seed is None:
@@ -233,7 +242,7 @@ class BatchedEnv:
         s.n_hist[b] = 0
         s.target_poi[b] = -1
         s.visited[b] = False
-        mark_visited(s.visited[b], lay.start[: self.n_muav], np.ones(self.n_muav, bool), p.world.size[0], p.world.size[1])
+        mark_visited(s.visited[b], lay.start[: self.n_muav], np.ones(self.n_muav, bool), *p.world.size[:2])
         self._returns[b] = 0.0
 
     def _apply_events(self, envs: np.ndarray) -> None:

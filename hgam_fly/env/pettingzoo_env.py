@@ -74,7 +74,7 @@ _REPEATED_BOUNDS: dict[str, tuple[tuple[str, ...], dict[str, tuple[float, float]
     # workspace, and the radio link is not clipped to the view: dx, dy left unbounded.
     "team": (TEAM_FEATURES, {"battery": _UNIT, "charged": _POSITIVE, "dist": _POSITIVE, "alive": _UNIT}),
 }
-_PER_ENTRY_BOUNDS: dict[str, tuple[float, float]] = {"laser": _UNIT, "sectors": _POSITIVE}
+_PER_ENTRY_BOUNDS: dict[str, tuple[float, float]] = {"laser": _UNIT, "sectors": _POSITIVE, "coverage": _UNIT}
 
 
 def observation_bounds(spec: ObservationSpec) -> tuple[np.ndarray, np.ndarray]:

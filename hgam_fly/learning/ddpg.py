@@ -8,8 +8,9 @@ observations; one critic per role sees every UAV's observation and action. For e
     L_mu = -mean  Q_role(o, a with the role's actions replaced by mu_role(o))
 
 (one batch per update for every role, drawn from the PER tree of role ``update % roles``, as
-Algorithm 1 draws from tree ``m_{t % U}``), then soft target updates ``theta' <- tau theta + (1 - tau) theta'`` (every update, or every
-``target_every_episodes`` episodes as in the paper's Algorithm 1) and new priorities
+Algorithm 1 draws from tree ``m_{t % U}``), then soft target updates
+``theta' <- tau theta + (1 - tau) theta'`` (every update, or every ``target_every_episodes``
+episodes as in the paper's Algorithm 1) and new priorities
 ``|y - Q|`` averaged over the role's UAVs.
 
 Batches are dicts of tensors: ``obs_*``/``next_*`` bundles (muav (K, M, Dm), cuav (K, C, Dc),

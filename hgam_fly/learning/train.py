@@ -158,12 +158,14 @@ class Trainer:
         for o, s in zip(self.agent.critic_opt, state["critic_opt"], strict=True):
             o.load_state_dict(s)
         cnt = state["counters"]
-        self.env_steps, self.updates, self.episodes, self.wall = cnt["env_steps"], cnt["updates"], cnt["episodes"], cnt["wall"]
+        self.env_steps, self.updates = cnt["env_steps"], cnt["updates"]
+        self.episodes, self.wall = cnt["episodes"], cnt["wall"]
         self.rng.bit_generator.state = state["rng"]["np"]
         torch.set_rng_state(state["rng"]["torch"])
         self.replay.rng.bit_generator.state = state["rng"]["replay"]
         meta = state["replay_meta"]
-        self.replay.cursor, self.replay.count, self.replay.max_priority = meta["cursor"], meta["count"], meta["max_priority"]
+        self.replay.cursor, self.replay.count = meta["cursor"], meta["count"]
+        self.replay.max_priority = meta["max_priority"]
         with np.load(self.out / "replay.npz") as data:
             for k in self.replay.data:
                 self.replay.data[k][...] = data[k]
@@ -176,7 +178,9 @@ class Trainer:
 
 def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
     """Run (or resume) a training run; ``progress(trainer, row)`` is called at each log."""
-    torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+    # One intra-op thread: these small networks gain nothing from two, and two spin against the
+    # env's numba workers for the same cores.
+    torch.set_num_threads(1)
     tr = Trainer(cfg)
     if resume and (tr.out / "checkpoint.pt").exists():
         tr.load()
@@ -202,12 +206,12 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
             action = tr.act(obs)
             before = obs_bundle(obs)
             res = tr.env.step(action)
-            after = obs_bundle(res.final) if res.final is not None else obs_bundle(res.obs)
+            after = obs_bundle(res.obs)
             if res.final is not None:
                 # Where an episode ended, the transition's next observation is its last one.
-                ended = res.terminated | res.truncated
-                after = tuple(np.where(ended.reshape((-1,) + (1,) * (f.ndim - 1)), f, o)
-                              for f, o in zip(obs_bundle(res.final), obs_bundle(res.obs), strict=True))
+                after = tuple(a.copy() for a in after)
+                for a, f in zip(after, obs_bundle(res.final), strict=True):
+                    a[res.final_envs] = f
             done_tr = tr.nstep.push(before, action.astype(np.float32), res.reward, res.terminated, res.truncated, after)
             if done_tr:
                 tr.replay.add(_flatten(done_tr))

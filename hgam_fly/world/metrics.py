@@ -48,17 +48,37 @@ def episode_metrics(
     e_init / e_con / e_chg (M,): MUAV energy at start, consumed, charged;
     c_active (C,): steps each CUAV spent actively charging; length: steps in the episode.
     """
+    batch = batch_episode_metrics(poi_data0[None], poi_data[None], poi_on[None], e_init[None], e_con[None],
+                                  e_chg[None], c_active[None], np.array([length]), battery_max)
+    return {k: float(v[0]) for k, v in batch.items()}
+
+
+def _jain_rows(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Jain's index of each row of ``x`` (K, N) over ``mask``; 1.0 for all-zero or empty rows."""
+    x = np.where(mask, x, 0.0)
+    s, s2, n = x.sum(1), (x * x).sum(1), mask.sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = s * s / (n * s2)
+    return np.where((n == 0) | (s2 <= 0), 1.0, value)
+
+
+def batch_episode_metrics(poi_data0, poi_data, poi_on, e_init, e_con, e_chg, c_active, length,
+                          battery_max: float) -> dict[str, np.ndarray]:
+    """The five metrics of K finished episodes at once; the arrays of :func:`episode_metrics`
+    with a leading episode axis, ``length`` (K,). Returns (K,) arrays."""
     on = poi_on & (poi_data0 > 0)
-    initial = float(poi_data0[on].sum())
-    collected = float((poi_data0[on] - poi_data[on]).sum())
-    frac = (poi_data0[on] - poi_data[on]) / poi_data0[on]
-    length = max(int(length), 1)
+    initial = np.where(on, poi_data0, 0.0).sum(1)
+    got = np.where(on, poi_data0 - poi_data, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(on, got / np.where(on, poi_data0, 1.0), 0.0)
+        c = np.where(initial > 0, got.sum(1) / initial, 0.0)
+    length = np.maximum(np.asarray(length), 1)
     return {
-        "C": collected / initial if initial > 0 else 0.0,
-        "omega": jain_index(frac),
-        "upsilon": float(np.mean(e_con / (e_init + e_chg))),
-        "D": float(np.mean(c_active / length)) if len(c_active) else math.nan,
-        "F": jain_index(e_chg / battery_max),
+        "C": c,
+        "omega": _jain_rows(frac, on),
+        "upsilon": (e_con / (e_init + e_chg)).mean(1),
+        "D": (c_active / length[:, None]).mean(1) if c_active.shape[1] else np.full(len(length), math.nan),
+        "F": _jain_rows(e_chg / battery_max, np.ones(e_chg.shape, bool)),
     }
 
 

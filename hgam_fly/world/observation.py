@@ -86,10 +86,14 @@ class ObservationSpec:
 def observation_specs(profile: Profile) -> dict[str, ObservationSpec]:
     """The MUAV and CUAV observation layouts for a profile (team size and view included)."""
     o = profile.observation
-    n_beams = profile.sensors.laser_beams
-    nbr = f"{o.neighbour_slots} nearest UAVs in view, nearest first, each {NEIGHBOUR_FEATURES}: offsets/dist over view range, velocity over step length, battery fraction, role one-hot, 1 if the slot is used"
+    n = profile.sensors.laser_beams
+    g = o.coverage_grid
+    nbr = (f"{o.neighbour_slots} nearest UAVs in view, nearest first, each {NEIGHBOUR_FEATURES}: "
+           "offsets/dist over view range, velocity over step length, battery fraction, role one-hot, "
+           "1 if the slot is used")
+    cov = f"team coverage map, {g} x {g} cells, entry iy * {g} + ix: 1 = no MUAV has been in that cell yet"
     common = [
-        ObsField("laser", n_beams, f"{n_beams} beams at world angles 2*pi*k/{n_beams}, range over view range (1 = free)"),
+        ObsField("laser", n, f"{n} beams at world angles 2*pi*k/{n}, range over view range (1 = free)"),
         ObsField("position", 2, "x / W, y / H"),
         ObsField("velocity", 2, "vx, vy over step length"),
         ObsField("time", 1, "step / max_steps"),
@@ -99,16 +103,21 @@ def observation_specs(profile: Profile) -> dict[str, ObservationSpec]:
         ObsField("energy", 3, "remaining, charged, consumed over battery_max"),
         ObsField("role", 2, "one-hot (muav, cuav) = (1, 0)"),
         ObsField("neighbours", o.neighbour_slots * N_NBR, nbr),
-        ObsField("pois", o.poi_slots * N_POI, f"{o.poi_slots} nearest PoIs with data in view, each {POI_FEATURES}: offsets over view range, data over data max, 1 if used"),
-        ObsField("sectors", o.sectors, f"remaining data in view per {o.sectors} world-angle sectors, over the data expected in a sector"),
-        ObsField("coverage", o.coverage_grid**2, f"team coverage map, {o.coverage_grid} x {o.coverage_grid} cells, row iy * G + ix: 1 = no MUAV has been in that cell yet"),
+        ObsField("pois", o.poi_slots * N_POI,
+                 f"{o.poi_slots} nearest PoIs with data in view, each {POI_FEATURES}: offsets over view "
+                 "range, data over data max, 1 if used"),
+        ObsField("sectors", o.sectors,
+                 f"remaining data in view per {o.sectors} world-angle sectors, over the data expected in a sector"),
+        ObsField("coverage", g * g, cov),
     ]
     cuav = [
         *common,
         ObsField("role", 2, "one-hot (muav, cuav) = (0, 1)"),
         ObsField("neighbours", o.neighbour_slots * N_NBR, nbr),
-        ObsField("team", profile.team.muavs * N_TEAM, f"every MUAV in index order, each {TEAM_FEATURES}: energy over battery_max, offsets/dist over workspace diagonal, 1 if alive"),
-        ObsField("coverage", o.coverage_grid**2, f"team coverage map, {o.coverage_grid} x {o.coverage_grid} cells, row iy * G + ix: 1 = no MUAV has been in that cell yet"),
+        ObsField("team", profile.team.muavs * N_TEAM,
+                 f"every MUAV in index order, each {TEAM_FEATURES}: energy over battery_max, offsets/dist "
+                 "over workspace diagonal, 1 if alive"),
+        ObsField("coverage", g * g, cov),
     ]
     return {"muav": ObservationSpec("muav", tuple(muav)), "cuav": ObservationSpec("cuav", tuple(cuav))}
 
@@ -229,7 +238,8 @@ def _write_neighbour(out, at, p, pos, o_pos, o_vel, o_batt, o_role):
 
 
 @njit(cache=True)
-def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_role, others_ok, dist, order):
+def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_role, others_ok,
+                dist, order):
     """Neighbour slots (nearest first) and the two graph slots; ``dist``/``order`` (K,) scratch."""
     k = others_pos.shape[0]
     for j in range(k):

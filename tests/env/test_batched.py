@@ -128,10 +128,12 @@ def test_auto_reset_restarts_ended_worlds_and_reports_them(paper: Profile) -> No
             started += 1
             fresh = BatchedEnv(paper, num_envs=1).reset(seeds=[int(env.episode_seed[b])])
             assert_obs_equal(result.obs, fresh, b, 0)
-            assert not np.array_equal(result.final.muav[b], result.obs.muav[b])
+            row = int(np.flatnonzero(result.final_envs == b)[0])
+            assert not np.array_equal(result.final.muav[row], result.obs.muav[b])
         if result.final is not None:
-            running = ~(result.terminated | result.truncated)
-            assert_obs_equal(result.final, result.obs, running, running)
+            ended = np.flatnonzero(result.terminated | result.truncated)
+            assert result.final_envs.tolist() == ended.tolist()
+            assert result.final.muav.shape[0] == len(ended)
     assert records >= 3
 
 
@@ -202,7 +204,11 @@ def test_usage_errors(paper: Profile) -> None:
     assert not env.state.t.any(), "a refused step must not advance the worlds"
 
 
-# --- scripted events (paper-2m1c-dynamic: new PoIs at 150, a cylinder at 250, muav_1 lost at 400) --
+# --- scripted events (paper-2m1c-dynamic: new PoIs, a cylinder, muav_1 lost; steps read from it) --
+def _event(profile: Profile, kind: str):
+    return next(e for e in profile.events if e.kind == kind)
+
+
 @pytest.fixture(scope="module")
 def dynamic_run(dynamic: Profile) -> dict:
     """Two worlds of the dynamic profile flown to the step limit; every UAV hovers, except that
@@ -212,8 +218,9 @@ def dynamic_run(dynamic: Profile) -> dict:
     s = env.state
     hist: dict[str, list] = {"poi_on": [], "cyl_on": [], "alive": [], "pos": [], "obs": [], "episodes": []}
     actions = np.zeros((2, env.n_uav, 2))
+    lost_at = _event(dynamic, "uav_lost").step
     for step in range(1, dynamic.world.max_steps + 1):
-        if step >= 400:
+        if step >= lost_at:
             actions[:, 1] = (1.0, 0.0)
         result = env.step(actions)
         hist["poi_on"].append(s.poi_on.sum(1))
@@ -237,13 +244,17 @@ def test_events_run_survives_to_the_time_limit(dynamic_run: dict) -> None:
 
 
 def test_new_pois_appear_at_their_step_and_count_in_C(dynamic_run: dict, dynamic: Profile) -> None:
+    event = _event(dynamic, "new_pois")
+    at, count = event.step, event.count
+    x0, y0, x1, y1 = event.region or (0.0, 0.0, *dynamic.world.size[:2])
     on = dynamic_run["poi_on"]
-    assert (on[: after(150)] == 100).all()
-    assert (on[after(150):] == 125).all()
+    assert (on[: after(at)] == 100).all()
+    assert (on[after(at):] == 100 + count).all()
     s = dynamic_run["env"].state
-    new = s.poi_appear == 150
-    assert new.sum(1).tolist() == [25, 25]
-    assert (s.poi_pos[new] >= 8.0).all() and (s.poi_pos[new] <= 16.0).all()
+    new = s.poi_appear == at
+    assert new.sum(1).tolist() == [count, count]
+    assert (s.poi_pos[new][:, 0] >= x0).all() and (s.poi_pos[new][:, 0] <= x1).all()
+    assert (s.poi_pos[new][:, 1] >= y0).all() and (s.poi_pos[new][:, 1] <= y1).all()
     for b, e in enumerate(dynamic_run["episodes"]):
         collected = s.collected[b].sum()
         assert collected > 0.0
@@ -253,16 +264,17 @@ def test_new_pois_appear_at_their_step_and_count_in_C(dynamic_run: dict, dynamic
 
 
 def test_obstacle_appears_at_its_step_clear_of_every_uav(dynamic_run: dict, dynamic: Profile) -> None:
+    at = _event(dynamic, "obstacle").step
     cyl_on = dynamic_run["cyl_on"]
     base = dynamic.obstacles.cylinders.count
-    assert (cyl_on[: after(250)].sum(-1) == base).all()
-    assert (cyl_on[after(250):].sum(-1) == base + 1).all()
+    assert (cyl_on[: after(at)].sum(-1) == base).all()
+    assert (cyl_on[after(at):].sum(-1) == base + 1).all()
     s = dynamic_run["env"].state
     keep_off = dynamic.obstacles.clearance_from_start + dynamic.uav.radius
     for b in range(2):
         new = s.cyl[b, base]
         assert new[2] == 1.0
-        at_placement = dynamic_run["pos"][after(249), b]
+        at_placement = dynamic_run["pos"][after(at - 1), b]
         assert points_clearance(at_placement, new[None], np.zeros((0, 4))).min() >= keep_off
 
 
@@ -293,16 +305,17 @@ def test_obstacle_event_after_the_whole_team_is_lost(paper: Profile) -> None:
 
 
 def test_lost_uav_stops_and_leaves_the_others_observations(dynamic_run: dict, dynamic: Profile) -> None:
+    lost = _event(dynamic, "uav_lost").step
     alive, pos = dynamic_run["alive"], dynamic_run["pos"]
-    assert alive[: after(400), :, 1].all() and not alive[after(400):, :, 1].any()
+    assert alive[: after(lost), :, 1].all() and not alive[after(lost):, :, 1].any()
     assert alive[:, :, [0, 2]].all()
-    assert (pos[after(400):, :, 1] == pos[after(399), :, 1]).all()
+    assert (pos[after(lost):, :, 1] == pos[after(lost - 1), :, 1]).all()
     env = dynamic_run["env"]
     m_nbr, c_nbr = env.specs["muav"].slice("neighbours"), env.specs["cuav"].slice("neighbours")
     present = NEIGHBOUR_FEATURES.index("present")
     team_alive = env.specs["cuav"].offset("team") + 1 * len(TEAM_FEATURES) + TEAM_FEATURES.index("alive")
     slots = dynamic.observation.neighbour_slots
-    for step, in_view in ((399, 2), (400, 1), (700, 1)):
+    for step, in_view in ((lost - 1, 2), (lost, 1), (700, 1)):
         obs = dynamic_run["obs"][after(step)]
         muav0 = obs.muav[:, 0, m_nbr].reshape(2, slots, -1)
         cuav0 = obs.cuav[:, 0, c_nbr].reshape(2, slots, -1)

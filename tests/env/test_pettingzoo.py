@@ -172,18 +172,19 @@ def test_infos_carry_reward_terms_and_the_ended_episode() -> None:
 
 def test_a_lost_uav_leaves_the_agents() -> None:
     env = make_parallel_env("paper-2m1c-dynamic")
+    lost = next(e.step for e in env.profile.events if e.kind == "uav_lost")
     env.reset(seed=2)
     for step in range(1, 701):
         observations, rewards, terminations, truncations, infos = env.step(hover(env))
         assert_inside_spaces(env, observations)
-        if step < 400:
+        if step < lost:
             assert env.agents == ["muav_0", "muav_1", "cuav_0"]
-        if step == 400:
+        if step == lost:
             assert terminations == {"muav_0": False, "muav_1": True, "cuav_0": False}
             assert infos["muav_1"]["lost"] is True and "lost" not in infos["muav_0"]
             assert rewards["muav_1"] == 0.0
             assert env.agents == ["muav_0", "cuav_0"]
-        if step > 400:
+        if step > lost:
             assert set(observations) == {"muav_0", "cuav_0"}
     assert truncations == {"muav_0": True, "cuav_0": True}
     assert env.agents == []

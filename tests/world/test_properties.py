@@ -103,8 +103,10 @@ def safe_random_actions(env, rng, margin=0.1):
 
 
 def test_invariants_hold_through_new_pois_a_new_obstacle_and_a_lost_muav():
-    # paper-2m1c-dynamic: 25 PoIs appear at step 150, a cylinder at 250, MUAV 1 is lost at 400
+    # paper-2m1c-dynamic: new PoIs appear, then a cylinder, then MUAV 1 is lost
     profile = load_profile("paper-2m1c-dynamic")
+    ev = {e.kind: e for e in profile.events}
+    t_pois, n_new, t_cyl, t_lost = ev["new_pois"].step, ev["new_pois"].count, ev["obstacle"].step, ev["uav_lost"].step
     env = BatchedEnv(profile, num_envs=2, seed=1)
     env.reset()
     rng = np.random.default_rng(1)
@@ -115,10 +117,10 @@ def test_invariants_hold_through_new_pois_a_new_obstacle_and_a_lost_muav():
         s = env.state
         for b in range(env.num_envs):
             t = s.t[b]
-            assert s.poi_on[b].sum() == (125 if t >= 150 else 100)
-            assert s.cyl_on[b].sum() == (4 if t >= 250 else 3)
-            assert s.alive[b, 1] == (t < 400)
-            if t >= 400:
+            assert s.poi_on[b].sum() == (100 + n_new if t >= t_pois else 100)
+            assert s.cyl_on[b].sum() == (4 if t >= t_cyl else 3)
+            assert s.alive[b, 1] == (t < t_lost)
+            if t >= t_lost:
                 seen_lost = True
                 # a lost MUAV neither collects nor gets charged
                 assert result.info["collected"][b, 1] == 0.0

@@ -1,0 +1,77 @@
+"""The seam between the vehicles (``hgam_fly.sim.fleet``) and the MAVLink side.
+
+Everything the MAVLink endpoint needs from the vehicles goes through :class:`FleetApi`; the
+endpoint never reaches into the dynamics. Frames and units: NED (north, east, down) in metres,
+metres per second, radians; times in seconds of simulation time. Vehicle ``i`` is MAVLink
+system ``i + 1``.
+
+PX4 custom mode encoding (``custom_mode = main << 16 | sub << 24``): main modes MANUAL 1,
+ALTCTL 2, POSCTL 3, AUTO 4, ACRO 5, OFFBOARD 6, STABILIZED 7; AUTO sub modes READY 1,
+TAKEOFF 2, LOITER 3 (Hold), MISSION 4, RTL 5, LAND 6.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+PX4_MAIN = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6, "STABILIZED": 7}
+PX4_AUTO_SUB = {"READY": 1, "TAKEOFF": 2, "LOITER": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
+
+
+def encode_custom_mode(main: int, sub: int = 0) -> int:
+    return (int(main) << 16) | (int(sub) << 24)
+
+
+def decode_custom_mode(custom_mode: int) -> tuple[int, int]:
+    return (int(custom_mode) >> 16) & 0xFF, (int(custom_mode) >> 24) & 0xFF
+
+
+@dataclass(frozen=True)
+class VehicleSnapshot:
+    """One vehicle's state as telemetry reports it."""
+
+    time_s: float
+    pos_ned_m: np.ndarray          # (3,)
+    vel_ned_m_s: np.ndarray        # (3,)
+    att_rpy_rad: np.ndarray        # (3,) roll, pitch, yaw
+    rates_rad_s: np.ndarray        # (3,)
+    armed: bool
+    main_mode: int
+    sub_mode: int
+    landed_state: int              # MAV_LANDED_STATE: 1 on ground, 2 in air, 3 taking off, 4 landing
+    battery_remaining: float       # 0..1
+    battery_voltage_v: float
+    battery_current_a: float
+    home_ned_m: np.ndarray         # (3,)
+    failsafe: str                  # "" when none, else e.g. "offboard_loss", "low_battery", "geofence"
+    healthy: bool                  # sensors and estimator fine (MAVSDK's is_global/local position ok)
+    armable: bool                  # pre-arm checks pass
+
+
+class FleetApi(Protocol):
+    """V vehicles stepped together; commands address one vehicle by index."""
+
+    n_vehicles: int
+
+    def step(self, dt_s: float) -> None:
+        """Advance physics and controllers of every vehicle by dt_s (sub-stepped internally)."""
+
+    def snapshot(self, i: int) -> VehicleSnapshot: ...
+
+    def command_long(self, i: int, command: int, params: tuple[float, ...]) -> int:
+        """Handle a MAV_CMD for vehicle i; returns a MAV_RESULT (0 accepted, 4 failed, ...)."""
+
+    def set_position_target_local_ned(self, i: int, frame: int, type_mask: int, pos: np.ndarray,
+                                      vel: np.ndarray, acc: np.ndarray, yaw: float, yaw_rate: float) -> bool:
+        """Take an offboard setpoint (MAV_FRAME_LOCAL_NED 1 or MAV_FRAME_BODY_NED 8). Returns
+        False, changing nothing, for NaN/inf in a used field, an out-of-range value or an
+        unsupported frame; the caller counts those rejections."""
+
+    def get_param(self, i: int, name: str) -> float | None: ...
+
+    def set_param(self, i: int, name: str, value: float) -> bool: ...
+
+    def param_names(self) -> list[str]: ...
