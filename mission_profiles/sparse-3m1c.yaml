@@ -38,7 +38,7 @@ obstacles:
   spacing: 0.8                     # obstacles leave corridors wider than a UAV (2 x 0.2) with margin
 sensors:
   laser_beams: 16                  # 16 beams every 22.5 degrees: a 0.5-unit-wide obstacle at the view range still falls between at most two beams
-  laser_warning: 0.5               # a beam shorter than this (0.3 of clearance beyond the UAV radius) costs rewards.laser_warning
+  laser_warning: 0.35              # a beam shorter than the UAV radius plus one step (0.2 + 0.13, rounded up) warns: the next step could be a collision. It costs rewards.laser_warning (2 per step), so a wider band would keep MUAVs off the PoIs near walls and obstacles
 observation:
   view: local                      # local: PoIs, lasers and neighbours within uav.view_range; global: the whole workspace
   poi_slots: 8                     # the 8 nearest PoIs with data in view are listed one by one

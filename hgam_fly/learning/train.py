@@ -166,11 +166,18 @@ class Trainer:
         meta = state["replay_meta"]
         self.replay.cursor, self.replay.count = meta["cursor"], meta["count"]
         self.replay.max_priority = meta["max_priority"]
-        with np.load(self.out / "replay.npz") as data:
-            for k in self.replay.data:
-                self.replay.data[k][...] = data[k]
-            for r, t in enumerate(self.replay.trees):
-                t.tree[...] = data[f"tree{r}"]
+        replay_file = self.out / "replay.npz"
+        if replay_file.exists():
+            with np.load(replay_file) as data:
+                for k in self.replay.data:
+                    self.replay.data[k][...] = data[k]
+                for r, t in enumerate(self.replay.trees):
+                    t.tree[...] = data[f"tree{r}"]
+        else:
+            # A checkpoint carried without its replay (it is large and not committed): learning
+            # resumes once the buffer holds a batch again.
+            self.replay.cursor, self.replay.count = 0, 0
+            self.replay.max_priority = [1.0] * len(self.replay.trees)
         # The interrupted episodes are not resumed: the env starts fresh episodes, further along
         # the run's seed stream so they are new ones.
         self.env._started = cnt["env_started"]
