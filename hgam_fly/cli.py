@@ -144,6 +144,16 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from hgam_fly.learning.export import export_actors
+
+    manifest = export_actors(args.checkpoint, args.out, profile_name=args.profile, parity_samples=args.samples)
+    out.print(f"exported {', '.join(manifest['files'])} and manifest.json to {args.out}")
+    out.print(f"parity: max |eager - scripted| = {manifest['parity_max_abs_diff']:.2e} over "
+              f"{manifest['parity_samples']} recorded observations (tolerance 1e-05)")
+    return 0
+
+
 def cmd_bench_env(args: argparse.Namespace) -> int:
     from hgam_fly.bench.env_bench import format_bench, run_env_bench
 
@@ -200,6 +210,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--num-envs", type=int, default=16)
     tr.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
     tr.set_defaults(func=cmd_train)
+
+    ex = sub.add_parser("export", help="turn a training run's actors into TorchScript files and a manifest")
+    ex.add_argument("--checkpoint", required=True, help="run folder or checkpoint.pt")
+    ex.add_argument("--out", required=True, help="folder to write muav.pt, cuav.pt, manifest.json")
+    ex.add_argument("--profile", default=None, help="profile (default: the run's)")
+    ex.add_argument("--samples", type=int, default=10_000, help="recorded observations for the parity check")
+    ex.set_defaults(func=cmd_export)
 
     bench = sub.add_parser("bench", help="benchmarks that print figures")
     bsub = bench.add_subparsers(dest="what", required=True)

@@ -32,7 +32,12 @@ def policy_names() -> tuple[str, ...]:
 
 
 def make_policy(name: str, profile) -> Policy:
-    """A policy by name (``greedy``, ``planner``, ``random``) or a training run folder / checkpoint path."""
+    """A policy by name or path.
+
+    ``greedy``, ``planner``, ``random``; a learned algorithm's name (``hgam``) for the policy shipped
+    in ``policies/<profile>-<name>/``; an exported folder (with ``manifest.json``); or a training run
+    folder / checkpoint file (its actors, run in eager mode).
+    """
     if name == "greedy":
         from hgam_fly.baselines.greedy import GreedyPolicy
 
@@ -45,13 +50,22 @@ def make_policy(name: str, profile) -> Policy:
         return RandomPolicy(profile)
     from pathlib import Path
 
-    if Path(name).exists():
+    from hgam_fly.runtime.actors import ActorPolicy, shipped_policy_dir
+
+    shipped = shipped_policy_dir(name, profile)
+    if shipped is not None:
+        return ActorPolicy(shipped, profile, name=name)
+    path = Path(name)
+    if (path / "manifest.json").is_file():
+        return ActorPolicy(path, profile)
+    if path.exists():
         from hgam_fly.learning.policy import CheckpointPolicy
 
-        return CheckpointPolicy(name, profile)
+        return CheckpointPolicy(path, profile)
     raise PolicyError(
-        f"Unknown policy {name!r}. Non-learned policies: {', '.join(policy_names())}; learned ones "
-        "are given by name from policies/ or by path once trained."
+        f"Unknown policy {name!r} for profile {profile.name!r}. Non-learned policies: {', '.join(policy_names())}; "
+        f"learned ones by name when policies/{profile.name}-<name>/ is shipped, or by path to an exported folder "
+        "or a training run."
     )
 
 

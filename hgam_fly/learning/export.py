@@ -1,0 +1,113 @@
+"""``hgam-fly export``: a training checkpoint's actors as TorchScript files plus a manifest.
+
+    report = export_actors("runs/hgam-paper-2m1c-s0", "policies/paper-2m1c-hgam")
+
+Writes ``muav.pt``, ``cuav.pt`` and ``manifest.json`` (see :mod:`hgam_fly.runtime.actors`),
+then checks parity: the scripted actors reproduce the eager ones on ``parity_samples``
+observations recorded from the batched env (max |eager - scripted| <= 1e-5), and the files load
+back with ``torch.jit.load``. Files are written to a temporary name and moved into place.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hgam_fly.env.batched import BatchedEnv
+from hgam_fly.errors import PolicyError
+from hgam_fly.learning.policy import CheckpointPolicy
+from hgam_fly.profile import load_profile
+from hgam_fly.runtime.actors import MANIFEST_FORMAT, load_actors, profile_fingerprint, sha256_file
+from hgam_fly.world.observation import observation_specs
+
+PARITY_TOLERANCE = 1e-5
+
+
+def record_observations(profile, policy, samples: int, seed: int = 7) -> dict[str, tuple[np.ndarray, ...]]:
+    """Observations the policy itself meets (with some noise so states vary), per role."""
+    env = BatchedEnv(profile, num_envs=32, seed=seed)
+    obs = env.reset()
+    rng = np.random.default_rng(seed)
+    got: dict[str, list] = {"muav": [], "cuav": []}
+    m = profile.team.muavs
+    per_step = env.num_envs * min(m, profile.team.cuavs or m)   # rows added per step for the scarcer role
+    count = 0
+    while count < samples:
+        dn = obs.graph.shape[-1]
+        got["muav"].append((obs.muav.reshape(-1, obs.muav.shape[-1]), obs.graph[:, :m].reshape(-1, 2, dn),
+                            obs.graph_mask[:, :m].reshape(-1, 2)))
+        if profile.team.cuavs:
+            got["cuav"].append((obs.cuav.reshape(-1, obs.cuav.shape[-1]), obs.graph[:, m:].reshape(-1, 2, dn),
+                                obs.graph_mask[:, m:].reshape(-1, 2)))
+        count += per_step
+        action = np.clip(policy.act(env, obs) + rng.normal(0, 0.3, (env.num_envs, env.n_uav, 2)), -1, 1)
+        obs = env.step(action).obs
+    return {role: tuple(np.concatenate(parts)[:samples] for parts in zip(*rows, strict=True))
+            for role, rows in got.items() if rows}
+
+
+def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | None = None,
+                  parity_samples: int = 10_000) -> dict:
+    ckpt_path = Path(checkpoint)
+    ckpt_file = ckpt_path / "checkpoint.pt" if ckpt_path.is_dir() else ckpt_path
+    if not ckpt_file.is_file():
+        raise PolicyError(f"{ckpt_file}: no checkpoint; pass a run folder written by `hgam-fly train`.")
+    state = torch.load(ckpt_file, weights_only=False, map_location="cpu")
+    cfg = state["config"]
+    profile = load_profile(profile_name or cfg["profile"], team=cfg.get("team"), view=cfg.get("view"))
+    policy = CheckpointPolicy(ckpt_file, profile)
+    agent = policy.agent
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    roles = ["muav", "cuav"] if profile.team.cuavs else ["muav"]
+    files = {}
+    scripted = {}
+    for r, role in enumerate(roles):
+        module = torch.jit.script(agent.actors[r].eval())
+        tmp = out / f".{role}.pt.tmp"
+        module.save(str(tmp))
+        os.replace(tmp, out / f"{role}.pt")
+        files[f"{role}.pt"] = {"sha256": sha256_file(out / f"{role}.pt")}
+        scripted[role] = torch.jit.load(str(out / f"{role}.pt"))
+
+    recorded = record_observations(profile, policy, parity_samples)
+    worst = 0.0
+    with torch.no_grad():
+        for r, role in enumerate(roles):
+            obs, nbr, mask = (torch.from_numpy(a) for a in recorded[role])
+            eager = agent.actors[r](obs, nbr, mask)
+            script = scripted[role](obs, nbr, mask)
+            worst = max(worst, float((eager - script).abs().max()))
+    if worst > PARITY_TOLERANCE:
+        raise PolicyError(f"{out}: scripted actors differ from the eager ones by {worst:.2e} "
+                          f"(> {PARITY_TOLERANCE:.0e}); not exporting a policy that would fly differently.")
+    specs = observation_specs(profile)
+    manifest = {
+        "format": MANIFEST_FORMAT,
+        "algo": cfg["algo"],
+        "profile": profile.name,
+        "profile_sha256": profile_fingerprint(profile),
+        "team": str(profile.team),
+        "view": profile.observation.view,
+        "observation": {role: specs[role].to_dict() for role in roles},
+        "action": {"step_length": profile.uav.step_length, "hover_below_norm": profile.uav.hover_below_norm,
+                   "meaning": "heading in [-1, 1]^2; the UAV flies step_length per step along it, and hovers "
+                              "when its norm is below hover_below_norm"},
+        "inputs": {"obs": "(K, D) float32", "nbr": "(K, 2, Dn) float32: closest MUAV, closest CUAV in view",
+                   "mask": "(K, 2) bool"},
+        "files": files,
+        "training": {"run": str(ckpt_path), "seed": cfg["seed"], "budget": cfg["budget"],
+                     **state.get("counters", {})},
+        "torch": torch.__version__,
+        "parity_max_abs_diff": worst,
+        "parity_samples": int(sum(len(recorded[r][0]) for r in roles)),
+    }
+    tmp = out / ".manifest.json.tmp"
+    tmp.write_text(json.dumps(manifest, indent=2) + "\n")
+    os.replace(tmp, out / "manifest.json")
+    load_actors(out, profile)   # everything written loads back and verifies
+    return manifest
