@@ -43,9 +43,14 @@ class KinematicMotion:
 def make_motion(name: str, profile: Profile) -> MotionModel:
     if name == "kinematic":
         return KinematicMotion(profile)
+    if name == "multirotor":
+        # imported here: the multirotor kernel (numba) loads only when a user asks for it
+        from hgam_fly.dynamics.multirotor import MultirotorMotion
+
+        return MultirotorMotion(profile)
     raise EnvUsageError(
-        f"Unknown motion model {name!r}. Available: 'kinematic' (the multirotor model arrives with "
-        "the MAVLink simulator)."
+        f"Unknown motion model {name!r}. Available: 'kinematic' (the paper's fixed steps) and "
+        "'multirotor' (the MAVLink simulator's multirotor under velocity control)."
     )
 
 

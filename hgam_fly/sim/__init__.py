@@ -1,8 +1,11 @@
 """The controller-in-the-loop multirotor simulator: PX4-like vehicles behind MAVLink endpoints.
 
-- ``airframe``: airframe files (``sim/airframes/*.yaml``), validated when loaded.
-- ``fleet``: batched multirotor dynamics and an emulated PX4-like autopilot for V vehicles
-  (modes, arming, cascaded controllers, offboard handling, failsafes). No I/O.
+- ``airframe``: airframe files (``sim/airframes/*.yaml``) and sim world files
+  (``sim/worlds/*.yaml``: mission units and steps in metres and seconds), validated when loaded.
+- ``fleet``: an emulated PX4-like autopilot for V vehicles (modes, arming, offboard handling,
+  failsafes) over the batched multirotor dynamics and cascaded controllers of
+  ``hgam_fly.dynamics.multirotor``. No I/O.
+- ``fleet_api``: the seam the MAVLink side uses, and the MAVLink numbers both sides share.
 - ``endpoint`` and friends: one MAVLink 2 endpoint per vehicle over UDP (pymavlink framing).
 
 The mission world (PoIs, energy, charging, collisions, metrics) stays in ``hgam_fly.world``.

@@ -33,7 +33,7 @@ NonNeg = Annotated[float, Field(ge=0)]
 Frac = Annotated[float, Field(ge=0, le=1)]
 
 # Integer-valued PX4 parameters (MAV_PARAM_TYPE_INT32 on the wire); the rest are REAL32.
-INT_PARAMS = frozenset({"COM_LOW_BAT_ACT", "GF_ACTION"})
+INT_PARAMS = frozenset({"COM_LOW_BAT_ACT", "GF_ACTION", "MPC_USE_HTE"})
 
 
 class _Strict(BaseModel):
@@ -112,6 +112,7 @@ class AutopilotSpec(_Strict):
     MPC_ACC_DOWN_MAX: Pos
     MPC_TILTMAX_AIR: Annotated[float, Field(gt=0, lt=90)]
     MPC_THR_HOVER: Annotated[float, Field(gt=0, lt=1)]
+    MPC_USE_HTE: Literal[0, 1]
     MPC_THR_MIN: Frac
     MPC_THR_MAX: Annotated[float, Field(gt=0, le=1)]
     MPC_THR_XY_MARG: Frac
