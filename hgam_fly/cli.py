@@ -167,6 +167,28 @@ def cmd_bench_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_learner(args: argparse.Namespace) -> int:
+    from hgam_fly.bench.learner_bench import format_learner_bench, run_learner_bench
+
+    algos = ("hgam", "maddpg", "maac") if args.algo == "all" else (args.algo,)
+    results = {}
+    for algo in algos:
+        results[algo] = run_learner_bench(algo=algo, batch=args.batch, updates=args.updates, profile=args.profile)
+        out.print(format_learner_bench(results[algo]))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+def cmd_curves(args: argparse.Namespace) -> int:
+    from hgam_fly.learning.curves import plot_training_curves
+
+    path = plot_training_curves(args.runs, args.out, labels=args.labels.split(",") if args.labels else None)
+    console.print(f"wrote {path}")
+    return 0
+
+
 def cmd_profiles(args: argparse.Namespace) -> int:
     from hgam_fly.profile import load_profile
     from hgam_fly.resources import shipped_profiles
@@ -201,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     tr = sub.add_parser("train", help="train HGAM or a learned baseline in the batched env")
     tr.add_argument("--profile", default="paper-2m1c")
-    tr.add_argument("--algo", choices=("hgam", "maddpg"), default="hgam")
+    tr.add_argument("--algo", choices=("hgam", "maddpg", "maac"), default="hgam")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--budget", type=int, default=2_000_000, help="env steps to collect (worlds x steps)")
     tr.add_argument("--out", default=None, help="run folder (default runs/PROFILE-ALGO-sSEED)")
@@ -228,6 +250,20 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--no-vmas", action="store_true", help="skip the VMAS comparison")
     be.add_argument("--json", default=None, metavar="FILE")
     be.set_defaults(func=cmd_bench_env)
+
+    bl = bsub.add_parser("learner", help="learner updates per second and where the time goes")
+    bl.add_argument("--algo", choices=("hgam", "maddpg", "maac", "all"), default="hgam")
+    bl.add_argument("--profile", default="paper-2m1c")
+    bl.add_argument("--batch", type=int, default=128)
+    bl.add_argument("--updates", type=int, default=200)
+    bl.add_argument("--json", default=None, metavar="FILE")
+    bl.set_defaults(func=cmd_bench_learner)
+
+    cu = sub.add_parser("curves", help="training curves of run folders (C, episode length, reward; paper Fig. 6)")
+    cu.add_argument("runs", nargs="+", help="run folders written by `hgam-fly train`")
+    cu.add_argument("--out", required=True, help="PNG to write")
+    cu.add_argument("--labels", default=None, help="comma-separated labels (default: each run's algorithm)")
+    cu.set_defaults(func=cmd_curves)
 
     pr = sub.add_parser("profiles", help="list the shipped mission profiles")
     pr.set_defaults(func=cmd_profiles)

@@ -12,7 +12,9 @@ import numpy as np
 import torch
 
 from hgam_fly.errors import PolicyError
-from hgam_fly.learning.ddpg import DdpgSettings, MultiAgentDdpg
+from hgam_fly.learning.algos import make_learner
+from hgam_fly.learning.ddpg import DdpgSettings
+from hgam_fly.learning.maac import MaacSettings
 from hgam_fly.learning.replay import OBS_KEYS, obs_bundle
 from hgam_fly.world.observation import observation_specs
 
@@ -28,8 +30,8 @@ class CheckpointPolicy:
         state = torch.load(ckpt, weights_only=False, map_location="cpu")
         cfg = state["config"]
         sizes = {r: s.size for r, s in observation_specs(profile).items()}
-        settings = DdpgSettings(**cfg["ddpg"])
-        self.agent = MultiAgentDdpg(cfg["algo"], sizes, profile.team.muavs, profile.team.cuavs, settings)
+        self.agent = make_learner(cfg["algo"], sizes, profile.team.muavs, profile.team.cuavs,
+                                  DdpgSettings(**cfg["ddpg"]), MaacSettings(**cfg.get("maac", {})))
         try:
             self.agent.load_state_dict(state["agent"])
         except RuntimeError as err:

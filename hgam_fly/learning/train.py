@@ -22,7 +22,9 @@ import numpy as np
 import torch
 
 from hgam_fly.env.batched import BatchedEnv
-from hgam_fly.learning.ddpg import DdpgSettings, MultiAgentDdpg
+from hgam_fly.learning.algos import explores_by_sampling, make_learner
+from hgam_fly.learning.ddpg import DdpgSettings
+from hgam_fly.learning.maac import MaacSettings
 from hgam_fly.learning.replay import OBS_KEYS, NStepAssembler, PrioritizedReplay, obs_bundle
 from hgam_fly.profile import load_profile
 from hgam_fly.world.observation import N_NBR
@@ -51,7 +53,8 @@ class TrainConfig:
     target_every_episodes: int = 0     # 0: soft update after every learner update (§5.3)
     checkpoint_every_s: float = 300.0
     log_every_s: float = 20.0
-    ddpg: DdpgSettings = field(default_factory=DdpgSettings)
+    ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
+    maac: MaacSettings = field(default_factory=MaacSettings)
 
 
 def _bundle_shapes(env: BatchedEnv) -> dict:
@@ -90,7 +93,7 @@ class Trainer:
         self.profile = load_profile(cfg.profile, team=cfg.team, view=cfg.view)
         torch.manual_seed(cfg.seed)
         self.env = BatchedEnv(self.profile, num_envs=cfg.num_envs, seed=cfg.seed)
-        self.agent = MultiAgentDdpg(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg)
+        self.agent = make_learner(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg, cfg.maac)
         self.replay = PrioritizedReplay(cfg.buffer, _bundle_shapes(self.env), roles=len(self.agent.roles),
                                         alpha=cfg.alpha, seed=cfg.seed)
         self.nstep = NStepAssembler(cfg.n_step, cfg.ddpg.gamma)
@@ -110,6 +113,8 @@ class Trainer:
     def act(self, obs) -> np.ndarray:
         bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
         with torch.no_grad():
+            if explores_by_sampling(self.agent):       # MAAC samples its own stochastic policy
+                return self.agent.explore(bundle).numpy().astype(np.float64)
             a = self.agent.act(bundle).numpy().astype(np.float64)
         a += self.rng.normal(0.0, self.noise_std(), a.shape)
         return np.clip(a, -1.0, 1.0)
@@ -140,6 +145,7 @@ class Trainer:
             "critic_opt": [o.state_dict() for o in self.agent.critic_opt],
             "counters": {"env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
                          "wall": self.wall, "env_started": self.env._started},
+            "recent": self.recent[-100:],
             "rng": {"np": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
                     "replay": self.replay.rng.bit_generator.state},
             "replay_meta": {"cursor": self.replay.cursor, "count": self.replay.count,
@@ -158,6 +164,7 @@ class Trainer:
         for o, s in zip(self.agent.critic_opt, state["critic_opt"], strict=True):
             o.load_state_dict(s)
         cnt = state["counters"]
+        self.recent = list(state.get("recent", []))
         self.env_steps, self.updates = cnt["env_steps"], cnt["updates"]
         self.episodes, self.wall = cnt["episodes"], cnt["wall"]
         self.rng.bit_generator.state = state["rng"]["np"]
@@ -197,7 +204,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
     fields = ["env_steps", "updates", "episodes", "wall_s", "charts/C", "charts/omega", "charts/upsilon", "charts/D",
               "charts/F", "charts/episode_length", "charts/return_muav", "charts/return_cuav", "charts/noise_std",
               "losses/muav_critic_loss", "losses/muav_actor_loss", "losses/cuav_critic_loss", "losses/cuav_actor_loss",
-              "losses/muav_q_mean", "losses/cuav_q_mean"]
+              "losses/muav_q_mean", "losses/cuav_q_mean", "losses/muav_alpha", "losses/cuav_alpha",
+              "losses/muav_entropy", "losses/cuav_entropy", "losses/attention_logit_sq"]
     new_file = not csv_path.exists() or not resume
     fh = open(csv_path, "w" if new_file else "a", newline="")
     log = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
