@@ -126,7 +126,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     out_dir = args.out or f"runs/{args.profile}-{args.algo}-s{args.seed}"
     cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=args.budget, out=out_dir,
-                      view=args.view, team=args.uavs, num_envs=args.num_envs)
+                      view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
         task = bar.add_task(f"{args.algo} on {args.profile}", total=args.budget, status="collecting")
@@ -231,6 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--uavs", default=None, metavar="TEAM")
     tr.add_argument("--num-envs", type=int, default=16)
     tr.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
+    tr.add_argument("--demo", choices=("greedy", "planner"), default=None,
+                    help="start from demonstrations of a baseline (behaviour cloning, then RL; see docs/learning.md)")
     tr.set_defaults(func=cmd_train)
 
     ex = sub.add_parser("export", help="turn a training run's actors into TorchScript files and a manifest")

@@ -95,9 +95,15 @@ class MultiAgentDdpg(nn.Module):
             out.append(actors[role](obs.reshape(k * n, d), graph, mask).reshape(k, n, 2))
         return torch.cat(out, dim=1)
 
-    def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor) -> dict[str, float | torch.Tensor]:
+    def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor, bc_weight: float = 0.0,
+               train_actor: bool = True, train_critic: bool = True) -> dict[str, float | torch.Tensor]:
         """One critic step and one actor step for every role on one batch (Algorithm 1 samples one
-        batch per step for all UAVs). Returns losses and, per role, |TD| per sample (K,)."""
+        batch per step for all UAVs). Returns losses and, per role, |TD| per sample (K,).
+
+        ``bc_weight > 0`` adds a behaviour-cloning term on the batch's demonstration transitions
+        (``batch["demo"]`` (K,) bool): ``bc_weight * mean|Q| * |mu(o) - a_demo|^2``, scaled by
+        the critic's own magnitude as in TD3+BC so the weight means the same at any reward scale.
+        ``train_actor=False`` / ``train_critic=False`` skip that half (warm-up phases)."""
         obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
         nxt = {k[5:]: v for k, v in batch.items() if k.startswith("next_")}
         with torch.no_grad():
@@ -121,14 +127,18 @@ class MultiAgentDdpg(nn.Module):
             logs[f"{name}_critic_loss"] = float(loss.detach())
             logs[f"{name}_q_mean"] = float((q.detach() * alive_r).sum() / denom)
             logs[f"{name}_td_abs"] = td.detach().abs().sum(-1) / alive_r.sum(-1).clamp_min(1.0)
-        for opt in self.critic_opt:
-            opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        for role in self.roles:
-            nn.utils.clip_grad_norm_(self.critics[role].parameters(), self.s.grad_clip)
-            self.critic_opt[role].step()
+        if train_critic:
+            for opt in self.critic_opt:
+                opt.zero_grad(set_to_none=True)
+            critic_loss.backward()
+            for role in self.roles:
+                nn.utils.clip_grad_norm_(self.critics[role].parameters(), self.s.grad_clip)
+                self.critic_opt[role].step()
+        if not train_actor:
+            return logs
 
         pi_all = self.act(obs)
+        demo = batch.get("demo")
         actor_loss = torch.zeros(())
         for role in self.roles:
             sl = self.role_slice(role)
@@ -137,6 +147,13 @@ class MultiAgentDdpg(nn.Module):
             q_pi = self.critics[role](obs["muav"], obs["cuav"], act, obs["alive"])
             denom = alive[role].sum().clamp_min(1.0)
             loss = -(q_pi * alive[role]).sum() / denom + self.s.action_l2 * pi_all[:, sl].pow(2).mean()
+            if bc_weight > 0.0 and demo is not None and bool(demo.any()):
+                m = alive[role] * demo.float().unsqueeze(-1)                       # (K, n_role)
+                err = (pi_all[:, sl] - batch["act"][:, sl]).pow(2).sum(-1)          # (K, n_role)
+                bc = (err * m).sum() / m.sum().clamp_min(1.0)
+                scale = (q_pi.detach().abs() * alive[role]).sum() / denom
+                loss = loss + bc_weight * scale.clamp_min(1.0) * bc
+                logs[f"{_ROLE_NAMES[role]}_bc_loss"] = float(bc.detach())
             actor_loss = actor_loss + loss
             logs[f"{_ROLE_NAMES[role]}_actor_loss"] = float(loss.detach())
         for opt in self.actor_opt:
@@ -145,6 +162,35 @@ class MultiAgentDdpg(nn.Module):
         for role in self.roles:
             nn.utils.clip_grad_norm_(self.actors[role].parameters(), self.s.grad_clip)
             self.actor_opt[role].step()
+        return logs
+
+    def clone_step(self, batch: dict[str, torch.Tensor], lr: float | None = None) -> dict[str, float]:
+        """One behaviour-cloning step of every actor on the batch's demonstration actions, at
+        learning rate ``lr`` (the actors' own when None)."""
+        obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
+        pi_all = self.act(obs)
+        logs = {}
+        total = torch.zeros(())
+        demo = batch["demo"].float().unsqueeze(-1)
+        for role in self.roles:
+            sl = self.role_slice(role)
+            m = obs["alive"][:, sl].float() * demo
+            err = (pi_all[:, sl] - batch["act"][:, sl]).pow(2).sum(-1)
+            bc = (err * m).sum() / m.sum().clamp_min(1.0)
+            total = total + bc
+            logs[f"{_ROLE_NAMES[role]}_bc_loss"] = float(bc.detach())
+        for opt in self.actor_opt:
+            opt.zero_grad(set_to_none=True)
+        total.backward()
+        for role in self.roles:
+            opt = self.actor_opt[role]
+            saved = [g["lr"] for g in opt.param_groups]
+            if lr is not None:
+                for g in opt.param_groups:
+                    g["lr"] = lr
+            opt.step()
+            for g, value in zip(opt.param_groups, saved, strict=True):
+                g["lr"] = value
         return logs
 
     @torch.no_grad()

@@ -51,6 +51,13 @@ class TrainConfig:
     noise_end: float = 0.05
     noise_decay_steps: int = 1_000_000
     target_every_episodes: int = 0     # 0: soft update after every learner update (§5.3)
+    demo_policy: str | None = None     # "greedy"/"planner": demonstrations to start from (see docs/learning.md)
+    demo_episodes: int = 128           # episodes of the demonstrator collected into the replay first
+    demo_noise: float = 0.1            # Gaussian noise on the demonstrator's headings, for coverage
+    bc_updates: int = 3000             # behaviour-cloning (actor) + policy-evaluation (critic) warm-up updates
+    bc_lr: float = 1e-3                # actor learning rate of the cloning warm-up (supervised, so faster)
+    bc_weight: float = 0.5             # weight of the BC term in the actor loss once RL starts...
+    bc_decay_steps: int = 1_000_000    # ...decaying linearly to 0 over these env steps
     checkpoint_every_s: float = 300.0
     log_every_s: float = 20.0
     ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
@@ -64,11 +71,12 @@ def _bundle_shapes(env: BatchedEnv) -> dict:
            "graph": ((u, 2, N_NBR), np.float32), "graph_mask": ((u, 2), np.bool_), "alive": ((u,), np.bool_)}
     shapes = {f"obs_{k}": v for k, v in obs.items()}
     shapes.update({f"next_{k}": v for k, v in obs.items()})
-    shapes.update({"act": ((u, 2), np.float32), "ret": ((u,), np.float32), "disc": ((), np.float32)})
+    shapes.update({"act": ((u, 2), np.float32), "ret": ((u,), np.float32), "disc": ((), np.float32),
+                   "demo": ((), np.bool_)})
     return shapes
 
 
-def _flatten(transitions: list[dict]) -> dict[str, np.ndarray]:
+def _flatten(transitions: list[dict], demo: bool = False) -> dict[str, np.ndarray]:
     out: dict[str, list] = {}
     for t in transitions:
         for key, arrs in (("obs", t["obs"]), ("next", t["next_obs"])):
@@ -76,6 +84,7 @@ def _flatten(transitions: list[dict]) -> dict[str, np.ndarray]:
                 out.setdefault(f"{key}_{name}", []).append(a)
         for name in ("act", "ret", "disc"):
             out.setdefault(name, []).append(t[name])
+        out.setdefault("demo", []).append(np.full(len(t["disc"]), demo))
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
@@ -102,6 +111,7 @@ class Trainer:
         self.updates = 0
         self.episodes = 0
         self.wall = 0.0
+        self.demo_steps = 0
         self.recent: list[dict] = []
 
     # --- acting ------------------------------------------------------------------------
@@ -126,7 +136,7 @@ class Trainer:
         role_tree = self.updates % len(self.agent.roles)
         idx, w = self.replay.sample(c.batch, role_tree, beta)
         batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
-        res = self.agent.update(batch, torch.from_numpy(w))
+        res = self.agent.update(batch, torch.from_numpy(w), **self._bc_kwargs())
         logs: dict[str, float] = {}
         for role in self.agent.roles:
             name = "muav" if role == 0 else "cuav"
@@ -137,6 +147,57 @@ class Trainer:
         self.updates += 1
         return logs
 
+    def _bc_kwargs(self) -> dict:
+        c = self.cfg
+        if not c.demo_policy or not hasattr(self.agent, "clone_step"):
+            return {}
+        left = max(0.0, 1.0 - (self.env_steps - self.demo_steps) / max(c.bc_decay_steps, 1))
+        return {"bc_weight": c.bc_weight * left}
+
+    # --- demonstrations ----------------------------------------------------------------
+    def collect_demonstrations(self) -> None:
+        """Fill the replay with the demonstrator's episodes (flagged ``demo``), then warm the
+        actors up by behaviour cloning and the critics by evaluating the cloned policy."""
+        from hgam_fly.baselines import make_policy
+
+        c = self.cfg
+        teacher = make_policy(c.demo_policy, self.profile)
+        obs = self.env.reset()
+        teacher.reset(self.env, np.arange(self.env.num_envs))
+        done = 0
+        while done < c.demo_episodes:
+            action = teacher.act(self.env, obs)
+            moving = np.linalg.norm(action, axis=-1, keepdims=True) > 0
+            action = np.clip(action + moving * self.rng.normal(0.0, c.demo_noise, action.shape), -1.0, 1.0)
+            before = obs_bundle(obs)
+            res = self.env.step(action)
+            after = obs_bundle(res.obs)
+            if res.final is not None:
+                after = tuple(a.copy() for a in after)
+                for a, f in zip(after, obs_bundle(res.final), strict=True):
+                    a[res.final_envs] = f
+                teacher.reset(self.env, res.final_envs)
+            ready = self.nstep.push(before, action.astype(np.float32), res.reward, res.terminated, res.truncated, after)
+            if ready:
+                self.replay.add(_flatten(ready, demo=True))
+            obs = res.obs
+            self.env_steps += c.num_envs
+            done += len(res.episodes)
+            for ep in res.episodes:
+                self.episodes += 1
+                self.recent.append(_episode_row(ep, self.env.n_muav, self.env.n_cuav))
+        self.demo_steps = self.env_steps
+        self.nstep = NStepAssembler(c.n_step, c.ddpg.gamma)   # the RL phase starts fresh episodes
+        for i in range(c.bc_updates):
+            idx, w = self.replay.sample(c.batch, i % len(self.agent.roles), c.beta0)
+            batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
+            self.agent.clone_step(batch, lr=c.bc_lr)
+            res = self.agent.update(batch, torch.from_numpy(w), train_actor=False)
+            for role in self.agent.roles:
+                name = "muav" if role == 0 else "cuav"
+                self.replay.update_priorities(idx, res.pop(f"{name}_td_abs").numpy(), role)
+            self.agent.soft_update()
+
     # --- checkpoints -------------------------------------------------------------------
     def save(self) -> None:
         state = {
@@ -144,7 +205,7 @@ class Trainer:
             "actor_opt": [o.state_dict() for o in self.agent.actor_opt],
             "critic_opt": [o.state_dict() for o in self.agent.critic_opt],
             "counters": {"env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
-                         "wall": self.wall, "env_started": self.env._started},
+                         "wall": self.wall, "env_started": self.env._started, "demo_steps": self.demo_steps},
             "recent": self.recent[-100:],
             "rng": {"np": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
                     "replay": self.replay.rng.bit_generator.state},
@@ -167,6 +228,7 @@ class Trainer:
         self.recent = list(state.get("recent", []))
         self.env_steps, self.updates = cnt["env_steps"], cnt["updates"]
         self.episodes, self.wall = cnt["episodes"], cnt["wall"]
+        self.demo_steps = cnt.get("demo_steps", 0)
         self.rng.bit_generator.state = state["rng"]["np"]
         torch.set_rng_state(state["rng"]["torch"])
         self.replay.rng.bit_generator.state = state["rng"]["replay"]
@@ -205,12 +267,16 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
               "charts/F", "charts/episode_length", "charts/return_muav", "charts/return_cuav", "charts/noise_std",
               "losses/muav_critic_loss", "losses/muav_actor_loss", "losses/cuav_critic_loss", "losses/cuav_actor_loss",
               "losses/muav_q_mean", "losses/cuav_q_mean", "losses/muav_alpha", "losses/cuav_alpha",
-              "losses/muav_entropy", "losses/cuav_entropy", "losses/attention_logit_sq"]
+              "losses/muav_entropy", "losses/cuav_entropy", "losses/attention_logit_sq",
+              "losses/muav_bc_loss", "losses/cuav_bc_loss"]
     new_file = not csv_path.exists() or not resume
     fh = open(csv_path, "w" if new_file else "a", newline="")
     log = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
     if new_file:
         log.writeheader()
+    if cfg.demo_policy and tr.env_steps == 0:
+        tr.collect_demonstrations()
+        tr.save()
     obs = tr.env.reset()
     last_ckpt = last_log = time.perf_counter()
     start_wall = time.perf_counter() - tr.wall
@@ -234,8 +300,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
             tr.env_steps += cfg.num_envs
             for ep in res.episodes:
                 tr.episodes += 1
-                tr.recent.append({**ep.metrics, "length": ep.length, "ret_m": float(ep.returns[: tr.env.n_muav].mean()),
-                                  "ret_c": float(ep.returns[tr.env.n_muav:].mean()) if tr.env.n_cuav else 0.0})
+                tr.recent.append(_episode_row(ep, tr.env.n_muav, tr.env.n_cuav))
             if tr.episodes >= cfg.start_episodes and len(tr.replay) >= cfg.batch:
                 debt += cfg.updates_per_step
                 while debt >= 1.0:
@@ -266,6 +331,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
         if writer is not None:
             writer.close()
     return tr
+
+
+def _episode_row(ep, n_muav: int, n_cuav: int) -> dict:
+    return {**ep.metrics, "length": ep.length, "ret_m": float(ep.returns[:n_muav].mean()),
+            "ret_c": float(ep.returns[n_muav:].mean()) if n_cuav else 0.0}
 
 
 def _row(tr: Trainer, losses: dict[str, float]) -> dict:

@@ -43,3 +43,24 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
     resumed = train(cfg2, resume=True)
     assert resumed.env_steps == first.env_steps + 8 * 10
     assert resumed.updates > first.updates
+
+
+@pytest.mark.slow
+def test_demonstrations_fill_the_replay_and_clone_the_teacher(tmp_path):
+    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=4, budget=8 * 20, out=str(tmp_path / "run"),
+                      num_envs=8, batch=32, buffer=20_000, demo_policy="greedy", demo_episodes=8, bc_updates=60,
+                      start_episodes=0, checkpoint_every_s=1e9, log_every_s=1e9)
+    tr = Trainer(cfg)
+    tr.collect_demonstrations()
+    demo = tr.replay.data["demo"][: len(tr.replay)]
+    assert demo.all() and len(tr.replay) > 1000
+    assert tr.demo_steps == tr.env_steps >= 8 * 8
+    # cloning moved the MUAV actor towards the teacher's actions on demonstration data
+    idx = np.arange(0, len(tr.replay), 7)
+    batch = {k: torch.from_numpy(v) for k, v in tr.replay.gather(idx).items()}
+    obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
+    fresh = Trainer(cfg)
+    with torch.no_grad():
+        err = (tr.agent.act(obs)[:, :2] - batch["act"][:, :2]).pow(2).sum(-1).mean()
+        err0 = (fresh.agent.act(obs)[:, :2] - batch["act"][:, :2]).pow(2).sum(-1).mean()
+    assert err < 0.8 * err0
