@@ -22,6 +22,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from hgam_fly.config_files import describe_validation_error, lists_to_tuples
 from hgam_fly.errors import ProfileError, TeamSpecError
 from hgam_fly.resources import resource_dir, shipped_profiles
 
@@ -316,37 +317,11 @@ def _team_from_yaml(raw: Any, source: str) -> Any:
     return raw
 
 
-def _lists_to_tuples(value: Any) -> Any:
-    # YAML has no tuples; strict pydantic wants them for fixed-length fields.
-    if isinstance(value, list):
-        return tuple(_lists_to_tuples(v) for v in value)
-    if isinstance(value, dict):
-        return {k: _lists_to_tuples(v) for k, v in value.items()}
-    return value
-
-
 def _validate(data: dict[str, Any], source: str) -> Profile:
     try:
-        return Profile.model_validate(_lists_to_tuples(data))
+        return Profile.model_validate(lists_to_tuples(data))
     except ValidationError as err:
-        raise ProfileError(_describe(err, source)) from None
-
-
-def _describe(err: ValidationError, source: str) -> str:
-    lines = [f"{source}: the profile is invalid ({err.error_count()} problem(s)):"]
-    for problem in err.errors():
-        loc = ".".join(str(p) for p in problem["loc"]) or "<top level>"
-        kind = problem["type"]
-        if kind == "extra_forbidden":
-            msg = "unknown field; remove it or check its spelling"
-        elif kind == "missing":
-            msg = "required field is missing"
-        else:
-            msg = problem["msg"]
-            if "input" in problem and kind not in ("model_type", "dict_type"):
-                msg += f" (got {problem['input']!r})"
-        lines.append(f"  - field '{loc}': {msg}")
-    return "\n".join(lines)
+        raise ProfileError(describe_validation_error(err, source, "profile")) from None
 
 
 def load_profile(name_or_path: str | Path, team: str | None = None, view: str | None = None) -> Profile:

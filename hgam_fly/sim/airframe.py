@@ -25,6 +25,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from hgam_fly.config_files import describe_validation_error, lists_to_tuples
 from hgam_fly.errors import AirframeError
 from hgam_fly.resources import resource_dir
 
@@ -261,35 +262,9 @@ def _load(path: Path, model: type[_Strict], what: str) -> Any:
     if not isinstance(raw, dict):
         raise AirframeError(f"{path}: a {what} file is a YAML mapping of fields, got {type(raw).__name__}.")
     try:
-        return model.model_validate(_lists_to_tuples(raw))
+        return model.model_validate(lists_to_tuples(raw))
     except ValidationError as err:
-        raise AirframeError(_describe(err, str(path), what)) from None
-
-
-def _lists_to_tuples(value: Any) -> Any:
-    # YAML has no tuples; strict pydantic wants them for fixed-length fields.
-    if isinstance(value, list):
-        return tuple(_lists_to_tuples(v) for v in value)
-    if isinstance(value, dict):
-        return {k: _lists_to_tuples(v) for k, v in value.items()}
-    return value
-
-
-def _describe(err: ValidationError, source: str, what: str) -> str:
-    lines = [f"{source}: the {what} file is invalid ({err.error_count()} problem(s)):"]
-    for problem in err.errors():
-        loc = ".".join(str(p) for p in problem["loc"]) or "<top level>"
-        kind = problem["type"]
-        if kind == "extra_forbidden":
-            msg = "unknown field; remove it or check its spelling"
-        elif kind == "missing":
-            msg = "required field is missing"
-        else:
-            msg = problem["msg"]
-            if "input" in problem and kind not in ("model_type", "dict_type"):
-                msg += f" (got {problem['input']!r})"
-        lines.append(f"  - field '{loc}': {msg}")
-    return "\n".join(lines)
+        raise AirframeError(describe_validation_error(err, str(path), f"{what} file")) from None
 
 
 def _resolve(name_or_path: str | Path, folder: str, what: str) -> Path:
