@@ -67,11 +67,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
         for name, policy in zip(names, policies, strict=True):
             task = bar.add_task(f"{name:>8} on {profile.name}", total=args.episodes)
             results[name] = evaluate(profile, policy, args.episodes, seed=args.seed, batch=args.batch,
-                                     progress=lambda n, t=task: bar.update(t, completed=n))
+                                     progress=lambda n, t=task: bar.update(t, completed=n), motion=args.motion)
     wall = time.perf_counter() - started
 
     view = profile.observation.view
-    table = Table(title=f"{profile.name} ({profile.team}, {view} view): {args.episodes} episodes, "
+    table = Table(title=f"{profile.name} ({profile.team}, {view} view, {args.motion}): {args.episodes} episodes, "
                         f"seeds {args.seed}..{args.seed + args.episodes - 1}, mean ± 95% interval")
     table.add_column("metric ↑")
     for name in names:
@@ -217,6 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--view", choices=("local", "global"), default=None, help="override the profile's view")
     ev.add_argument("--uavs", default=None, metavar="TEAM", help="team override, e.g. 2m1c or 4m2c")
     ev.add_argument("--batch", type=int, default=100, help="episodes run side by side")
+    ev.add_argument("--motion", choices=("kinematic", "multirotor"), default="kinematic",
+                    help="motion model: the paper's fixed steps, or the simulator's multirotor dynamics")
     ev.add_argument("--json", default=None, metavar="FILE", help="write the results as JSON")
     ev.add_argument("--plot", default=None, metavar="FILE", help="draw the first episode of each policy (PNG)")
     ev.set_defaults(func=cmd_eval)

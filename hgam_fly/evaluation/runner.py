@@ -30,8 +30,10 @@ class PolicyResult:
 
 
 def evaluate(profile: Profile, policy, episodes: int, seed: int = 0, batch: int = 100,
-             trace_first: bool = True, progress: Callable[[int], None] | None = None) -> PolicyResult:
-    """Run ``policy`` on episodes ``seed .. seed + episodes - 1``; ``progress(n)`` after each batch."""
+             trace_first: bool = True, progress: Callable[[int], None] | None = None,
+             motion: str = "kinematic") -> PolicyResult:
+    """Run ``policy`` on episodes ``seed .. seed + episodes - 1``; ``progress(n)`` after each batch.
+    ``motion`` picks the motion model (``kinematic`` or ``multirotor``)."""
     if seed < 0 or seed + episodes > TRAINING_SEED_BASE:
         raise EnvUsageError(f"evaluation seeds must lie in [0, 2**32); got {seed}..{seed + episodes - 1}.")
     records: list[EpisodeRecord] = []
@@ -39,7 +41,7 @@ def evaluate(profile: Profile, policy, episodes: int, seed: int = 0, batch: int 
     done_count = 0
     for start in range(0, episodes, batch):
         seeds = np.arange(seed + start, seed + min(start + batch, episodes), dtype=np.int64)
-        env = BatchedEnv(profile, num_envs=len(seeds), seed=seed, auto_reset=False)
+        env = BatchedEnv(profile, num_envs=len(seeds), seed=seed, auto_reset=False, motion=motion)
         obs = env.reset(seeds=seeds)
         policy.reset(env, np.arange(len(seeds)))
         recorder = TraceRecorder(env, 0) if (trace_first and start == 0) else None
