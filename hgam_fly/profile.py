@@ -95,7 +95,15 @@ class UavSpec(_Strict):
     radius: PositiveFloat
     step_length: PositiveFloat
     hover_below_norm: Fraction
+    full_step_norm: Fraction
     view_range: PositiveFloat
+
+    @model_validator(mode="after")
+    def _ramp(self) -> UavSpec:
+        if self.full_step_norm <= self.hover_below_norm:
+            raise ValueError(f"full_step_norm {self.full_step_norm} must exceed hover_below_norm "
+                             f"{self.hover_below_norm}")
+        return self
 
 
 class MuavSpec(_Strict):

@@ -13,7 +13,8 @@ world:
 uav:
   radius: 0.2                      # (paper) UAV radius
   step_length: 0.13                # (paper) distance flown per step
-  hover_below_norm: 0.05           # actions with |a| below this hold position (a zero action hovers); tanh policies can still hover on purpose
+  hover_below_norm: 0.05           # actions with |a| below this hold position (a zero action hovers)
+  full_step_norm: 0.5              # |a| at or above this flies the full step_length (the paper's fixed step); between the two the step grows linearly, so "how far" is a smooth function of the action and a gradient-trained actor can learn to slow down and hover over PoIs
   view_range: 4.0                  # (paper) field of view for local observations
 muav:
   sensing_radius: 1.0              # (paper)

@@ -48,6 +48,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from hgam_fly.dynamics.kinematic import headings
 from hgam_fly.errors import EnvUsageError
 from hgam_fly.profile import Profile
 
@@ -485,7 +486,7 @@ class MultirotorMotion:
                 f"the profile's speed {self.speed_m_s:.2f} m/s (uav.step_length in world {self.scale.name!r}) "
                 f"exceeds the airframe's MPC_XY_VEL_MAX {self.airframe.autopilot.MPC_XY_VEL_MAX} m/s."
             )
-        self.hover_below = profile.uav.hover_below_norm
+        self.profile = profile
         self.layers_m = layer_altitudes(profile) * self.scale.unit_m
         self.n_uav = profile.team.size
         self.bodies: MultirotorBodies | None = None
@@ -519,9 +520,8 @@ class MultirotorMotion:
             bod.soc[idx] = self.airframe.battery.initial_fraction
             bod.trim_hover(idx)
         a = np.clip(actions[envs], -1.0, 1.0)
-        norm = np.sqrt((a * a).sum(-1))
-        flying = (norm >= self.hover_below) & (norm > 0)
-        head = np.where(flying[..., None], a / np.maximum(norm, 1e-12)[..., None], 0.0) * self.speed_m_s
+        direction, frac = headings(a, self.profile)
+        head = direction * (frac * self.speed_m_s)[..., None]
         bod.vel_sp[flat, 0] = head[..., 1]                                     # north <- mission y
         bod.vel_sp[flat, 1] = head[..., 0]                                     # east  <- mission x
         alive = state.alive[envs]

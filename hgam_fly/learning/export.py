@@ -95,8 +95,10 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
         "view": profile.observation.view,
         "observation": {role: specs[role].to_dict() for role in roles},
         "action": {"step_length": profile.uav.step_length, "hover_below_norm": profile.uav.hover_below_norm,
-                   "meaning": "heading in [-1, 1]^2; the UAV flies step_length per step along it, and hovers "
-                              "when its norm is below hover_below_norm"},
+                   "full_step_norm": profile.uav.full_step_norm,
+                   "meaning": "heading in [-1, 1]^2; the UAV flies step_length per step along it when its norm is "
+                              "at least full_step_norm, a linear fraction of it between hover_below_norm and "
+                              "full_step_norm, and hovers below hover_below_norm"},
         "inputs": {"obs": "(K, D) float32", "nbr": "(K, 2, Dn) float32: closest MUAV, closest CUAV in view",
                    "mask": "(K, 2) bool"},
         "files": files,

@@ -66,7 +66,8 @@ def check_manifest(manifest: dict, profile, where: Path) -> None:
             raise PolicyError(f"{where}: the {role} observation layout of the actors does not match profile "
                               f"{profile.name!r} ({detail}); re-export from a run of this profile.")
     action = manifest.get("action", {})
-    for key, value in (("step_length", profile.uav.step_length), ("hover_below_norm", profile.uav.hover_below_norm)):
+    for key, value in (("step_length", profile.uav.step_length), ("hover_below_norm", profile.uav.hover_below_norm),
+                       ("full_step_norm", profile.uav.full_step_norm)):
         if action.get(key) != value:
             raise PolicyError(f"{where}: action.{key} is {action.get(key)} in the manifest but {value} in profile "
                               f"{profile.name!r}.")
