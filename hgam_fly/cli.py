@@ -189,6 +189,30 @@ def cmd_curves(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sim(args: argparse.Namespace) -> int:
+    from hgam_fly.sim.runner import cmd_sim as run
+
+    return run(args)
+
+
+def cmd_bench_sim(args: argparse.Namespace) -> int:
+    from hgam_fly.bench.link_bench import format_link_bench, run_link_bench
+    from hgam_fly.bench.sim_bench import format_sim_bench, run_fleet_bench, step_response
+
+    fleet = run_fleet_bench(n_vehicles=args.vehicles, seconds=args.seconds)
+    step = step_response()
+    out.print(format_sim_bench(fleet, step))
+    link = run_link_bench(fuzz_frames=args.fuzz_frames, lockstep_steps=args.lockstep_steps,
+                          realtime_s=args.realtime_s, n_vehicles=args.vehicles)
+    out.print(format_link_bench(link))
+    if args.json:
+        payload = {"fleet": fleet, "step_response": {k: v for k, v in step.items() if not hasattr(v, "tolist")},
+                   **link}
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(payload, indent=2, default=float) + "\n")
+    return 0
+
+
 def cmd_profiles(args: argparse.Namespace) -> int:
     from hgam_fly.profile import load_profile
     from hgam_fly.resources import shipped_profiles
@@ -268,6 +292,21 @@ def build_parser() -> argparse.ArgumentParser:
     cu.add_argument("--out", required=True, help="PNG to write")
     cu.add_argument("--labels", default=None, help="comma-separated labels (default: each run's algorithm)")
     cu.set_defaults(func=cmd_curves)
+
+    bs = bsub.add_parser("sim", help="simulator figures: step response, fleet speed, lockstep, jitter, fuzz")
+    bs.add_argument("--vehicles", type=int, default=64)
+    bs.add_argument("--seconds", type=float, default=10.0, help="simulated seconds of the fleet benchmark")
+    bs.add_argument("--fuzz-frames", type=int, default=100_000)
+    bs.add_argument("--lockstep-steps", type=int, default=3000)
+    bs.add_argument("--realtime-s", type=float, default=10.0)
+    bs.add_argument("--json", default=None, metavar="FILE")
+    bs.set_defaults(func=cmd_bench_sim)
+
+    sm = sub.add_parser("sim", help="the multirotor simulator: one PX4-style MAVLink endpoint per UAV")
+    from hgam_fly.sim.runner import add_sim_arguments
+
+    add_sim_arguments(sm)
+    sm.set_defaults(func=cmd_sim)
 
     pr = sub.add_parser("profiles", help="list the shipped mission profiles")
     pr.set_defaults(func=cmd_profiles)

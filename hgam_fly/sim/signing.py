@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import re
 import struct
+import sys
 import time
 import types
 from collections.abc import Iterable
@@ -99,8 +100,7 @@ def setup_signing(mav: Any, key: bytes, *, sign_outgoing: bool = True,
         cls = getattr(_mav, "_hgam_msg_classes", {}).get(msg_id)
         return cls is not None and cls.msgname in allowed_names
 
-    module = __import__(type(mav).__module__, fromlist=["mavlink_map"])
-    mav._hgam_msg_classes = dict(module.mavlink_map)
+    mav._hgam_msg_classes = dict(sys.modules[type(mav).__module__].mavlink_map)
     mav.signing.secret_key = bytes(key)
     mav.signing.sign_outgoing = sign_outgoing
     mav.signing.allow_unsigned_callback = allow_unsigned_callback

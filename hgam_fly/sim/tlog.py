@@ -24,12 +24,11 @@ class TlogWriter:
     def __init__(self, path: str | Path, buffer_bytes: int = 1 << 16) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "wb", buffering=buffer_bytes)  # noqa: SIM115 - closed by close()
+        self._f = open(self.path, "wb", buffering=buffer_bytes)
         self.records = 0
 
     def write(self, timestamp_us: int, frame: bytes) -> None:
-        self._f.write(_STAMP.pack(max(int(timestamp_us), 0)))
-        self._f.write(frame)
+        self._f.write(_STAMP.pack(max(int(timestamp_us), 0)) + frame)
         self.records += 1
 
     def flush(self) -> None:

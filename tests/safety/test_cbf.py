@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("casadi")
 
-from hgam_fly.safety import SafetyFilter, SafetyParams, SafetyState  # noqa: E402
+from hgam_fly.safety import SafetyFilter, SafetyParams, SafetyState
 
 FAR = 4.0
 

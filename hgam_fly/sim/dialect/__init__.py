@@ -100,7 +100,10 @@ def generate(out_py: Path, xml: Path = DIALECT_XML) -> Path:
         try:
             with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
                 ok = mavgen.mavgen(opts, [str(work / xml.name)])
-        except SystemExit:
+        except SystemExit:  # mavgen exits on a schema violation
+            ok = False
+        except Exception as err:  # e.g. lxml's XMLSyntaxError on malformed XML
+            print(f"{type(err).__name__}: {err}", file=chatter)
             ok = False
         if not ok or not target.is_file():
             tail = "\n".join(chatter.getvalue().strip().splitlines()[-8:])

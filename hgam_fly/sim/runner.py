@@ -1,0 +1,445 @@
+"""Run the controller-in-the-loop simulator: the fleet, one MAVLink endpoint per vehicle, a clock.
+
+    report = run_sim(team="2m1c", realtime=True, duration_s=60)     # vehicles alone, any client flies them
+    print(report.summary())
+
+    with Simulator(fleet, SimConfig(realtime=False, tlog_dir=tmp)) as sim:   # in a test
+        thread = sim.start_background()
+        ...                                                          # fly it over UDP
+        sim.stop(); thread.join()
+
+One step of the loop: service the sockets until the clock lets the step start (commands and
+setpoints take effect now), step the fleet by one control period, publish and deliver the team
+relay, send every endpoint's due telemetry (and, in lockstep, announce the new step). See
+:mod:`hgam_fly.sim.clock` for the two clocks and the lockstep protocol, and
+:mod:`hgam_fly.sim.endpoint` for ports, streams and what is counted.
+
+Every :func:`run_sim` writes one .tlog per vehicle (``vehicle-<sysid>.tlog``) under
+``tlog_dir/<run stamp>/``; ``mavlogdump.py --types LOCAL_POSITION_NED FILE`` reads them.
+
+``add_sim_arguments`` / ``cmd_sim`` are the ``hgam-fly sim`` command line (``--no-agents``: the
+vehicles alone, waiting for any MAVLink client).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import select
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hgam_fly.sim.clock import LockstepClock, RealTimeClock
+from hgam_fly.sim.endpoint import DEFAULT_STREAM_HZ, EndpointConfig, EndpointCounters, PortPlan, VehicleEndpoint
+from hgam_fly.sim.errors import SimConfigError, SimError
+from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN, FleetApi
+from hgam_fly.sim.payload import LaserProvider, PayloadProvider
+from hgam_fly.sim.relay import TeamRelay
+from hgam_fly.sim.tlog import TlogWriter
+
+DEFAULT_TLOG_DIR = Path("runs") / "sim"
+REALTIME_PERIOD_S = 0.01   # 100 Hz loop: commands answered within 10 ms, streams up to 100 Hz
+LOCKSTEP_PERIOD_S = 0.02   # 50 Hz: the control period agents decide at
+_MAIN_NAMES = {v: k for k, v in PX4_MAIN.items()}
+_SUB_NAMES = {v: k for k, v in PX4_AUTO_SUB.items()}
+
+
+def mode_name(main: int, sub: int) -> str:
+    """PX4's name for a (main, sub) mode: ``OFFBOARD``, ``AUTO.LOITER`` (Hold), ..."""
+    name = _MAIN_NAMES.get(main, f"MODE{main}")
+    if main == PX4_MAIN["AUTO"]:
+        return f"AUTO.{_SUB_NAMES.get(sub, sub)}"
+    return name
+
+
+@dataclass
+class SimConfig:
+    """How one simulator run is clocked, addressed, secured and logged."""
+
+    realtime: bool = True
+    period_s: float | None = None          # control period; None: 0.01 s real time, 0.02 s lockstep
+    seed: int = 0                           # seeds the relay (the fleet is seeded by its maker)
+    base_port: int | None = None            # None: 14540 (PX4) up to 10 vehicles, 15540 beyond
+    bind_base_port: int | None = None       # None: 14580 (PX4) up to 10 vehicles, 16540 beyond
+    port_stride: int = 1
+    bind_host: str = "127.0.0.1"
+    remote_host: str = "127.0.0.1"
+    extra_remotes: tuple[tuple[str, int], ...] = ()
+    signing_key: bytes | None = None
+    tlog_dir: Path | None = None            # None: no logs (run_sim always passes one)
+    stream_hz: dict[str, float] = field(default_factory=dict)
+    relay_hz: float = 10.0
+    relay_latency_s: float = 0.05
+    relay_jitter_s: float = 0.02
+    relay_loss: float = 0.0
+    lockstep_timeout_s: float = 5.0
+    lockstep_beacon_s: float = 0.5
+    lockstep_on_setpoint: bool = True
+    geo_origin_deg: tuple[float, float] | None = None   # (lat, lon) of the local NED origin; None: PX4 SITL's
+
+    def period(self) -> float:
+        if self.period_s is not None:
+            return self.period_s
+        return REALTIME_PERIOD_S if self.realtime else LOCKSTEP_PERIOD_S
+
+
+@dataclass
+class SimReport:
+    """What a run did: steps, time, per-vehicle link counters, loop timing, logs."""
+
+    steps: int
+    sim_time_s: float
+    wall_s: float
+    realtime: bool
+    counters: list[dict[str, int]]
+    lateness_p50_ms: float = math.nan
+    lateness_p99_ms: float = math.nan
+    lateness_max_ms: float = math.nan
+    resyncs: int = 0
+    lockstep_timeouts: int = 0
+    tlogs: list[Path] = field(default_factory=list)
+    ports: list[tuple[int, int]] = field(default_factory=list)   # (vehicle's own port, client port)
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_time_s / self.wall_s if self.wall_s > 0 else math.nan
+
+    def summary(self) -> str:
+        drops = sum(c["dropped"] for c in self.counters)
+        line = (f"{self.steps} steps, {self.sim_time_s:.1f} s simulated in {self.wall_s:.1f} s "
+                f"({self.realtime_factor:.1f}x real time), {drops} frames dropped")
+        if self.realtime and self.steps:
+            line += f", loop lateness p99 {self.lateness_p99_ms:.2f} ms"
+        if not self.realtime:
+            line += f", {self.lockstep_timeouts} lockstep timeouts"
+        return line
+
+
+class Simulator:
+    """The fleet behind one endpoint per vehicle, stepped by a real-time or lockstep clock."""
+
+    def __init__(self, fleet: FleetApi, config: SimConfig | None = None, *, payload: PayloadProvider | None = None,
+                 lasers: LaserProvider | None = None, epoch_us: int | None = None) -> None:
+        self.fleet = fleet
+        self.config = cfg = config or SimConfig()
+        n = fleet.n_vehicles
+        period = cfg.period()
+        self.clock = RealTimeClock(period) if cfg.realtime else LockstepClock(period, cfg.lockstep_timeout_s,
+                                                                                  cfg.lockstep_beacon_s)
+        self.ports = PortPlan.for_team(n, cfg.base_port, cfg.bind_base_port, cfg.port_stride,
+                                       remote_host=cfg.remote_host, bind_host=cfg.bind_host)
+        self.epoch_us = int(time.time() * 1e6) if epoch_us is None else int(epoch_us)
+        self.tlogs: list[TlogWriter] = []
+        if cfg.tlog_dir is not None:
+            self.tlogs = [TlogWriter(Path(cfg.tlog_dir) / f"vehicle-{i + 1}.tlog") for i in range(n)]
+        geo = {} if cfg.geo_origin_deg is None else {"home_lat_deg": cfg.geo_origin_deg[0],
+                                                       "home_lon_deg": cfg.geo_origin_deg[1]}
+        ep_cfg = EndpointConfig(stream_hz=dict(cfg.stream_hz), signing_key=cfg.signing_key,
+                                extra_remotes=tuple(cfg.extra_remotes), **geo)
+        self.endpoints: list[VehicleEndpoint] = []
+        try:
+            for i in range(n):
+                ep = VehicleEndpoint(i, fleet, self.ports, now_s=self.clock.now_s, config=ep_cfg,
+                                     tlog=self.tlogs[i] if self.tlogs else None, epoch_us=self.epoch_us,
+                                     payload=payload, lasers=lasers)
+                ep.lockstep_on_setpoint = cfg.lockstep_on_setpoint
+                self.endpoints.append(ep)
+        except Exception:
+            self.close()
+            raise
+        self.payload = payload
+        self.relay = (TeamRelay(n, cfg.relay_latency_s, cfg.relay_jitter_s, cfg.relay_loss, seed=cfg.seed)
+                      if payload is not None else None)
+        self._relay_every = max(1, round(1.0 / (cfg.relay_hz * period))) if cfg.relay_hz > 0 else 0
+        self._stop = threading.Event()
+        self._started = False
+        self._socks = [ep.sock for ep in self.endpoints]
+        self._by_fd = {ep.sock.fileno(): ep for ep in self.endpoints}
+
+    # ---------------------------------------------------------------- ClockHost
+
+    def service(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` for input on any vehicle's socket and handle all of it."""
+        try:
+            readable, _, _ = select.select(self._socks, [], [], max(timeout_s, 0.0))
+        except (OSError, ValueError):  # a socket closed under us by close() from another thread
+            self._stop.set()
+            return
+        for sock in readable:
+            self._by_fd[sock.fileno()].poll()
+
+    def all_ready(self) -> bool:
+        return all(ep.lockstep_ready for ep in self.endpoints)
+
+    def beacon(self) -> None:
+        for ep in self.endpoints:
+            ep.send_lockstep_beacon(self.clock.period_s)
+            ep.flush()
+
+    def stop_requested(self) -> bool:
+        return self._stop.is_set()
+
+    # ---------------------------------------------------------------- running
+
+    def stop(self) -> None:
+        """Ask a running loop to end after the current step (thread-safe)."""
+        self._stop.set()
+
+    def _emit(self) -> None:
+        step = self.clock.step
+        if self.relay is not None and self.payload is not None:
+            t = self.clock.sim_time_s
+            if self._relay_every and step % self._relay_every == 0:
+                for i in range(self.fleet.n_vehicles):
+                    state = self.payload.shared_state(i, t)
+                    if state is not None:
+                        self.relay.publish(state, t)
+            for j, state in self.relay.deliver(t):
+                self.endpoints[j].send_team_state(state)
+        lockstep = not self.clock.realtime
+        for ep in self.endpoints:
+            ep.send_streams()
+            if lockstep:
+                ep.announce_lockstep(step, self.clock.period_s)
+            ep.flush()  # the step's frames leave together, one datagram per destination
+
+    def start(self) -> None:
+        """Start the clock and send the first telemetry (step 0). :meth:`run` calls it; a test
+        that drives the simulator by hand calls it once, then :meth:`service` and :meth:`tick`."""
+        if self._started:
+            raise SimError("a Simulator runs once; build a new one for another run.")
+        self._started = True
+        self.clock.start()
+        self._emit()
+
+    def tick(self) -> None:
+        """One step without waiting: the fleet advances one period, then the step's telemetry."""
+        self.fleet.step(self.clock.period_s)
+        self.clock.advance()
+        self._emit()
+
+    def run(self, duration_s: float | None = None, max_wall_s: float | None = None,
+            progress: Callable[[Simulator], None] | None = None, progress_every_s: float = 1.0) -> SimReport:
+        """Run until ``duration_s`` of simulated time, ``max_wall_s`` of wall time or :meth:`stop`."""
+        period = self.clock.period_s
+        max_steps = round(duration_s / period) if duration_s is not None else 2**62
+        wall0 = time.perf_counter()
+        next_progress = wall0 + progress_every_s
+        self.start()
+        try:
+            while self.clock.step < max_steps and not self._stop.is_set():
+                self.clock.wait(self)
+                if self._stop.is_set():
+                    break
+                self.tick()
+                now = time.perf_counter()
+                if max_wall_s is not None and now - wall0 >= max_wall_s:
+                    break
+                if progress is not None and now >= next_progress:
+                    progress(self)
+                    next_progress = now + progress_every_s
+        except KeyboardInterrupt:
+            pass  # Ctrl-C ends a run like stop(): the report and the logs are still wanted
+        finally:
+            for t in self.tlogs:
+                t.flush()
+        return self.report(time.perf_counter() - wall0)
+
+    def start_background(self, duration_s: float | None = None, max_wall_s: float | None = None) -> threading.Thread:
+        """Run in a daemon thread (for tests and notebooks); :meth:`stop` then ``join`` it."""
+        self.result: SimReport | None = None
+
+        def target() -> None:
+            self.result = self.run(duration_s=duration_s, max_wall_s=max_wall_s)
+
+        thread = threading.Thread(target=target, name="hgam-sim", daemon=True)
+        thread.start()
+        return thread
+
+    def report(self, wall_s: float) -> SimReport:
+        lat = np.asarray(getattr(self.clock, "lateness_s", ()), dtype=float)
+        rep = SimReport(
+            steps=self.clock.step, sim_time_s=self.clock.sim_time_s, wall_s=wall_s, realtime=self.clock.realtime,
+            counters=[ep.counters.as_dict() for ep in self.endpoints],
+            tlogs=[t.path for t in self.tlogs], ports=[(ep.bound[1], ep.remote[1]) for ep in self.endpoints])
+        if lat.size:
+            rep.lateness_p50_ms, rep.lateness_p99_ms, rep.lateness_max_ms = (
+                float(np.percentile(lat, 50)) * 1e3, float(np.percentile(lat, 99)) * 1e3, float(lat.max()) * 1e3)
+        rep.resyncs = getattr(self.clock, "resyncs", 0)
+        rep.lockstep_timeouts = getattr(self.clock, "timeouts", 0)
+        return rep
+
+    def total_counters(self) -> EndpointCounters:
+        total = EndpointCounters()
+        for ep in self.endpoints:
+            total.add(ep.counters)
+        return total
+
+    def close(self) -> None:
+        for ep in self.endpoints:
+            ep.close()
+        for t in self.tlogs:
+            t.close()
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+        self.close()
+
+
+def make_fleet(team: str = "2m1c", airframe: str | Path = "sih-quad", world: str | Path = "paper") -> FleetApi:
+    """The real fleet (``hgam_fly.sim.fleet.Fleet``) for a team string such as ``"2m1c"``: the
+    airframe's vehicles in the fleet's default start row, the NED origin at the world file's altitude.
+    (The world's walls as a geofence and the mission's start positions come with the world wiring.)"""
+    from hgam_fly.profile import parse_team
+    from hgam_fly.sim.airframe import load_world_scale
+    from hgam_fly.sim.fleet import Fleet
+
+    scale = load_world_scale(world)
+    return Fleet(parse_team(team).size, airframe=airframe, origin_alt_amsl_m=scale.origin.alt_amsl_m)
+
+
+def run_sim(team: str = "2m1c", base_port: int | None = None, realtime: bool = True, duration_s: float | None = None,
+            signing_key: bytes | str | Path | None = None, tlog_dir: str | Path = DEFAULT_TLOG_DIR, *,
+            seed: int = 0, period_s: float | None = None, bind_base_port: int | None = None, port_stride: int = 1,
+            bind_host: str = "127.0.0.1", remote_host: str = "127.0.0.1",
+            extra_remotes: tuple[tuple[str, int], ...] = (), stream_hz: dict[str, float] | None = None,
+            max_wall_s: float | None = None, fleet: FleetApi | None = None, airframe: str | Path = "sih-quad",
+            world: str | Path = "paper",
+            payload: PayloadProvider | None = None, lasers: LaserProvider | None = None,
+            progress: Callable[[Simulator], None] | None = None, on_start: Callable[[Simulator], None] | None = None,
+            ) -> SimReport:
+    """Start the fleet of ``team`` with one endpoint per vehicle and run it; returns the report.
+
+    ``airframe`` / ``world``: shipped names or YAML paths (``sim/airframes``, ``sim/worlds``); the
+    world file gives the geodetic origin. ``signing_key``: 32 key bytes, or the path of a key file
+    (:func:`hgam_fly.sim.signing.load_signing_key`).
+    Logs go to ``tlog_dir/<YYYYmmdd-HHMMSS>/vehicle-<sysid>.tlog``. ``fleet`` replaces the real
+    fleet (tests); ``on_start`` is called once the sockets are bound, before the first step.
+    """
+    from hgam_fly.sim.signing import load_signing_key
+
+    key = signing_key
+    if isinstance(signing_key, (str, Path)):
+        key = load_signing_key(signing_key)
+    from hgam_fly.sim.airframe import load_world_scale
+
+    if fleet is None:
+        fleet = make_fleet(team, airframe=airframe, world=world)
+    origin = load_world_scale(world).origin
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(tlog_dir) / stamp
+    for k in range(1, 100):
+        if not run_dir.exists():
+            break
+        run_dir = Path(tlog_dir) / f"{stamp}-{k}"
+    cfg = SimConfig(realtime=realtime, period_s=period_s, seed=seed, base_port=base_port,
+                    bind_base_port=bind_base_port, port_stride=port_stride, bind_host=bind_host,
+                    remote_host=remote_host, extra_remotes=tuple(extra_remotes), signing_key=key,  # type: ignore[arg-type]
+                    tlog_dir=run_dir, stream_hz=dict(stream_hz or {}), geo_origin_deg=(origin.lat_deg, origin.lon_deg))
+    with Simulator(fleet, cfg, payload=payload, lasers=lasers) as sim:
+        if on_start is not None:
+            on_start(sim)
+        return sim.run(duration_s=duration_s, max_wall_s=max_wall_s, progress=progress)
+
+
+# ---------------------------------------------------------------------------- command line
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    try:
+        return (host or "127.0.0.1"), int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not HOST:PORT, e.g. 127.0.0.1:14550") from None
+
+
+def _rate(text: str) -> tuple[str, float]:
+    name, _, hz = text.partition("=")
+    name = name.strip().upper()
+    if name not in DEFAULT_STREAM_HZ:
+        raise argparse.ArgumentTypeError(f"unknown stream {name!r}; streams are {', '.join(DEFAULT_STREAM_HZ)}")
+    try:
+        return name, float(hz)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not NAME=HZ, e.g. LOCAL_POSITION_NED=50") from None
+
+
+def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``hgam-fly sim``."""
+    parser.add_argument("--uavs", default="2m1c", help="team <M>m<C>c: M mission UAVs, C charging UAVs (default 2m1c)")
+    parser.add_argument("--no-agents", action="store_true",
+                        help="run the vehicles alone: any MAVLink client (MAVSDK, MAVProxy, QGC) can fly them")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="lockstep clock: time advances when every vehicle's client is done with the step")
+    parser.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: until Ctrl-C)")
+    parser.add_argument("--period", type=float, default=None,
+                        help=f"control period in s (default {REALTIME_PERIOD_S} real time, "
+                             f"{LOCKSTEP_PERIOD_S} lockstep)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--base-port", type=int, default=None,
+                        help="vehicle i sends to BASE+stride*i (default 14540, or 15540 for teams over 10)")
+    parser.add_argument("--bind-base-port", type=int, default=None,
+                        help="vehicle i binds BIND+stride*i (default 14580, or 16540 for teams over 10; 0: any)")
+    parser.add_argument("--port-stride", type=int, default=1, help="ports between vehicles (ArduPilot SITL style: 10)")
+    parser.add_argument("--bind", default="127.0.0.1", help="address the vehicles bind (default loopback only)")
+    parser.add_argument("--remote-host", default="127.0.0.1", help="address the vehicles send to")
+    parser.add_argument("--gcs", type=_host_port, action="append", default=[], metavar="HOST:PORT",
+                        help="also stream every vehicle to this address, e.g. QGroundControl at 127.0.0.1:14550")
+    parser.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
+                        help="MAVLink 2 signing key file (32 bytes, 64 hex digits or a passphrase)")
+    parser.add_argument("--tlog-dir", type=Path, default=DEFAULT_TLOG_DIR, help="where the per-vehicle .tlog go")
+    parser.add_argument("--stream-rate", type=_rate, action="append", default=[], metavar="NAME=HZ",
+                        help="telemetry rate, e.g. LOCAL_POSITION_NED=50 (0 turns a stream off)")
+    parser.add_argument("--airframe", default="sih-quad", help="airframe name or YAML file (default sih-quad)")
+    parser.add_argument("--world", default="paper", help="sim world file: scale and geodetic origin (default paper)")
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """``hgam-fly sim --no-agents``: run the vehicles, print where to connect and a status line."""
+    from rich.console import Console
+
+    console = Console(stderr=True, soft_wrap=True)
+    if not args.no_agents:
+        raise SimConfigError("flying agents beside the simulator is not available yet; "
+                             "pass --no-agents to run the vehicles alone and fly them with any MAVLink client.")
+
+    def on_start(sim: Simulator) -> None:
+        clock = "lockstep" if args.lockstep else "real time"
+        console.print(f"[bold]{len(sim.endpoints)} vehicles[/bold] ({args.uavs}), {clock}, "
+                      f"period {sim.clock.period_s * 1e3:.0f} ms, signing {'on' if args.signing_key else 'off'}")
+        for ep in sim.endpoints:
+            console.print(f"  vehicle {ep.index} (system {ep.sysid}): {ep.bound[0]}:{ep.bound[1]} -> "
+                          f"{ep.remote[0]}:{ep.remote[1]}")
+        p0 = sim.endpoints[0].remote[1]
+        console.print(f"  MAVSDK: udpin://0.0.0.0:{p0}   MAVProxy: mavproxy.py --master=udpin:127.0.0.1:{p0}   "
+                      "QGroundControl: add --gcs 127.0.0.1:14550")
+        if sim.tlogs:
+            console.print(f"  logs: {sim.tlogs[0].path.parent}/")
+
+    def progress(sim: Simulator) -> None:
+        parts = []
+        for i, ep in enumerate(sim.endpoints[:6]):
+            s = sim.fleet.snapshot(i)
+            parts.append(f"{ep.sysid}:{mode_name(s.main_mode, s.sub_mode)}{'*' if s.armed else ''} "
+                         f"({s.pos_ned_m[0]:.1f},{s.pos_ned_m[1]:.1f},{s.pos_ned_m[2]:.1f}) {s.battery_remaining:.0%}")
+        more = f" +{len(sim.endpoints) - 6}" if len(sim.endpoints) > 6 else ""
+        console.print(f"t={sim.clock.sim_time_s:7.1f} s | " + " | ".join(parts) + more, highlight=False)
+
+    report = run_sim(team=args.uavs, base_port=args.base_port, realtime=not args.lockstep,
+                     duration_s=args.duration, signing_key=args.signing_key, tlog_dir=args.tlog_dir,
+                     seed=args.seed, period_s=args.period, bind_base_port=args.bind_base_port,
+                     port_stride=args.port_stride, bind_host=args.bind, remote_host=args.remote_host,
+                     extra_remotes=tuple(args.gcs), stream_hz=dict(args.stream_rate), airframe=args.airframe,
+                     world=args.world,
+                     progress=progress, on_start=on_start)
+    console.print(report.summary())
+    for path in report.tlogs:
+        console.print(f"  {path}")
+    return 0

@@ -1,0 +1,87 @@
+"""The lockstep clock: time moves only when every vehicle's client is done, and runs reproduce."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from hgam_fly.sim.client import VehicleLink
+from hgam_fly.sim.runner import SimConfig, Simulator
+from hgam_fly.sim.scripted import ScriptedLockstepClient, ScriptedPlan
+from hgam_fly.sim.tlog import read_tlog
+from tests.sim.fakes import FakeFleet, free_base_port
+
+
+def _wait_step(link: VehicleLink, step: int, timeout_s: float = 2.0):
+    return link.wait_message("HGAM_LOCKSTEP", timeout_s, lambda m: m.step == step, include_pending=True)
+
+
+def test_time_advances_only_when_every_client_is_done():
+    base = free_base_port(2)
+    cfg = SimConfig(realtime=False, base_port=base, bind_base_port=base + 2000, lockstep_beacon_s=0.1)
+    with Simulator(FakeFleet(2), cfg) as sim, VehicleLink(base) as a, VehicleLink(base + 1) as b:
+        thread = sim.start_background(max_wall_s=20.0)
+        try:
+            assert _wait_step(a, 0).period_us == 20_000
+            _wait_step(b, 0)
+            time.sleep(0.3)
+            assert sim.clock.step == 0                       # nobody answered: time stands still
+            assert len([m for m in a.pump(0.05) if m.get_type() == "HGAM_LOCKSTEP"]) >= 1   # beacons repeat
+            a.lockstep_done(0)
+            time.sleep(0.2)
+            assert sim.clock.step == 0                       # one client of two is not enough
+            b.lockstep_done(0)
+            _wait_step(a, 1)
+            assert sim.clock.step == 1
+            a.set_velocity_ned(0.0, 0.0, 0.0)                # a setpoint counts as done, too
+            b.set_velocity_ned(0.0, 0.0, 0.0)
+            assert _wait_step(b, 2).time_usec == 40_000
+        finally:
+            sim.stop()
+            thread.join(5.0)
+    assert sim.result.steps == 2 and sim.result.lockstep_timeouts == 0
+
+
+def test_a_silent_client_is_skipped_after_the_timeout_and_counted():
+    base = free_base_port(1)
+    cfg = SimConfig(realtime=False, base_port=base, bind_base_port=base + 2000, lockstep_timeout_s=0.2)
+    with Simulator(FakeFleet(1), cfg) as sim:
+        report = sim.run(duration_s=0.06, max_wall_s=5.0)      # 3 steps, nobody answers
+    assert report.steps == 3 and report.lockstep_timeouts == 3
+    assert 0.55 < report.wall_s < 2.0
+
+
+def _scripted_run(tmp_path, fleet_factory, steps: int = 400) -> tuple[dict, list]:
+    base = free_base_port(3)
+    cfg = SimConfig(realtime=False, base_port=base, bind_base_port=base + 2000, tlog_dir=tmp_path)
+    plan = ScriptedPlan(steps=steps, offboard_step=150, turn_period_steps=2000)
+    with Simulator(fleet_factory(3), cfg) as sim, \
+            ScriptedLockstepClient([base, base + 1, base + 2], plan=plan) as client:
+        thread = sim.start_background(duration_s=steps * cfg.period(), max_wall_s=60.0)
+        stats = client.run(max_wall_s=60.0)
+        thread.join(30.0)
+    tracks = {}
+    for path in sorted(tmp_path.glob("vehicle-*.tlog")):
+        tracks[path.name] = [(msg.time_boot_ms, msg.x, msg.y, msg.z, msg.vx, msg.vy)
+                             for _, msg in read_tlog(path) if msg.get_type() == "LOCAL_POSITION_NED"]
+    return tracks, [sim.result, stats]
+
+
+@pytest.mark.slow
+def test_lockstep_runs_with_the_same_seed_give_the_same_tlog_positions(tmp_path):
+    from hgam_fly.sim.fleet import Fleet
+
+    first, (rep1, stats1) = _scripted_run(tmp_path / "a", Fleet)
+    second, (rep2, _) = _scripted_run(tmp_path / "b", Fleet)
+    assert rep1.lockstep_timeouts == 0 and rep2.lockstep_timeouts == 0
+    assert stats1.answered == [400, 400, 400]
+    assert first.keys() == second.keys() and len(first) == 3
+    for name in first:
+        assert len(first[name]) >= 200
+        assert first[name] == second[name]
+    # and the vehicles really flew: offboard at step 150 (3 s), then 3 m/s along a slow circle for 5 s
+    track = np.array(first["vehicle-1.tlog"])
+    assert track[:, 3].min() < -1.0                                   # took off
+    assert np.hypot(track[-1, 4], track[-1, 5]) == pytest.approx(3.0, rel=0.15)
