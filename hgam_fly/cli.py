@@ -125,8 +125,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     from hgam_fly.learning.train import TrainConfig, train
 
     out_dir = args.out or f"runs/{args.profile}-{args.algo}-s{args.seed}"
+    tuning = {k: v for k, v in (("noise_start", args.noise_start), ("updates_per_step", args.updates_per_step))
+              if v is not None}
     cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=args.budget, out=out_dir,
-                      view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo)
+                      view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo, **tuning)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
         task = bar.add_task(f"{args.algo} on {args.profile}", total=args.budget, status="collecting")
@@ -257,6 +259,11 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--uavs", default=None, metavar="TEAM")
     tr.add_argument("--num-envs", type=int, default=16)
     tr.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
+    tr.add_argument("--noise-start", type=float, default=None,
+                    help="exploration noise (std of the Gaussian on the heading) at the start, decaying to 0.05 "
+                         "(default 0.5)")
+    tr.add_argument("--updates-per-step", type=float, default=None,
+                    help="learner updates per batched env step (default 1)")
     tr.add_argument("--demo", choices=("greedy", "planner"), default=None,
                     help="start from demonstrations of a baseline (behaviour cloning, then RL; see docs/learning.md)")
     tr.set_defaults(func=cmd_train)
