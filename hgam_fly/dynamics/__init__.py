@@ -3,7 +3,9 @@
 A motion model has one method, ``move(state, actions, envs) -> moved``: it updates
 ``state.pos`` and ``state.vel`` of the listed worlds in place and returns the distance each UAV
 flew ``(B, U)``. The world never looks inside it: ``kinematic`` is the paper's fixed-length step,
-``multirotor`` the simulator's vehicle dynamics and velocity controller (``make_motion``).
+``multirotor`` the simulator's vehicle dynamics and velocity controller, ``external`` positions
+set from outside (the simulator's vehicles, an autopilot's telemetry; :mod:`.external`), all
+built by ``make_motion``.
 """
 
 from hgam_fly.dynamics.kinematic import KinematicMotion, MotionModel, make_motion

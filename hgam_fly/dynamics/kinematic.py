@@ -69,9 +69,14 @@ def make_motion(name: str, profile: Profile) -> MotionModel:
         from hgam_fly.dynamics.multirotor import MultirotorMotion
 
         return MultirotorMotion(profile)
+    if name == "external":
+        from hgam_fly.dynamics.external import ExternalMotion
+
+        return ExternalMotion(profile)
     raise EnvUsageError(
-        f"Unknown motion model {name!r}. Available: 'kinematic' (the paper's fixed steps) and "
-        "'multirotor' (the MAVLink simulator's multirotor under velocity control)."
+        f"Unknown motion model {name!r}. Available: 'kinematic' (the paper's fixed steps), "
+        "'multirotor' (the MAVLink simulator's multirotor under velocity control) and 'external' "
+        "(positions set from outside: the simulator's vehicles or an autopilot's telemetry)."
     )
 
 

@@ -8,5 +8,8 @@
 - ``fleet_api``: the seam the MAVLink side uses, and the MAVLink numbers both sides share.
 - ``endpoint`` and friends: one MAVLink 2 endpoint per vehicle over UDP (pymavlink framing).
 
-The mission world (PoIs, energy, charging, collisions, metrics) stays in ``hgam_fly.world``.
+- ``mission``: the mission world beside the vehicles (one ``BatchedEnv`` world moved by their
+  positions) and the payload and laser providers the endpoints send from.
+
+The mission world's rules (PoIs, energy, charging, collisions, metrics) stay in ``hgam_fly.world``.
 """

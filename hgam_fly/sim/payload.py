@@ -10,8 +10,9 @@ The endpoint does not know the mission world. The runner hands it two optional p
 - a :data:`LaserProvider`: per vehicle, the laser ranges (:class:`LaserScan`), sent as
   OBSTACLE_DISTANCE.
 
-The mission world will implement both (issue 4 leaves that wiring to the world's side); until
-then runs have no PoIs and no lasers, and these messages are not sent.
+:class:`hgam_fly.sim.mission.MissionWorld` implements both (``run_sim(profile=...)``, ``hgam-fly
+sim --profile``); a run without a mission profile has no PoIs and no lasers, and these messages
+are not sent.
 
 Frames: PoI and shared positions are in the mission frame (x, y, z in mission units, velocities
 in mission units per second), the frame of ``hgam_fly.world``; laser ranges are in metres.
@@ -80,7 +81,7 @@ class SharedState:
 
 
 class PayloadProvider(Protocol):
-    """Mission state per vehicle; the mission world implements it (not wired yet)."""
+    """Mission state per vehicle; :class:`hgam_fly.sim.mission.MissionPayloadProvider` implements it."""
 
     def payload(self, i: int, time_s: float) -> MissionPayload | None:
         """Vehicle ``i``'s payload report at ``time_s``; None sends nothing this time."""

@@ -14,6 +14,14 @@ relay, send every endpoint's due telemetry (and, in lockstep, announce the new s
 :mod:`hgam_fly.sim.clock` for the two clocks and the lockstep protocol, and
 :mod:`hgam_fly.sim.endpoint` for ports, streams and what is counted.
 
+With a mission profile (``run_sim(profile="paper-2m1c", episode_seed=0)``, ``hgam-fly sim
+--profile paper-2m1c``) the mission world (:class:`hgam_fly.sim.mission.MissionWorld`) runs beside
+the vehicles: they start at the mission's start positions, fenced by its walls; each step
+ends with :meth:`~hgam_fly.sim.mission.MissionWorld.sync` (the world steps every ``step_s`` of
+simulated time), the endpoints send its payload (HGAM_MISSION_STATUS, HGAM_POIS_IN_VIEW, the team
+relay's HGAM_TEAM_STATE) and laser ranges (OBSTACLE_DISTANCE), the run ends with the episode
+(``SimConfig.stop_at_mission_end``) and the report carries the paper's five metrics.
+
 Every :func:`run_sim` writes one .tlog per vehicle (``vehicle-<sysid>.tlog``) under
 ``tlog_dir/<run stamp>/``; ``mavlogdump.py --types LOCAL_POSITION_NED FILE`` reads them.
 
@@ -31,6 +39,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,6 +50,10 @@ from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN, FleetApi
 from hgam_fly.sim.payload import LaserProvider, PayloadProvider
 from hgam_fly.sim.relay import TeamRelay
 from hgam_fly.sim.tlog import TlogWriter
+
+if TYPE_CHECKING:
+    from hgam_fly.profile import Profile
+    from hgam_fly.sim.mission import MissionOutcome, MissionWorld
 
 DEFAULT_TLOG_DIR = Path("runs") / "sim"
 REALTIME_PERIOD_S = 0.01   # 100 Hz loop: commands answered within 10 ms, streams up to 100 Hz
@@ -81,6 +94,7 @@ class SimConfig:
     lockstep_beacon_s: float = 0.5
     lockstep_on_setpoint: bool = True
     geo_origin_deg: tuple[float, float] | None = None   # (lat, lon) of the local NED origin; None: PX4 SITL's
+    stop_at_mission_end: bool = True        # with a mission world: the run ends when its episode does
 
     def period(self) -> float:
         if self.period_s is not None:
@@ -104,6 +118,7 @@ class SimReport:
     lockstep_timeouts: int = 0
     tlogs: list[Path] = field(default_factory=list)
     ports: list[tuple[int, int]] = field(default_factory=list)   # (vehicle's own port, client port)
+    mission: MissionOutcome | None = None   # with a mission world: its steps, end and metrics
 
     @property
     def realtime_factor(self) -> float:
@@ -117,17 +132,31 @@ class SimReport:
             line += f", loop lateness p99 {self.lateness_p99_ms:.2f} ms"
         if not self.realtime:
             line += f", {self.lockstep_timeouts} lockstep timeouts"
+        if self.mission is not None:
+            line += "\n" + self.mission.summary()
         return line
 
 
 class Simulator:
-    """The fleet behind one endpoint per vehicle, stepped by a real-time or lockstep clock."""
+    """The fleet behind one endpoint per vehicle, stepped by a real-time or lockstep clock.
+
+    ``mission``: a :class:`~hgam_fly.sim.mission.MissionWorld` synced after every fleet step; it
+    also provides the payload and the lasers unless ``payload`` / ``lasers`` are given."""
 
     def __init__(self, fleet: FleetApi, config: SimConfig | None = None, *, payload: PayloadProvider | None = None,
-                 lasers: LaserProvider | None = None, epoch_us: int | None = None) -> None:
+                 lasers: LaserProvider | None = None, epoch_us: int | None = None,
+                 mission: MissionWorld | None = None) -> None:
         self.fleet = fleet
         self.config = cfg = config or SimConfig()
         n = fleet.n_vehicles
+        self.mission = mission
+        if mission is not None:
+            if mission.n_uav != n:
+                raise SimConfigError(
+                    f"the mission's team {mission.profile.team} has {mission.n_uav} UAVs but the fleet has {n} "
+                    "vehicles; give both the same team.")
+            payload = payload if payload is not None else mission.payload_provider()
+            lasers = lasers if lasers is not None else mission.laser_provider()
         period = cfg.period()
         self.clock = RealTimeClock(period) if cfg.realtime else LockstepClock(period, cfg.lockstep_timeout_s,
                                                                                   cfg.lockstep_beacon_s)
@@ -215,12 +244,16 @@ class Simulator:
             raise SimError("a Simulator runs once; build a new one for another run.")
         self._started = True
         self.clock.start()
+        if self.mission is not None:
+            self.mission.sync(self.fleet)       # the mission clock starts with the vehicles where they are
         self._emit()
 
     def tick(self) -> None:
         """One step without waiting: the fleet advances one period, then the step's telemetry."""
         self.fleet.step(self.clock.period_s)
         self.clock.advance()
+        if self.mission is not None:
+            self.mission.sync(self.fleet)
         self._emit()
 
     def run(self, duration_s: float | None = None, max_wall_s: float | None = None,
@@ -237,6 +270,8 @@ class Simulator:
                 if self._stop.is_set():
                     break
                 self.tick()
+                if self.mission is not None and self.config.stop_at_mission_end and self.mission.episode_done:
+                    break
                 now = time.perf_counter()
                 if max_wall_s is not None and now - wall0 >= max_wall_s:
                     break
@@ -266,7 +301,8 @@ class Simulator:
         rep = SimReport(
             steps=self.clock.step, sim_time_s=self.clock.sim_time_s, wall_s=wall_s, realtime=self.clock.realtime,
             counters=[ep.counters.as_dict() for ep in self.endpoints],
-            tlogs=[t.path for t in self.tlogs], ports=[(ep.bound[1], ep.remote[1]) for ep in self.endpoints])
+            tlogs=[t.path for t in self.tlogs], ports=[(ep.bound[1], ep.remote[1]) for ep in self.endpoints],
+            mission=self.mission.outcome() if self.mission is not None else None)
         if lat.size:
             rep.lateness_p50_ms, rep.lateness_p99_ms, rep.lateness_max_ms = (
                 float(np.percentile(lat, 50)) * 1e3, float(np.percentile(lat, 99)) * 1e3, float(lat.max()) * 1e3)
@@ -294,19 +330,24 @@ class Simulator:
         self.close()
 
 
-def make_fleet(team: str = "2m1c", airframe: str | Path = "sih-quad", world: str | Path = "paper") -> FleetApi:
-    """The real fleet (``hgam_fly.sim.fleet.Fleet``) for a team string such as ``"2m1c"``: the
-    airframe's vehicles in the fleet's default start row, the NED origin at the world file's altitude.
-    (The world's walls as a geofence and the mission's start positions come with the world wiring.)"""
+def make_fleet(team: str = "2m1c", airframe: str | Path = "sih-quad", world: str | Path = "paper", *,
+               starts_ned_m: np.ndarray | None = None, geofence_ned_m: np.ndarray | None = None) -> FleetApi:
+    """The real fleet (``hgam_fly.sim.fleet.Fleet``) for a team string such as ``"2m1c"``, the NED
+    origin at the world file's altitude. ``starts_ned_m`` (V, 3) NED metres: where the vehicles
+    start (default: the fleet's start row at the origin); ``geofence_ned_m`` (6,): the fence box
+    (default none). A mission world gives both: :meth:`MissionWorld.start_ned_m` and
+    :attr:`MissionWorld.geofence_ned_m`."""
     from hgam_fly.profile import parse_team
     from hgam_fly.sim.airframe import load_world_scale
     from hgam_fly.sim.fleet import Fleet
 
     scale = load_world_scale(world)
-    return Fleet(parse_team(team).size, airframe=airframe, origin_alt_amsl_m=scale.origin.alt_amsl_m)
+    return Fleet(parse_team(team).size, airframe=airframe, origin_alt_amsl_m=scale.origin.alt_amsl_m,
+                 start_ned_m=starts_ned_m, geofence_ned_m=geofence_ned_m)
 
 
-def run_sim(team: str = "2m1c", base_port: int | None = None, realtime: bool = True, duration_s: float | None = None,
+def run_sim(team: str | None = None, base_port: int | None = None, realtime: bool = True,
+            duration_s: float | None = None,
             signing_key: bytes | str | Path | None = None, tlog_dir: str | Path = DEFAULT_TLOG_DIR, *,
             seed: int = 0, period_s: float | None = None, bind_base_port: int | None = None, port_stride: int = 1,
             bind_host: str = "127.0.0.1", remote_host: str = "127.0.0.1",
@@ -315,8 +356,16 @@ def run_sim(team: str = "2m1c", base_port: int | None = None, realtime: bool = T
             world: str | Path = "paper",
             payload: PayloadProvider | None = None, lasers: LaserProvider | None = None,
             progress: Callable[[Simulator], None] | None = None, on_start: Callable[[Simulator], None] | None = None,
+            profile: str | Path | Profile | None = None, episode_seed: int = 0,
+            starts_ned_m: np.ndarray | None = None,
             ) -> SimReport:
     """Start the fleet of ``team`` with one endpoint per vehicle and run it; returns the report.
+
+    ``team``: ``"<M>m<C>c"``; default the profile's team, or ``"2m1c"`` without a profile.
+    ``profile`` (a shipped name, a YAML path or a Profile): run that mission world, episode
+    ``episode_seed``, beside the vehicles (``team`` overrides its team); the vehicles then start
+    at the mission's start positions (``starts_ned_m`` (V, 3) NED metres overrides them) inside
+    the world's walls as a geofence, and the run ends with the episode.
 
     ``airframe`` / ``world``: shipped names or YAML paths (``sim/airframes``, ``sim/worlds``); the
     world file gives the geodetic origin. ``signing_key``: 32 key bytes, or the path of a key file
@@ -331,8 +380,18 @@ def run_sim(team: str = "2m1c", base_port: int | None = None, realtime: bool = T
         key = load_signing_key(signing_key)
     from hgam_fly.sim.airframe import load_world_scale
 
+    mission = None
+    if profile is not None:
+        from hgam_fly.sim.mission import MissionWorld
+
+        mission = MissionWorld(profile, episode_seed, world=world, team=team)
+        team = str(mission.profile.team)
+    team = team or "2m1c"
     if fleet is None:
-        fleet = make_fleet(team, airframe=airframe, world=world)
+        fence = mission.geofence_ned_m if mission is not None else None
+        if starts_ned_m is None and mission is not None:
+            starts_ned_m = mission.start_ned_m()
+        fleet = make_fleet(team, airframe=airframe, world=world, starts_ned_m=starts_ned_m, geofence_ned_m=fence)
     origin = load_world_scale(world).origin
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(tlog_dir) / stamp
@@ -344,7 +403,7 @@ def run_sim(team: str = "2m1c", base_port: int | None = None, realtime: bool = T
                     bind_base_port=bind_base_port, port_stride=port_stride, bind_host=bind_host,
                     remote_host=remote_host, extra_remotes=tuple(extra_remotes), signing_key=key,  # type: ignore[arg-type]
                     tlog_dir=run_dir, stream_hz=dict(stream_hz or {}), geo_origin_deg=(origin.lat_deg, origin.lon_deg))
-    with Simulator(fleet, cfg, payload=payload, lasers=lasers) as sim:
+    with Simulator(fleet, cfg, payload=payload, lasers=lasers, mission=mission) as sim:
         if on_start is not None:
             on_start(sim)
         return sim.run(duration_s=duration_s, max_wall_s=max_wall_s, progress=progress)
@@ -373,7 +432,8 @@ def _rate(text: str) -> tuple[str, float]:
 
 def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``hgam-fly sim``."""
-    parser.add_argument("--uavs", default="2m1c", help="team <M>m<C>c: M mission UAVs, C charging UAVs (default 2m1c)")
+    parser.add_argument("--uavs", default=None,
+                        help="team <M>m<C>c: M mission UAVs, C charging UAVs (default: the profile's team, else 2m1c)")
     parser.add_argument("--no-agents", action="store_true",
                         help="run the vehicles alone: any MAVLink client (MAVSDK, MAVProxy, QGC) can fly them")
     parser.add_argument("--lockstep", action="store_true",
@@ -399,6 +459,11 @@ def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
                         help="telemetry rate, e.g. LOCAL_POSITION_NED=50 (0 turns a stream off)")
     parser.add_argument("--airframe", default="sih-quad", help="airframe name or YAML file (default sih-quad)")
     parser.add_argument("--world", default="paper", help="sim world file: scale and geodetic origin (default paper)")
+    parser.add_argument("--profile", default=None, metavar="NAME|FILE",
+                        help="run this mission profile's world beside the vehicles (e.g. paper-2m1c): PoIs, mission "
+                             "energy, charging, collisions; the run ends with the episode and prints its metrics")
+    parser.add_argument("--episode-seed", type=int, default=0,
+                        help="with --profile: which episode (layout of PoIs and obstacles) to fly (default 0)")
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
@@ -412,7 +477,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
     def on_start(sim: Simulator) -> None:
         clock = "lockstep" if args.lockstep else "real time"
-        console.print(f"[bold]{len(sim.endpoints)} vehicles[/bold] ({args.uavs}), {clock}, "
+        team = str(sim.mission.profile.team) if sim.mission is not None else (args.uavs or "2m1c")
+        console.print(f"[bold]{len(sim.endpoints)} vehicles[/bold] ({team}), {clock}, "
                       f"period {sim.clock.period_s * 1e3:.0f} ms, signing {'on' if args.signing_key else 'off'}")
         for ep in sim.endpoints:
             console.print(f"  vehicle {ep.index} (system {ep.sysid}): {ep.bound[0]}:{ep.bound[1]} -> "
@@ -422,6 +488,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
                       "QGroundControl: add --gcs 127.0.0.1:14550")
         if sim.tlogs:
             console.print(f"  logs: {sim.tlogs[0].path.parent}/")
+        if sim.mission is not None:
+            m = sim.mission
+            layers = ", ".join(f"{a:.0f}" for a in m.altitudes_m)
+            console.print(f"  mission {m.profile.name}, episode seed {m.episode_seed}: {m.profile.world.max_steps} "
+                          f"steps of {m.step_s} s; altitude layers (m above ground, vehicle order): {layers}")
 
     def progress(sim: Simulator) -> None:
         parts = []
@@ -431,13 +502,15 @@ def cmd_sim(args: argparse.Namespace) -> int:
                          f"({s.pos_ned_m[0]:.1f},{s.pos_ned_m[1]:.1f},{s.pos_ned_m[2]:.1f}) {s.battery_remaining:.0%}")
         more = f" +{len(sim.endpoints) - 6}" if len(sim.endpoints) > 6 else ""
         console.print(f"t={sim.clock.sim_time_s:7.1f} s | " + " | ".join(parts) + more, highlight=False)
+        if sim.mission is not None:
+            console.print("  " + sim.mission.status(), highlight=False)
 
     report = run_sim(team=args.uavs, base_port=args.base_port, realtime=not args.lockstep,
                      duration_s=args.duration, signing_key=args.signing_key, tlog_dir=args.tlog_dir,
                      seed=args.seed, period_s=args.period, bind_base_port=args.bind_base_port,
                      port_stride=args.port_stride, bind_host=args.bind, remote_host=args.remote_host,
                      extra_remotes=tuple(args.gcs), stream_hz=dict(args.stream_rate), airframe=args.airframe,
-                     world=args.world,
+                     world=args.world, profile=args.profile, episode_seed=args.episode_seed,
                      progress=progress, on_start=on_start)
     console.print(report.summary())
     for path in report.tlogs:
