@@ -192,7 +192,66 @@ def cmd_curves(args: argparse.Namespace) -> int:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from hgam_fly.sim.runner import cmd_sim as run
+    """``hgam-fly sim``: with ``--no-agents`` the vehicles alone; otherwise the whole mission flown
+    over MAVLink by one agent process per UAV (lockstep unless ``--realtime``)."""
+    if args.no_agents:
+        from hgam_fly.sim.runner import cmd_sim as run
+
+        return run(args)
+    from hgam_fly.agent.team import fly_mission
+    from hgam_fly.profile import load_profile
+
+    profile_name = args.profile or "paper-2m1c"
+    profile = load_profile(profile_name)
+    if args.uavs is not None and args.uavs.replace(" ", "").lower() != str(profile.team):
+        raise HgamFlyError(f"--uavs {args.uavs}: profile {profile.name!r} flies {profile.team}; flying agents for "
+                           "another team needs a profile of that team (pass --profile FILE).")
+    policy = args.policy
+    if policy is None:
+        from hgam_fly.runtime.actors import shipped_policy_dir
+
+        policy = "hgam" if shipped_policy_dir("hgam", profile) is not None else "greedy"
+        if policy == "greedy":
+            console.print("[yellow]no trained HGAM policy is shipped for this profile yet: flying the greedy "
+                          "baseline[/yellow]")
+    summaries = []
+    for episode in range(args.episodes):
+        seed = args.seed + episode
+        console.print(f"[bold]{profile.name}[/bold] episode seed {seed}: {profile.team} team, policy {policy}, "
+                      f"{'real time' if args.realtime else 'lockstep'}; starting vehicles and agents ...")
+
+        def progress(sim) -> None:
+            if sim.mission is not None:
+                console.print(f"  {sim.mission.status()}", highlight=False)
+
+        result = fly_mission(profile_name, policy=policy, seed=seed, lockstep=not args.realtime,
+                             tlog_dir=args.tlog_dir, world=args.world, airframe=args.airframe, progress=progress)
+        m = result.metrics
+        out.print(f"episode seed {seed}: {result.steps}/{result.max_steps} steps, {result.cause or 'ended'}; "
+                  + "  ".join(f"{METRIC_LABELS[k]} {m[k]:.3f}" for k in METRIC_LABELS)
+                  + f"  ({result.wall_s:.1f} s wall, flight {result.flight_wall_s:.1f} s)")
+        if result.trace is not None:
+            from hgam_fly.evaluation.plot import plot_traces
+
+            path = plot_traces([result.trace], result.run_dir / "trajectory.png",
+                               title=f"{profile.name} over MAVLink: {policy}, episode seed {seed}")
+            console.print(f"  run folder {result.run_dir}: metrics.json, trajectory.png, one .tlog per vehicle "
+                          f"({path.name})")
+        summaries.append({"seed": seed, "steps": result.steps, "cause": result.cause, "metrics": m,
+                          "wall_s": result.wall_s, "run_dir": str(result.run_dir)})
+    if args.json:
+        from hgam_fly.world.metrics import summarize
+
+        payload = {"profile": profile.name, "policy": policy, "episodes": summaries,
+                   "summary": summarize([e["metrics"] for e in summaries])}
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(payload, indent=2) + "\n")
+        console.print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_agent(args: argparse.Namespace) -> int:
+    from hgam_fly.agent.cli import cmd_agent as run
 
     return run(args)
 
@@ -313,7 +372,18 @@ def build_parser() -> argparse.ArgumentParser:
     from hgam_fly.sim.runner import add_sim_arguments
 
     add_sim_arguments(sm)
+    sm.add_argument("--policy", default=None, metavar="greedy|planner|hgam|PATH",
+                    help="the agents' policy (default: the shipped HGAM policy, else greedy)")
+    sm.add_argument("--episodes", type=int, default=1, help="missions to fly, seeds --seed, --seed+1, ...")
+    sm.add_argument("--realtime", action="store_true", help="fly in real time instead of lockstep")
+    sm.add_argument("--json", default=None, metavar="FILE", help="write every episode's metrics as JSON")
     sm.set_defaults(func=cmd_sim)
+
+    ag = sub.add_parser("agent", help="one flying agent: perception, policy, safety layer, MAVLink setpoints")
+    from hgam_fly.agent.cli import add_agent_arguments
+
+    add_agent_arguments(ag)
+    ag.set_defaults(func=cmd_agent)
 
     pr = sub.add_parser("profiles", help="list the shipped mission profiles")
     pr.set_defaults(func=cmd_profiles)

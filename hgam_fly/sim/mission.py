@@ -129,6 +129,14 @@ class MissionWorld:
         self.start_xy = self.env.state.pos[0].copy()                          # (U, 2) units
         self.last: StepResult | None = None
         self.record: EpisodeRecord | None = None
+        st = self.env.state
+        # The flown episode, world step by world step, for its trajectory figure (see trace()).
+        self._trace_pos = [st.pos[0].copy()]
+        self._trace_target: list[np.ndarray] = []
+        self._trace_stored: list[np.ndarray] = []
+        self._cyl0 = st.cyl[0][st.cyl_on[0]].copy()
+        self._box0 = st.box[0][st.box_on[0]].copy()
+        self._lost = np.full(self.n_uav, -1, np.int64)
         self.started_s: float | None = None
         self.time_s = math.nan
         self.pos_xy = self.start_xy.copy()          # (U, 2) units, latest sync
@@ -233,12 +241,33 @@ class MissionWorld:
     def _after(self, result: StepResult) -> None:
         self.last = result
         out, s = self.env.out, self.env.state
+        self._trace_pos.append(s.pos[0].copy())
+        self._trace_target.append(result.info["charge_target"][0].copy())
+        self._trace_stored.append(result.info["stored"][0].copy())
+        self._lost[(~s.alive[0]) & (self._lost < 0)] = len(self._trace_pos) - 1
         self._out |= out.collided[0] & s.alive[0]
         self._out[: self.n_muav] |= out.depleted[0] & s.alive[0, : self.n_muav]
         if result.episodes:
             self.record = result.episodes[0]
 
     # ------------------------------------------------------------------ outcome
+
+    def trace(self, policy: str):
+        """The episode flown so far as an :class:`~hgam_fly.evaluation.trace.EpisodeTrace`."""
+        from hgam_fly.evaluation.trace import EpisodeTrace
+
+        s, c = self.env.state, self.n_cuav
+        w, h, _ = self.profile.world.size
+        rec = self.record
+        return EpisodeTrace(
+            policy=policy, profile=self.profile.name, seed=self.episode_seed, pos=np.array(self._trace_pos),
+            roles=("muav",) * self.n_muav + ("cuav",) * c,
+            charge_target=np.array(self._trace_target).reshape(-1, c),
+            charge_stored=np.array(self._trace_stored).reshape(-1, c),
+            poi_pos=s.poi_pos[0].copy(), poi_data0=s.poi_data0[0].copy(), poi_data=s.poi_data[0].copy(),
+            poi_on=s.poi_on[0].copy(), cylinders=s.cyl[0][s.cyl_on[0]].copy(), boxes=s.box[0][s.box_on[0]].copy(),
+            cylinders_t0=self._cyl0, boxes_t0=self._box0, size=(float(w), float(h)), lost=self._lost.copy(),
+            metrics=self.metrics, cause=rec.cause if rec is not None else "", poi_appear=s.poi_appear[0].copy())
 
     @property
     def metrics(self) -> dict[str, float]:

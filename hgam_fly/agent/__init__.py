@@ -1,0 +1,15 @@
+"""Flying agents: one per UAV, over MAVLink (issue 5).
+
+- :mod:`~hgam_fly.agent.perception`: a UAV's perception from MAVLink messages -> the world's encoder;
+- :mod:`~hgam_fly.agent.policy`: the policy one UAV flies (greedy through a world of one, exported actors);
+- :mod:`~hgam_fly.agent.agent`: :class:`Agent`, start-up, decisions, safety filter, setpoints, shutdown;
+- :mod:`~hgam_fly.agent.cli`: ``hgam-fly agent``; ``python -m hgam_fly.agent`` runs one;
+- :mod:`~hgam_fly.agent.team`: :func:`fly_mission`, the simulator plus one agent process per UAV.
+
+Nothing here imports the training code (``hgam_fly.learning``): a companion computer installs none.
+"""
+
+from hgam_fly.agent.agent import Agent, AgentConfig, AgentError, AgentReport
+from hgam_fly.agent.perception import Perception
+
+__all__ = ["Agent", "AgentConfig", "AgentError", "AgentReport", "Perception"]

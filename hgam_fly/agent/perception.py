@@ -1,0 +1,278 @@
+"""A UAV's perception rebuilt from MAVLink, turned into the actor's input by the world's own encoder.
+
+    perception = Perception(profile, index=0, scale=load_world_scale("paper"))
+    link.on_message(perception.handle)             # every message the vehicle sends
+    obs, graph, mask = perception.observe(now_s=t)  # the same arrays as the batched env's
+
+What each message gives (frames and units as :mod:`hgam_fly.sim.payload` and the hgam dialect
+define them; mission frame: x east, y north, mission units):
+
+- ``LOCAL_POSITION_NED``: own position (NED metres -> mission units via
+  :class:`~hgam_fly.sim.airframe.WorldScale`) and velocity (m/s -> units per step, the batched
+  env's ``vel``: displacement per step);
+- ``OBSTACLE_DISTANCE``: laser ranges (cm, clockwise from north) -> ``laser`` (N,) in units,
+  in the world's beam order (beam k at world angle ``2 pi k / N``), clipped at the view range;
+  a distance above ``max_distance`` is free (the view range). The wire carries whole
+  centimetres, so each range is within 0.5 cm of the world's;
+- ``HGAM_POIS_IN_VIEW``: the PoIs in view (ids, positions, remaining data), assembled from its
+  parts (same ``time_usec``); a new complete view replaces the old one;
+- ``HGAM_TEAM_STATE``: team mates (position, velocity in units per second -> units per step,
+  battery fraction, role, alive, a MUAV's mission energy for a CUAV's team block); positions
+  are predicted to the observation time along the mate's velocity (at most ``max_predict_s``);
+- ``HGAM_MISSION_STATUS``: own mission step ``t``, mission energy (remaining, charged,
+  consumed), alive.
+
+The coverage map (G, G) is kept on board, as a real team would: :func:`mark_visited` with the
+own position (a MUAV) at every observation and every MUAV mate's position as it arrives.
+
+:meth:`Perception.observe` calls :func:`hgam_fly.world.observation.encode_muav` /
+``encode_cuav`` unchanged, on arrays of the same dtypes and shapes as the batched env passes, so
+an observation from telemetry equals the env's for the same state (``tests/agent``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from hgam_fly.profile import Profile
+from hgam_fly.sim.airframe import WorldScale
+from hgam_fly.world.observation import (
+    N_NBR,
+    encode_cuav,
+    encode_muav,
+    mark_visited,
+    obs_params,
+    observation_specs,
+    scratch_size,
+)
+
+UINT16_MAX = 0xFFFF
+ROLE_MUAV, ROLE_CUAV = 0, 1
+
+
+class Perception:
+    """What one UAV knows, from the messages its vehicle sends (see the module docstring).
+
+    Arrays (vehicle index axis U, MUAVs first): ``pos`` (2,) units, ``vel`` (2,) units per step,
+    ``laser`` (N,) units, ``mates_pos`` (U, 2) units, ``mates_vel`` (U, 2) units per step,
+    ``mates_batt`` (U,) fraction, ``mates_ok`` (U,) bool (False for self and for mates never
+    heard of), ``team_energy`` (M, 2) battery units (remaining, charged), ``visited`` (G, G) bool.
+    """
+
+    def __init__(self, profile: Profile, index: int, scale: WorldScale, *, max_predict_s: float = 1.0):
+        self.profile = profile
+        self.scale = scale
+        self.index = int(index)
+        self.n_muav, self.n_uav = profile.team.muavs, profile.team.size
+        if not 0 <= self.index < self.n_uav:
+            raise ValueError(f"UAV index {index} is out of range for team {profile.team} (0..{self.n_uav - 1}).")
+        self.role = "muav" if self.index < self.n_muav else "cuav"
+        self.params = obs_params(profile)
+        self.spec = observation_specs(profile)[self.role]
+        self.unit_m = float(scale.unit_m)
+        self.step_s = float(scale.step_s)
+        self.max_predict_s = float(max_predict_s)
+        n_beams = profile.sensors.laser_beams
+        self.view = float(profile.view_range)
+        u, m = self.n_uav, self.n_muav
+        # own state
+        self.pos = np.zeros(2)
+        self.vel = np.zeros(2)
+        self.alt = math.nan                    # units above the ground
+        self.pos_ned_m = np.full(3, math.nan)
+        self.vel_ned_m_s = np.zeros(3)
+        self.position_time_s = math.nan        # vehicle clock of the last LOCAL_POSITION_NED
+        self.t = 0.0                           # mission step
+        self.energy = np.array([profile.energy.battery_initial, 0.0, 0.0]) if self.role == "muav" else np.zeros(3)
+        self.alive = True
+        self.status: Any = None                # the last HGAM_MISSION_STATUS
+        self.laser = np.full(n_beams, self.view)
+        self.laser_time_s = math.nan
+        # team mates (vehicle index order, own slot unused)
+        self.mates_pos = np.zeros((u, 2))
+        self.mates_vel = np.zeros((u, 2))
+        self.mates_vel_unit_s = np.zeros((u, 2))
+        self.mates_alt = np.zeros(u)
+        self.mates_time_s = np.full(u, -math.inf)
+        self.mates_batt = np.ones(u)
+        self.mates_role = np.zeros(u, np.int64)
+        self.mates_role[m:] = 1
+        self.mates_ok = np.zeros(u, bool)
+        self.team_energy = np.zeros((m, 2))
+        self.team_ok = np.zeros(m, bool)
+        # PoIs in view (sorted by world id: the env scans PoIs in id order, ties keep that order)
+        self.poi_ids = np.zeros(0, np.int64)
+        self.poi_pos = np.zeros((0, 2))
+        self.poi_data = np.zeros(0)
+        self.poi_ok = np.zeros(0, bool)
+        self._parts: dict[int, list[Any]] = {}
+        # coverage map and encoder buffers
+        g = profile.observation.coverage_grid
+        self.visited = np.zeros((g, g), bool)
+        self.obs = np.zeros(self.spec.size, np.float32)
+        self.graph = np.zeros((2, N_NBR), np.float32)
+        self.graph_mask = np.zeros(2, bool)
+        size = scratch_size(profile)
+        self._scratch_f = np.zeros(size)
+        self._scratch_i = np.zeros(size, np.int64)
+        self._pred_pos = np.zeros((u, 2))
+        self._one_ok = np.ones(1, bool)
+        self._beam_of_entry: dict[tuple[float, float, int], np.ndarray] = {}
+        self.counts: dict[str, int] = {}
+        self._handlers = {
+            "LOCAL_POSITION_NED": self._on_local_position,
+            "OBSTACLE_DISTANCE": self._on_obstacle_distance,
+            "HGAM_POIS_IN_VIEW": self._on_pois,
+            "HGAM_TEAM_STATE": self._on_team_state,
+            "HGAM_MISSION_STATUS": self._on_status,
+        }
+
+    # ------------------------------------------------------------------ messages
+
+    def handle(self, msg: Any) -> None:
+        """Take one decoded MAVLink message (any type; the ones listed above are used)."""
+        handler = self._handlers.get(msg.get_type())
+        if handler is not None:
+            handler(msg)
+            name = msg.get_type()
+            self.counts[name] = self.counts.get(name, 0) + 1
+
+    @property
+    def has_position(self) -> bool:
+        return bool(np.isfinite(self.pos_ned_m).all())
+
+    def _on_local_position(self, msg: Any) -> None:
+        ned = np.array([msg.x, msg.y, msg.z], dtype=np.float64)
+        vel = np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64)
+        if not (np.isfinite(ned).all() and np.isfinite(vel).all()):
+            return
+        self.pos_ned_m, self.vel_ned_m_s = ned, vel
+        xy, alt = self.scale.from_ned_m(ned)
+        self.pos[:] = xy
+        self.alt = float(alt)
+        # (east, north) m/s -> units per step, the batched env's velocity
+        self.vel[0] = vel[1] * self.step_s / self.unit_m
+        self.vel[1] = vel[0] * self.step_s / self.unit_m
+        self.position_time_s = msg.time_boot_ms / 1000.0
+
+    def _beams(self, increment_deg: float, offset_deg: float, count: int) -> np.ndarray:
+        """World beam index of each OBSTACLE_DISTANCE entry (entry j points ``offset + j * inc``
+        degrees clockwise from north; world beam k points ``360 k / N`` counter-clockwise from east)."""
+        key = (increment_deg, offset_deg, count)
+        beams = self._beam_of_entry.get(key)
+        if beams is None:
+            n = self.laser.shape[0]
+            world_deg = 90.0 - (offset_deg + increment_deg * np.arange(count))
+            beams = np.round(world_deg / (360.0 / n)).astype(np.int64) % n
+            self._beam_of_entry[key] = beams
+        return beams
+
+    def _on_obstacle_distance(self, msg: Any) -> None:
+        if msg.frame not in (0, 12):   # MAV_FRAME_GLOBAL, MAV_FRAME_LOCAL_NED: angles from north
+            return
+        inc = float(msg.increment_f) if msg.increment_f > 0 else float(msg.increment)
+        if not inc > 0:
+            return
+        dist = np.asarray(msg.distances, dtype=np.int64)
+        used = int(np.count_nonzero(dist != UINT16_MAX)) if (dist == UINT16_MAX).any() else dist.shape[0]
+        used = min(used, round(360.0 / inc))
+        dist = dist[:used]
+        beams = self._beams(inc, float(msg.angle_offset), used)
+        ranges = np.minimum(dist / 100.0 / self.unit_m, self.view)
+        ranges = np.where(dist > msg.max_distance, self.view, ranges)
+        self.laser[beams] = ranges
+        self.laser_time_s = msg.time_usec / 1e6
+
+    def _on_pois(self, msg: Any) -> None:
+        parts = self._parts.setdefault(int(msg.time_usec), [])
+        parts.append(msg)
+        if len(self._parts) > 4:   # keep the few newest views being assembled
+            for stamp in sorted(self._parts)[:-4]:
+                del self._parts[stamp]
+        if sum(p.count for p in parts) < msg.total:
+            return
+        ids, xs, ys, rem = [], [], [], []
+        for p in sorted(parts, key=lambda q: q.offset):
+            n = p.count
+            ids += list(p.poi_id[:n])
+            xs += list(p.x[:n])
+            ys += list(p.y[:n])
+            rem += list(p.remaining[:n])
+        del self._parts[int(msg.time_usec)]
+        order = np.argsort(np.asarray(ids, np.int64), kind="stable")
+        self.poi_ids = np.asarray(ids, np.int64)[order]
+        self.poi_pos = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], -1)[order].reshape(-1, 2)
+        self.poi_data = np.asarray(rem, np.float64)[order]
+        self.poi_ok = np.ones(len(ids), bool)
+
+    def _on_team_state(self, msg: Any) -> None:
+        j = int(msg.mate_system) - 1
+        if not 0 <= j < self.n_uav or j == self.index:
+            return
+        sample_s = msg.time_usec / 1e6
+        if sample_s < self.mates_time_s[j]:
+            return      # an older copy overtaken by a newer one
+        self.mates_time_s[j] = sample_s
+        self.mates_pos[j] = (msg.x, msg.y)
+        self.mates_alt[j] = msg.z
+        self.mates_vel_unit_s[j] = (msg.vx, msg.vy)
+        self.mates_vel[j] = self.mates_vel_unit_s[j] * self.step_s
+        self.mates_batt[j] = msg.battery if math.isfinite(msg.battery) else 1.0
+        self.mates_role[j] = ROLE_CUAV if msg.role == ROLE_CUAV else ROLE_MUAV
+        self.mates_ok[j] = bool(msg.alive)
+        if j < self.n_muav:
+            self.team_energy[j] = (msg.energy_remaining, msg.energy_charged)
+            self.team_ok[j] = bool(msg.alive)
+            if msg.alive:
+                mark_visited(self.visited, self.mates_pos[j:j + 1], self._one_ok, self.params.width,
+                             self.params.height)
+
+    def _on_status(self, msg: Any) -> None:
+        self.status = msg
+        self.t = float(msg.step)
+        self.alive = bool(msg.alive)
+        if self.role == "muav":
+            self.energy[:] = (msg.energy_remaining, msg.energy_charged, msg.energy_consumed)
+            self.team_energy[self.index] = (msg.energy_remaining, msg.energy_charged)
+            self.team_ok[self.index] = bool(msg.alive)
+
+    # ------------------------------------------------------------------ the observation
+
+    def observe(self, now_s: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The actor's input now: observation (D,) float32, local graph (2, Dn) float32 and its
+        mask (2,) bool (views of internal buffers; copy to keep). ``now_s`` (vehicle clock, s):
+        predict team mates to this time; None uses their last reported positions."""
+        p = self.params
+        if self.role == "muav":
+            self.team_energy[self.index] = self.energy[:2]
+            self.team_ok[self.index] = self.alive
+            if self.alive:
+                mark_visited(self.visited, self.pos[None], self._one_ok, p.width, p.height)
+        pred = self._pred_pos
+        pred[:] = self.mates_pos
+        if now_s is not None:
+            age = np.clip(now_s - self.mates_time_s, 0.0, self.max_predict_s)
+            age = np.where(np.isfinite(age), age, 0.0)
+            pred += self.mates_vel_unit_s * age[:, None]
+        pred[self.index] = self.pos
+        team_pos = pred[: self.n_muav]
+        if self.role == "muav":
+            encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self.vel, self.t, self.energy,
+                        pred, self.mates_vel, self.mates_batt, self.mates_role, self.mates_ok,
+                        self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f, self._scratch_i)
+        else:
+            encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self.vel, self.t,
+                        pred, self.mates_vel, self.mates_batt, self.mates_role, self.mates_ok,
+                        np.ascontiguousarray(team_pos), self.team_energy, self.team_ok, self.visited,
+                        self._scratch_f, self._scratch_i)
+        return self.obs, self.graph, self.graph_mask
+
+    def same_layer_mates(self, tolerance: float) -> np.ndarray:
+        """Indices of known, alive mates whose altitude is within ``tolerance`` units of ours."""
+        if not math.isfinite(self.alt):
+            return np.zeros(0, np.int64)
+        near = self.mates_ok & (np.abs(self.mates_alt - self.alt) <= tolerance)
+        return np.flatnonzero(near)

@@ -1,0 +1,120 @@
+"""Policies for one flying UAV: a decentralized batch policy seen through a world of one, or exported actors.
+
+    policy = load_agent_policy("greedy", profile, index=0)        # or an exported folder, or "hgam"
+    action = policy.act(obs, graph, mask)                         # (2,) heading in [-1, 1]
+
+A batch policy (:mod:`hgam_fly.baselines`) acts on ``(B, U, ...)`` observations; a UAV has only its
+own. :class:`OneWorldPolicy` places the UAV's observation in its row of a batch of one world
+(the other rows of its role hold copies of it, rows of the other role zeros: a decentralized
+policy computes each row from that row alone) and returns that row's action. Only policies that
+read nothing but ``obs`` can fly this way (``greedy``, ``random``); ``planner`` plans from the
+whole world's layout and is refused.
+
+Exported actors (``muav.pt`` / ``cuav.pt`` + ``manifest.json``, :mod:`hgam_fly.runtime.actors`)
+are called directly with a batch of one. Nothing here imports the training code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from hgam_fly.errors import PolicyError
+from hgam_fly.profile import Profile
+from hgam_fly.world.observation import N_NBR, observation_specs
+
+OBS_ONLY_POLICIES = ("greedy", "random")
+
+
+class AgentPolicy(Protocol):
+    name: str
+
+    def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Heading (2,) in [-1, 1] from one UAV's observation (D,), graph (2, Dn) and mask (2,)."""
+
+
+class _WorldOfOne:
+    """What a decentralized batch policy may read of the env: its size and profile."""
+
+    num_envs = 1
+
+    def __init__(self, profile: Profile):
+        self.profile = profile
+        self.n_uav = profile.team.size
+        self.n_muav, self.n_cuav = profile.team.muavs, profile.team.cuavs
+
+
+class OneWorldPolicy:
+    """A batch policy that reads observations only, run for one UAV (see the module docstring)."""
+
+    def __init__(self, batch_policy, profile: Profile, index: int):
+        from hgam_fly.env.batched import Observation
+
+        self._observation = Observation
+        self.policy = batch_policy
+        self.name = getattr(batch_policy, "name", type(batch_policy).__name__)
+        self.index = int(index)
+        m, c = profile.team.muavs, profile.team.cuavs
+        self.role = "muav" if self.index < m else "cuav"
+        self.row = self.index if self.role == "muav" else self.index - m
+        specs = observation_specs(profile)
+        self.env = _WorldOfOne(profile)
+        self.muav = np.zeros((1, m, specs["muav"].size), np.float32)
+        self.cuav = np.zeros((1, c, specs["cuav"].size), np.float32)
+        self.graph = np.zeros((1, m + c, 2, N_NBR), np.float32)
+        self.graph_mask = np.zeros((1, m + c, 2), bool)
+        self.alive = np.ones((1, m + c), bool)
+        batch_policy.reset(self.env, np.arange(1))
+
+    def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        rows = self.muav if self.role == "muav" else self.cuav
+        rows[0, :] = obs
+        self.graph[0, :] = graph
+        self.graph_mask[0, :] = mask
+        batch = self._observation(self.muav, self.cuav, self.graph, self.graph_mask, self.alive)
+        actions = np.asarray(self.policy.act(self.env, batch), dtype=np.float64)
+        return actions[0, self.index]
+
+
+class ExportedActorPolicy:
+    """Exported TorchScript actors (one role's actor used), checked against the profile."""
+
+    def __init__(self, folder: str | Path, profile: Profile, index: int, name: str | None = None):
+        from hgam_fly.runtime.actors import load_actors
+
+        self.bundle = load_actors(folder, profile)
+        self.role = "muav" if index < profile.team.muavs else "cuav"
+        self.name = name or self.bundle.manifest.get("algo", "actor")
+
+    def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        return self.bundle.act_role(self.role, obs[None], graph[None], mask[None])[0]
+
+
+def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0) -> AgentPolicy:
+    """The policy one UAV flies: ``greedy`` / ``random`` (seeded with ``seed``), a shipped learned
+    policy's name (``policies/<profile>-<name>/``) or the path of an exported folder."""
+    if spec in OBS_ONLY_POLICIES:
+        if spec == "greedy":
+            from hgam_fly.baselines.greedy import GreedyPolicy
+
+            return OneWorldPolicy(GreedyPolicy(profile, seed=seed), profile, index)
+        from hgam_fly.baselines.base import RandomPolicy
+
+        return OneWorldPolicy(RandomPolicy(profile, seed=seed), profile, index)
+    if spec == "planner":
+        raise PolicyError("the planner plans from the whole world's layout, which a flying agent does not have; "
+                          f"fly one of {', '.join(OBS_ONLY_POLICIES)} or an exported actor folder.")
+    from hgam_fly.runtime.actors import shipped_policy_dir
+
+    shipped = shipped_policy_dir(spec, profile)
+    if shipped is not None:
+        return ExportedActorPolicy(shipped, profile, index, name=spec)
+    path = Path(spec)
+    if (path / "manifest.json").is_file():
+        return ExportedActorPolicy(path, profile, index)
+    raise PolicyError(
+        f"Unknown agent policy {spec!r} for profile {profile.name!r}: give one of {', '.join(OBS_ONLY_POLICIES)}, "
+        f"a shipped learned policy (policies/{profile.name}-<name>/), or an exported folder with manifest.json "
+        "(`hgam-fly export`); a training checkpoint must be exported first.")

@@ -1,0 +1,210 @@
+"""A whole mission over MAVLink: the simulator with the mission world, one agent OS process per UAV.
+
+    result = fly_mission("paper-2m1c", policy="greedy", seed=0, lockstep=True)
+    print(result.summary())            # steps, end, C, omega, upsilon, D, F, wall time
+    result.tlogs                       # one .tlog per vehicle
+
+The runner builds the :class:`~hgam_fly.sim.mission.MissionWorld` (episode ``seed``) and the fleet
+at its start positions inside its walls, binds every vehicle's endpoint, spawns ``python -m
+hgam_fly.agent`` for each UAV (vehicle ``i`` sends to the agent's port ``base_port + i``), waits
+until every agent has bound its port and warmed up (the ``ready:`` line of its log), and only
+then starts the simulator's clock in a thread. It returns when the episode ends (or
+``max_wall_s``). Whatever happens (an agent failing to start, an exception, Ctrl-C), the
+``finally`` stops the clock, asks each agent to stop (SIGTERM: Hold, Land, exit), kills any
+that do not exit within ``stop_timeout_s`` and waits for every child: no process is left behind.
+
+Everything a run leaves goes to ``tlog_dir/<stamp>/``: ``vehicle-<sysid>.tlog``,
+``agent-<i>.log`` (its stderr), ``agent-<i>.json`` (its report: decisions, safety
+interventions, fallbacks, decision latency p50/p99).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hgam_fly.agent.cli import READY
+from hgam_fly.sim.errors import SimError
+from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
+
+FLY_PERIOD_S = 0.05   # lockstep control period: setpoints at 20 Hz of vehicle time (MAVSDK's rate), 10 per mission step
+
+
+class TeamError(SimError):
+    """The team could not be started (an agent did not come up) or flown."""
+
+
+@dataclass
+class TeamResult:
+    """What one mission flown by agents gave."""
+
+    metrics: dict[str, float]
+    steps: int
+    max_steps: int
+    ended: bool
+    cause: str
+    wall_s: float                      # the whole call: start-up, flight, shutdown
+    flight_wall_s: float               # the simulator's clock running
+    sim_time_s: float
+    lockstep_timeouts: int
+    tlogs: list[Path]
+    run_dir: Path
+    agents: list[dict] = field(default_factory=list)         # each agent's report (None if it wrote none)
+    exit_codes: list[int | None] = field(default_factory=list)
+    pids: list[int] = field(default_factory=list)             # the agent processes (all reaped on return)
+    sim: SimReport | None = None
+    trace: object | None = None        # the flown episode (EpisodeTrace) for its trajectory figure
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_time_s / self.flight_wall_s if self.flight_wall_s > 0 else math.nan
+
+    def summary(self) -> str:
+        values = "  ".join(f"{k} {v:.3f}" for k, v in self.metrics.items())
+        return (f"{self.steps}/{self.max_steps} steps ({self.cause}) | {values} | {self.sim_time_s:.0f} s flown in "
+                f"{self.flight_wall_s:.1f} s wall ({self.realtime_factor:.1f}x real time), {self.wall_s:.1f} s in all, "
+                f"{self.lockstep_timeouts} lockstep timeouts")
+
+
+def _stop_children(procs: list[subprocess.Popen], timeout_s: float) -> list[int | None]:
+    """SIGTERM every child still running, wait up to ``timeout_s`` in all, kill the rest, reap all."""
+    for proc in procs:
+        if proc.poll() is None:
+            try:
+                proc.send_signal(signal.SIGTERM)
+            except OSError:
+                pass
+    deadline = time.monotonic() + timeout_s
+    for proc in procs:
+        try:
+            proc.wait(max(deadline - time.monotonic(), 0.01))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    for proc in procs:
+        try:
+            proc.wait(5.0)
+        except subprocess.TimeoutExpired:   # pragma: no cover - a process that survives SIGKILL
+            pass
+    return [proc.returncode for proc in procs]
+
+
+def _wait_ready(procs: list[subprocess.Popen], logs: list[Path], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    pending = set(range(len(procs)))
+    while pending:
+        for i in sorted(pending):
+            if procs[i].poll() is not None:
+                tail = logs[i].read_text(errors="replace")[-2000:] if logs[i].exists() else ""
+                raise TeamError(f"agent {i} exited with status {procs[i].returncode} before it was ready; "
+                                f"its log {logs[i]} ends with:\n{tail}")
+            if logs[i].exists() and READY in logs[i].read_text(errors="replace"):
+                pending.discard(i)
+        if not pending:
+            return
+        if time.monotonic() > deadline:
+            raise TeamError(f"agents {sorted(pending)} were not ready within {timeout_s} s (see their logs in "
+                            f"{logs[0].parent}); the machine may be overloaded: raise agent_start_timeout_s.")
+        time.sleep(0.05)
+
+
+def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed: int = 0, lockstep: bool = True, *,
+                period_s: float | None = None, base_port: int | None = None, bind_base_port: int | None = None,
+                tlog_dir: str | Path = DEFAULT_TLOG_DIR, world: str = "paper", airframe: str = "sih-quad",
+                max_wall_s: float = 900.0, agent_start_timeout_s: float = 90.0, stop_timeout_s: float = 5.0,
+                lockstep_timeout_s: float = 5.0, agent_args: tuple[str, ...] = (),
+                progress: Callable[[Simulator], None] | None = None, progress_every_s: float = 1.0,
+                python: str = sys.executable) -> TeamResult:
+    """Fly one mission of ``profile`` (a shipped name or a YAML path; episode ``seed``) with one
+    ``policy`` agent process per UAV; returns its metrics and logs (see the module docstring).
+
+    ``period_s``: the simulator's control period (default :data:`FLY_PERIOD_S` in lockstep, the
+    simulator's 0.01 s in real time). ``agent_args``: extra ``hgam-fly agent`` options for every
+    agent. ``progress(sim)`` is called every ``progress_every_s`` wall seconds while it flies.
+    """
+    from hgam_fly.sim.airframe import load_world_scale
+    from hgam_fly.sim.mission import MissionWorld
+
+    wall0 = time.perf_counter()
+    mission = MissionWorld(profile, seed, world=world)
+    n = mission.n_uav
+    origin = load_world_scale(world).origin
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(tlog_dir) / stamp
+    for k in range(1, 1000):
+        if not run_dir.exists():
+            break
+        run_dir = Path(tlog_dir) / f"{stamp}-{k}"
+    run_dir.mkdir(parents=True)
+    if period_s is None and lockstep:
+        period_s = FLY_PERIOD_S
+    cfg = SimConfig(realtime=not lockstep, period_s=period_s, seed=seed, base_port=base_port,
+                    bind_base_port=bind_base_port, tlog_dir=run_dir, lockstep_timeout_s=lockstep_timeout_s,
+                    geo_origin_deg=(origin.lat_deg, origin.lon_deg))
+    fleet = make_fleet(str(mission.profile.team), airframe=airframe, world=world, starts_ned_m=mission.start_ned_m(),
+                       geofence_ned_m=mission.geofence_ned_m)
+    procs: list[subprocess.Popen] = []
+    logs = [run_dir / f"agent-{i}.log" for i in range(n)]
+    reports = [run_dir / f"agent-{i}.json" for i in range(n)]
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    sim = Simulator(fleet, cfg, mission=mission)
+    thread = None
+    flight_wall = 0.0
+    exit_codes: list[int | None] = []
+    try:
+        for i, ep in enumerate(sim.endpoints):
+            host, port = ep.remote
+            cmd = [python, "-m", "hgam_fly.agent", "--connect", f"udpin://{host}:{port}", "--index", str(i),
+                   "--profile", str(profile), "--policy", policy, "--world", str(world), "--airframe", str(airframe),
+                   "--seed", str(seed), "--report", str(reports[i]), "--max-wall", str(max_wall_s),
+                   *(["--lockstep"] if lockstep else []), *agent_args]
+            with open(logs[i], "wb") as log:
+                procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
+                                              env=env))
+        _wait_ready(procs, logs, agent_start_timeout_s)
+        t_fly = time.perf_counter()
+        thread = sim.start_background(max_wall_s=max_wall_s)
+        next_progress = time.perf_counter() + progress_every_s
+        while thread.is_alive():
+            thread.join(0.2)
+            if all(proc.poll() is not None for proc in procs):
+                sim.stop()               # nobody left to fly: end the run instead of timing out every step
+            if progress is not None and time.perf_counter() >= next_progress:
+                progress(sim)
+                next_progress = time.perf_counter() + progress_every_s
+        flight_wall = time.perf_counter() - t_fly
+    finally:
+        sim.stop()
+        if thread is not None:
+            thread.join(10.0)
+        exit_codes = _stop_children(procs, stop_timeout_s)
+        sim.close()
+    report: SimReport | None = getattr(sim, "result", None)
+    if report is None:
+        raise TeamError(f"the simulator thread did not finish; see the logs in {run_dir}.")
+    outcome = report.mission
+    agents = []
+    for path in reports:
+        try:
+            agents.append(json.loads(path.read_text()))
+        except (OSError, json.JSONDecodeError):
+            agents.append(None)
+    result = TeamResult(
+        metrics=dict(outcome.metrics), steps=outcome.steps, max_steps=outcome.max_steps, ended=outcome.ended,
+        cause=outcome.cause, wall_s=time.perf_counter() - wall0, flight_wall_s=flight_wall,
+        sim_time_s=report.sim_time_s, lockstep_timeouts=report.lockstep_timeouts, tlogs=list(report.tlogs),
+        run_dir=run_dir, agents=agents, exit_codes=exit_codes, pids=[proc.pid for proc in procs], sim=report,
+        trace=mission.trace(policy))
+    (run_dir / "metrics.json").write_text(json.dumps(
+        {"profile": str(profile), "policy": policy, "seed": seed, "lockstep": lockstep, "steps": result.steps,
+         "cause": result.cause, "metrics": result.metrics, "wall_s": result.wall_s,
+         "flight_wall_s": result.flight_wall_s, "sim_time_s": result.sim_time_s,
+         "lockstep_timeouts": result.lockstep_timeouts, "agents": agents}, indent=2))
+    return result

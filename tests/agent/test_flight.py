@@ -1,0 +1,111 @@
+"""Agents against the simulator over UDP: the start-up sequence, and a short mission flown by a team.
+
+Both run the lockstep clock (time waits for the agents), so they take the same simulated course
+however busy the machine is; the mission test spawns real agent processes and is marked slow.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+from pathlib import Path
+
+import pytest
+import yaml
+
+from hgam_fly.agent.agent import PHASES, Agent, AgentConfig
+from hgam_fly.agent.team import TeamError, fly_mission
+from hgam_fly.resources import resource_dir
+from hgam_fly.sim.mission import MissionWorld
+from hgam_fly.sim.runner import SimConfig, Simulator, make_fleet
+from tests.sim.fakes import free_base_port
+
+
+def _profile_copy(tmp_path: Path, **world) -> Path:
+    """paper-2m1c with some ``world`` (and ``team``) fields changed, as a YAML file."""
+    raw = yaml.safe_load((resource_dir("mission_profiles") / "paper-2m1c.yaml").read_text())
+    team = world.pop("team", None)
+    if team is not None:
+        raw["team"] = team
+    raw["world"].update(world)
+    raw["name"] = "paper-2m1c-test"
+    path = tmp_path / "profile.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+def test_start_up_reaches_offboard_on_the_altitude_layer(tmp_path):
+    profile = _profile_copy(tmp_path, team="1m0c", max_steps=24)
+    mission = MissionWorld(str(profile), 0)
+    base = free_base_port(1)
+    fleet = make_fleet("1m0c", starts_ned_m=mission.start_ned_m(), geofence_ned_m=mission.geofence_ned_m)
+    cfg = SimConfig(realtime=False, period_s=0.05, base_port=base, bind_base_port=base + 2000)
+    agent = Agent(AgentConfig(connect=f"udpin://127.0.0.1:{base}", index=0, profile=str(profile), lockstep=True,
+                              max_wall_s=60.0))
+    agent.open()                                   # bound before the vehicle's first frame
+    with Simulator(fleet, cfg, mission=mission) as sim:
+        thread = sim.start_background(max_wall_s=60.0)
+        try:
+            report = agent.run()
+        finally:
+            sim.stop()
+            thread.join(10.0)
+    at = report.phase_at_s
+    order = [p for p in PHASES if p in at]
+    assert order == list(PHASES[: PHASES.index("mission") + 1])        # every step, once, in order
+    assert [at[p] for p in order] == sorted(at[p] for p in order)
+    assert math.isfinite(report.offboard_at_s)
+    assert report.layer_alt_m == pytest.approx(20.0)                    # 1.0 unit at 20 m per unit
+    assert abs(report.alt_at_mission_m - 20.0) <= 0.8                   # within NAV_MC_ALT_RAD, in OFFBOARD
+    assert report.decisions > 0 and report.last_mission_step == 23 and report.exit_reason == "mission ended"
+    assert sim.result.lockstep_timeouts == 0
+    assert not any(t.name == "hgam-sim" and t.is_alive() for t in threading.enumerate())
+
+
+def _children() -> list[int]:
+    """Processes whose parent is this one (Linux /proc)."""
+    me, out = os.getpid(), []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == me:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def test_an_agent_that_cannot_start_fails_the_run_and_leaves_no_process(tmp_path):
+    base = free_base_port(3)
+    with pytest.raises(TeamError, match="before it was ready"):
+        fly_mission(_profile_copy(tmp_path, max_steps=10), policy="no-such-policy", base_port=base,
+                    bind_base_port=base + 2000, tlog_dir=tmp_path / "runs", agent_start_timeout_s=60.0)
+    assert _children() == []
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.slow
+def test_a_short_mission_flown_by_greedy_agents_ends_with_metrics_and_no_process_left(tmp_path):
+    profile = _profile_copy(tmp_path, max_steps=60)
+    base = free_base_port(3)
+    result = fly_mission(profile, policy="greedy", seed=0, lockstep=True, base_port=base, bind_base_port=base + 2000,
+                         tlog_dir=tmp_path / "runs", max_wall_s=120.0)
+    assert result.ended and result.steps == 60 and result.cause == "time limit"
+    assert set(result.metrics) == {"C", "omega", "upsilon", "D", "F"}
+    assert result.metrics["C"] > 0                                      # the MUAVs collected on their layers
+    assert result.lockstep_timeouts == 0
+    assert len(result.tlogs) == 3 and all(p.stat().st_size > 0 for p in result.tlogs)
+    assert all(code is not None for code in result.exit_codes) and all(_gone(pid) for pid in result.pids)
+    assert _children() == []
+    for i, rep in enumerate(result.agents):
+        assert rep is not None and rep["index"] == i and rep["decisions"] > 0, rep
+        assert rep["exit_reason"] == "mission ended" and rep["fallbacks"] == 0
+    assert (result.run_dir / "metrics.json").is_file()
