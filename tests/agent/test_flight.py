@@ -6,6 +6,7 @@ however busy the machine is; the mission test spawns real agent processes and is
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import threading
@@ -109,3 +110,23 @@ def test_a_short_mission_flown_by_greedy_agents_ends_with_metrics_and_no_process
         assert rep is not None and rep["index"] == i and rep["decisions"] > 0, rep
         assert rep["exit_reason"] == "mission ended" and rep["fallbacks"] == 0
     assert (result.run_dir / "metrics.json").is_file()
+
+
+@pytest.mark.slow
+def test_hgam_fly_sim_front_door_flies_a_short_mission(tmp_path, capsys):
+    """``hgam-fly sim --uavs 2m1c`` end to end (short horizon): metrics printed, run folder written."""
+    from hgam_fly.cli import main
+
+    profile = _profile_copy(tmp_path, max_steps=30)
+    out_json = tmp_path / "sim.json"
+    code = main(["sim", "--uavs", "2m1c", "--profile", str(profile), "--policy", "greedy",
+                 "--tlog-dir", str(tmp_path / "runs"), "--json", str(out_json)])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "30/30 steps" in printed and "C " in printed
+    payload = json.loads(out_json.read_text())
+    episode = payload["episodes"][0]
+    assert episode["steps"] == 30 and 0.0 <= episode["metrics"]["C"] <= 1.0
+    run_dir = Path(episode["run_dir"])
+    assert (run_dir / "metrics.json").is_file() and (run_dir / "trajectory.png").is_file()
+    assert len(list(run_dir.glob("*.tlog"))) == 3
