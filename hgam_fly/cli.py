@@ -372,7 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     from hgam_fly.sim.runner import add_sim_arguments
 
     add_sim_arguments(sm)
-    sm.add_argument("--policy", default=None, metavar="greedy|planner|hgam|PATH",
+    sm.add_argument("--policy", default=None, metavar="greedy|random|hgam|PATH",
                     help="the agents' policy (default: the shipped HGAM policy, else greedy)")
     sm.add_argument("--episodes", type=int, default=1, help="missions to fly, seeds --seed, --seed+1, ...")
     sm.add_argument("--realtime", action="store_true", help="fly in real time instead of lockstep")
