@@ -72,7 +72,14 @@ from numba import njit
 
 from hgam_fly.baselines.steering import steer
 from hgam_fly.errors import PolicyError
-from hgam_fly.world.geometry import beam_directions, box_signed_distance, cast_lasers, clearance, obstacle_distance
+from hgam_fly.world.geometry import (
+    beam_directions,
+    box_signed_distance,
+    cast_lasers,
+    clearance,
+    obstacle_distance,
+    ray_box,
+)
 from hgam_fly.world.layout import points_clearance
 from hgam_fly.world.rules import apply_energy, charge_targets, collect
 
@@ -98,30 +105,13 @@ def _seg_box_dist(ax, ay, bx, by, cx, cy, hx, hy):
     """Distance from segment ab to an axis-aligned box; 0 when they intersect."""
     dx = bx - ax
     dy = by - ay
-    t0 = 0.0
-    t1 = 1.0
-    hit = True
-    if abs(dx) < 1e-12:
-        if abs(ax - cx) > hx:
-            hit = False
+    length = math.hypot(dx, dy)
+    if length < 1e-12:
+        hit = box_signed_distance(ax, ay, cx, cy, hx, hy) <= 0.0
     else:
-        u = (cx - hx - ax) / dx
-        v = (cx + hx - ax) / dx
-        if u > v:
-            u, v = v, u
-        t0 = max(t0, u)
-        t1 = min(t1, v)
-    if abs(dy) < 1e-12:
-        if abs(ay - cy) > hy:
-            hit = False
-    else:
-        u = (cy - hy - ay) / dy
-        v = (cy + hy - ay) / dy
-        if u > v:
-            u, v = v, u
-        t0 = max(t0, u)
-        t1 = min(t1, v)
-    if hit and t0 <= t1:
+        # the segment meets the box where the ray from a along it does, within its length
+        hit = ray_box(ax, ay, dx / length, dy / length, cx, cy, hx, hy) <= length
+    if hit:
         return 0.0
     d = min(box_signed_distance(ax, ay, cx, cy, hx, hy), box_signed_distance(bx, by, cx, cy, hx, hy))
     for sx in (-1.0, 1.0):
