@@ -1,7 +1,11 @@
-"""The ``hgam-fly`` command line: a thin layer over the library.
+"""hgam-fly: learn and fly real-time coordination of mission and charging UAV teams.
 
-    hgam-fly eval  --profile paper-2m1c --policy greedy,planner --episodes 100 --seed 0
-    hgam-fly bench env --num-envs 1024 --steps 200
+    hgam-fly sim --uavs 2m1c                 # the whole mission over MAVLink, one agent per UAV
+    hgam-fly eval --profile paper-2m1c --policy greedy,planner --episodes 100 --seed 0
+    hgam-fly train --profile paper-2m1c --algo hgam --seed 0
+    hgam-fly export --checkpoint runs/RUN --out policies/paper-2m1c-hgam
+    hgam-fly sim --no-agents --uavs 2m1c     # the vehicles alone, for any MAVLink client
+    hgam-fly bench env|sim|learner
     hgam-fly profiles
 
 Errors we raise on purpose (:class:`hgam_fly.errors.HgamFlyError`) are printed as one sentence
@@ -291,7 +295,9 @@ def cmd_profiles(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hgam-fly", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="hgam-fly", description=__doc__.split("\n")[0],
+                                     epilog="\n".join(__doc__.split("\n")[2:10]),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
 
     ev = sub.add_parser("eval", help="evaluate policies over seeded episodes (the paper's tables)")
