@@ -126,8 +126,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         console.print("[red]error:[/red] training needs PyTorch: pip install 'hgam-fly[train]' "
                       "(and the torch build for your machine).")
         return 2
+    import signal
+
     from hgam_fly.learning.train import TrainConfig, train
 
+    def stop(signum, frame):  # noqa: ARG001 - signal handler signature
+        raise KeyboardInterrupt
+
+    # A run started in the background (nohup ... &) inherits an ignored SIGINT: make `kill` (TERM)
+    # and Ctrl-C both end it through the trainer's finally, which writes a last checkpoint.
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
     out_dir = args.out or f"runs/{args.profile}-{args.algo}-s{args.seed}"
     tuning = {k: v for k, v in (("noise_start", args.noise_start), ("updates_per_step", args.updates_per_step))
               if v is not None}
