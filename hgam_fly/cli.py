@@ -130,7 +130,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     from hgam_fly.learning.train import TrainConfig, train
 
-    def stop(signum, frame):  # noqa: ARG001 - signal handler signature
+    def stop(signum, frame):
         raise KeyboardInterrupt
 
     # A run started in the background (nohup ... &) inherits an ignored SIGINT: make `kill` (TERM)
