@@ -129,6 +129,23 @@ class Trainer:
         a += self.rng.normal(0.0, self.noise_std(), a.shape)
         return np.clip(a, -1.0, 1.0)
 
+    def collect_step(self, obs, action: np.ndarray, demo: bool = False):
+        """Step the env with ``action``, store the N-step transitions that became complete (flagged
+        ``demo`` or not), count the env steps; returns the StepResult."""
+        before = obs_bundle(obs)
+        res = self.env.step(action)
+        after = obs_bundle(res.obs)
+        if res.final is not None:
+            # Where an episode ended, the transition's next observation is its last one.
+            after = tuple(a.copy() for a in after)
+            for a, f in zip(after, obs_bundle(res.final), strict=True):
+                a[res.final_envs] = f
+        ready = self.nstep.push(before, action.astype(np.float32), res.reward, res.terminated, res.truncated, after)
+        if ready:
+            self.replay.add(_flatten(ready, demo=demo))
+        self.env_steps += self.cfg.num_envs
+        return res
+
     # --- learning ----------------------------------------------------------------------
     def learn(self) -> dict[str, float]:
         c = self.cfg
@@ -169,19 +186,10 @@ class Trainer:
             action = teacher.act(self.env, obs)
             moving = np.linalg.norm(action, axis=-1, keepdims=True) > 0
             action = np.clip(action + moving * self.rng.normal(0.0, c.demo_noise, action.shape), -1.0, 1.0)
-            before = obs_bundle(obs)
-            res = self.env.step(action)
-            after = obs_bundle(res.obs)
+            res = self.collect_step(obs, action, demo=True)
             if res.final is not None:
-                after = tuple(a.copy() for a in after)
-                for a, f in zip(after, obs_bundle(res.final), strict=True):
-                    a[res.final_envs] = f
                 teacher.reset(self.env, res.final_envs)
-            ready = self.nstep.push(before, action.astype(np.float32), res.reward, res.terminated, res.truncated, after)
-            if ready:
-                self.replay.add(_flatten(ready, demo=True))
             obs = res.obs
-            self.env_steps += c.num_envs
             done += len(res.episodes)
             for ep in res.episodes:
                 self.episodes += 1
@@ -285,19 +293,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
     try:
         while tr.env_steps < cfg.budget:
             action = tr.act(obs)
-            before = obs_bundle(obs)
-            res = tr.env.step(action)
-            after = obs_bundle(res.obs)
-            if res.final is not None:
-                # Where an episode ended, the transition's next observation is its last one.
-                after = tuple(a.copy() for a in after)
-                for a, f in zip(after, obs_bundle(res.final), strict=True):
-                    a[res.final_envs] = f
-            done_tr = tr.nstep.push(before, action.astype(np.float32), res.reward, res.terminated, res.truncated, after)
-            if done_tr:
-                tr.replay.add(_flatten(done_tr))
+            res = tr.collect_step(obs, action)
             obs = res.obs
-            tr.env_steps += cfg.num_envs
             for ep in res.episodes:
                 tr.episodes += 1
                 tr.recent.append(_episode_row(ep, tr.env.n_muav, tr.env.n_cuav))
