@@ -131,18 +131,13 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     """
     from hgam_fly.sim.airframe import load_world_scale
     from hgam_fly.sim.mission import MissionWorld
+    from hgam_fly.sim.tlog import new_run_dir
 
     wall0 = time.perf_counter()
     mission = MissionWorld(profile, seed, world=world)
     n = mission.n_uav
     origin = load_world_scale(world).origin
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(tlog_dir) / stamp
-    for k in range(1, 1000):
-        if not run_dir.exists():
-            break
-        run_dir = Path(tlog_dir) / f"{stamp}-{k}"
-    run_dir.mkdir(parents=True)
+    run_dir = new_run_dir(tlog_dir)
     if period_s is None and lockstep:
         period_s = FLY_PERIOD_S
     cfg = SimConfig(realtime=not lockstep, period_s=period_s, seed=seed, base_port=base_port,

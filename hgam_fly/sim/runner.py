@@ -49,7 +49,7 @@ from hgam_fly.sim.errors import SimConfigError, SimError
 from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN, FleetApi
 from hgam_fly.sim.payload import LaserProvider, PayloadProvider
 from hgam_fly.sim.relay import TeamRelay
-from hgam_fly.sim.tlog import TlogWriter
+from hgam_fly.sim.tlog import TlogWriter, new_run_dir
 
 if TYPE_CHECKING:
     from hgam_fly.profile import Profile
@@ -393,12 +393,7 @@ def run_sim(team: str | None = None, base_port: int | None = None, realtime: boo
             starts_ned_m = mission.start_ned_m()
         fleet = make_fleet(team, airframe=airframe, world=world, starts_ned_m=starts_ned_m, geofence_ned_m=fence)
     origin = load_world_scale(world).origin
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(tlog_dir) / stamp
-    for k in range(1, 100):
-        if not run_dir.exists():
-            break
-        run_dir = Path(tlog_dir) / f"{stamp}-{k}"
+    run_dir = new_run_dir(tlog_dir)
     cfg = SimConfig(realtime=realtime, period_s=period_s, seed=seed, base_port=base_port,
                     bind_base_port=bind_base_port, port_stride=port_stride, bind_host=bind_host,
                     remote_host=remote_host, extra_remotes=tuple(extra_remotes), signing_key=key,  # type: ignore[arg-type]

@@ -75,3 +75,17 @@ def read_tlog(path: str | Path, mavlink_module=None) -> Iterator[tuple[int, obje
                 yield stamp, msg
         mav.buf, mav.buf_index = bytearray(), 0
         mav.expected_length = mavlink_module.HEADER_LEN_V1 + 2
+
+
+def new_run_dir(root: str | Path) -> Path:
+    """A fresh run folder ``root/YYYYmmdd-HHMMSS[-k]`` (created), for a run's tlogs and results."""
+    import time
+
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(root) / stamp
+    for k in range(1, 1000):
+        if not run_dir.exists():
+            break
+        run_dir = Path(root) / f"{stamp}-{k}"
+    run_dir.mkdir(parents=True)
+    return run_dir
