@@ -196,6 +196,17 @@ def cmd_bench_learner(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_agent(args: argparse.Namespace) -> int:
+    from hgam_fly.bench.agent_bench import format_agent_bench, run_agent_bench
+
+    result = run_agent_bench(policy=args.policy, profile=args.profile, seed=args.seed)
+    out.print(format_agent_bench(result))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
 def cmd_curves(args: argparse.Namespace) -> int:
     from hgam_fly.learning.curves import plot_training_curves
 
@@ -367,6 +378,13 @@ def build_parser() -> argparse.ArgumentParser:
     bl.add_argument("--updates", type=int, default=200)
     bl.add_argument("--json", default=None, metavar="FILE")
     bl.set_defaults(func=cmd_bench_learner)
+
+    ba = bsub.add_parser("agent", help="agent decision latency (perception + policy + safety) over one mission")
+    ba.add_argument("--policy", default="greedy")
+    ba.add_argument("--profile", default="paper-2m1c")
+    ba.add_argument("--seed", type=int, default=0)
+    ba.add_argument("--json", default=None, metavar="FILE")
+    ba.set_defaults(func=cmd_bench_agent)
 
     cu = sub.add_parser("curves", help="training curves of run folders (C, episode length, reward; paper Fig. 6)")
     cu.add_argument("runs", nargs="+", help="run folders written by `hgam-fly train`")
