@@ -231,8 +231,8 @@ def _draw_paths(ax: Axes, trace: EpisodeTrace, drawn: dict[str, list[Artist]]) -
             drawn["ends"].append(ax.scatter(*xy[-1], marker="o", s=36, c=[colour], edgecolors="black",
                                             linewidths=0.7, zorder=7))
     cuavs = [j for j, r in enumerate(trace.roles) if r == "cuav"]
-    stored = np.asarray(trace.charge_stored).reshape(len(pos) - 1, -1)
-    target = np.asarray(trace.charge_target).reshape(len(pos) - 1, -1)
+    stored = np.asarray(trace.charge_stored).reshape(len(pos) - 1, len(cuavs))
+    target = np.asarray(trace.charge_target).reshape(len(pos) - 1, len(cuavs))
     spacing = CHARGE_MARK_SPACING * float(np.hypot(*trace.size))
     for c, j in enumerate(cuavs):
         # stored at step t is the result of the move to pos[t + 1]

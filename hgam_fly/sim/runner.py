@@ -342,6 +342,10 @@ def make_fleet(team: str = "2m1c", airframe: str | Path = "sih-quad", world: str
     from hgam_fly.sim.fleet import Fleet
 
     scale = load_world_scale(world)
+    # Compile (or load from numba's cache) the dynamics kernels on a throw-away vehicle first: on a
+    # fresh install that takes seconds, which must not fall inside a running clock where clients
+    # would take the silence for a lost link.
+    Fleet(1, airframe=airframe, origin_alt_amsl_m=scale.origin.alt_amsl_m).step(0.02)
     return Fleet(parse_team(team).size, airframe=airframe, origin_alt_amsl_m=scale.origin.alt_amsl_m,
                  start_ned_m=starts_ned_m, geofence_ned_m=geofence_ned_m)
 
