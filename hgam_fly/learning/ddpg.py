@@ -59,6 +59,13 @@ def build_networks(algo: str, sizes: dict[str, int], n_muav: int, n_cuav: int, s
 _ROLE_NAMES = ("muav", "cuav")
 
 
+def _bc_loss(pi: torch.Tensor, act: torch.Tensor, alive: torch.Tensor, demo: torch.Tensor) -> torch.Tensor:
+    """Mean |pi - a|^2 over the alive UAVs (K, n) of demonstration transitions (K,)."""
+    m = alive * demo.float().unsqueeze(-1)
+    err = (pi - act).pow(2).sum(-1)
+    return (err * m).sum() / m.sum().clamp_min(1.0)
+
+
 class MultiAgentDdpg(nn.Module):
     """Actors, critics, their targets and optimizers for one team."""
 
@@ -148,9 +155,7 @@ class MultiAgentDdpg(nn.Module):
             denom = alive[role].sum().clamp_min(1.0)
             loss = -(q_pi * alive[role]).sum() / denom + self.s.action_l2 * pi_all[:, sl].pow(2).mean()
             if bc_weight > 0.0 and demo is not None and bool(demo.any()):
-                m = alive[role] * demo.float().unsqueeze(-1)                       # (K, n_role)
-                err = (pi_all[:, sl] - batch["act"][:, sl]).pow(2).sum(-1)          # (K, n_role)
-                bc = (err * m).sum() / m.sum().clamp_min(1.0)
+                bc = _bc_loss(pi_all[:, sl], batch["act"][:, sl], alive[role], demo)
                 scale = (q_pi.detach().abs() * alive[role]).sum() / denom
                 loss = loss + bc_weight * scale.clamp_min(1.0) * bc
                 logs[f"{_ROLE_NAMES[role]}_bc_loss"] = float(bc.detach())
@@ -171,12 +176,9 @@ class MultiAgentDdpg(nn.Module):
         pi_all = self.act(obs)
         logs = {}
         total = torch.zeros(())
-        demo = batch["demo"].float().unsqueeze(-1)
         for role in self.roles:
             sl = self.role_slice(role)
-            m = obs["alive"][:, sl].float() * demo
-            err = (pi_all[:, sl] - batch["act"][:, sl]).pow(2).sum(-1)
-            bc = (err * m).sum() / m.sum().clamp_min(1.0)
+            bc = _bc_loss(pi_all[:, sl], batch["act"][:, sl], obs["alive"][:, sl].float(), batch["demo"])
             total = total + bc
             logs[f"{_ROLE_NAMES[role]}_bc_loss"] = float(bc.detach())
         for opt in self.actor_opt:
