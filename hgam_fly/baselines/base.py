@@ -28,7 +28,7 @@ class Policy(Protocol):
 
 
 def policy_names() -> tuple[str, ...]:
-    return ("greedy", "planner", "random")
+    return ("greedy", "greedy-cover", "planner", "random")
 
 
 def make_policy(name: str, profile) -> Policy:
@@ -42,6 +42,10 @@ def make_policy(name: str, profile) -> Policy:
         from hgam_fly.baselines.greedy import GreedyPolicy
 
         return GreedyPolicy(profile)
+    if name == "greedy-cover":
+        from hgam_fly.baselines.cover import CoverPolicy
+
+        return CoverPolicy(profile)
     if name == "planner":
         from hgam_fly.baselines.planner import PlannerPolicy
 

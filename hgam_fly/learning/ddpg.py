@@ -60,7 +60,8 @@ _ROLE_NAMES = ("muav", "cuav")
 
 
 def _bc_loss(pi: torch.Tensor, act: torch.Tensor, alive: torch.Tensor, demo: torch.Tensor) -> torch.Tensor:
-    """Mean |pi - a|^2 over the alive UAVs (K, n) of demonstration transitions (K,)."""
+    """Mean |pi - a|^2 over the alive UAVs (K, n) of demonstration transitions (K,); ``act`` is
+    the demonstrator's (or teacher's) action."""
     m = alive * demo.float().unsqueeze(-1)
     err = (pi - act).pow(2).sum(-1)
     return (err * m).sum() / m.sum().clamp_min(1.0)
@@ -108,7 +109,8 @@ class MultiAgentDdpg(nn.Module):
         batch per step for all UAVs). Returns losses and, per role, |TD| per sample (K,).
 
         ``bc_weight > 0`` adds a behaviour-cloning term on the batch's demonstration transitions
-        (``batch["demo"]`` (K,) bool): ``bc_weight * mean|Q| * |mu(o) - a_demo|^2``, scaled by
+        (``batch["demo"]`` (K,) bool): ``bc_weight * mean|Q| * |mu(o) - label|^2`` (``label``: the
+        demonstrator's action, or a queried teacher's at ``o``), scaled by
         the critic's own magnitude as in TD3+BC so the weight means the same at any reward scale.
         ``train_actor=False`` / ``train_critic=False`` skip that half (warm-up phases)."""
         obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
@@ -155,7 +157,7 @@ class MultiAgentDdpg(nn.Module):
             denom = alive[role].sum().clamp_min(1.0)
             loss = -(q_pi * alive[role]).sum() / denom + self.s.action_l2 * pi_all[:, sl].pow(2).mean()
             if bc_weight > 0.0 and demo is not None and bool(demo.any()):
-                bc = _bc_loss(pi_all[:, sl], batch["act"][:, sl], alive[role], demo)
+                bc = _bc_loss(pi_all[:, sl], batch["label"][:, sl], alive[role], demo)
                 scale = (q_pi.detach().abs() * alive[role]).sum() / denom
                 loss = loss + bc_weight * scale.clamp_min(1.0) * bc
                 logs[f"{_ROLE_NAMES[role]}_bc_loss"] = float(bc.detach())
@@ -178,7 +180,7 @@ class MultiAgentDdpg(nn.Module):
         total = torch.zeros(())
         for role in self.roles:
             sl = self.role_slice(role)
-            bc = _bc_loss(pi_all[:, sl], batch["act"][:, sl], obs["alive"][:, sl].float(), batch["demo"])
+            bc = _bc_loss(pi_all[:, sl], batch["label"][:, sl], obs["alive"][:, sl].float(), batch["demo"])
             total = total + bc
             logs[f"{_ROLE_NAMES[role]}_bc_loss"] = float(bc.detach())
         for opt in self.actor_opt:

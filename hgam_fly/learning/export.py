@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hgam_fly.baselines.steering import Shield
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.errors import PolicyError
 from hgam_fly.learning.policy import CheckpointPolicy
@@ -98,7 +99,8 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
                    "full_step_norm": profile.uav.full_step_norm,
                    "meaning": "heading in [-1, 1]^2; the UAV flies step_length per step along it when its norm is "
                               "at least full_step_norm, a linear fraction of it between hover_below_norm and "
-                              "full_step_norm, and hovers below hover_below_norm"},
+                              "full_step_norm, and hovers below hover_below_norm",
+                   **({"shield": Shield.from_profile(profile).to_dict()} if cfg.get("shield", False) else {})},
         "inputs": {"obs": "(K, D) float32", "nbr": "(K, 2, Dn) float32: closest MUAV, closest CUAV in view",
                    "mask": "(K, 2) bool"},
         "files": files,

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hgam_fly.baselines.steering import Shield
 from hgam_fly.errors import PolicyError
 from hgam_fly.learning.algos import make_learner
 from hgam_fly.learning.ddpg import DdpgSettings
@@ -40,6 +41,7 @@ class CheckpointPolicy:
                 f"view {cfg.get('view')}) and does not fit profile {profile.name!r} ({profile.team}): {err}"
             ) from None
         self.agent.eval()
+        self.shield = Shield.from_profile(profile) if cfg.get("shield", False) else None
         self.name = f"{cfg['algo']}@{path.name}"
 
     def reset(self, env, envs: np.ndarray) -> None:
@@ -48,4 +50,5 @@ class CheckpointPolicy:
     def act(self, env, obs) -> np.ndarray:
         bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
         with torch.no_grad():
-            return self.agent.act(bundle).numpy().astype(np.float64)
+            actions = self.agent.act(bundle).numpy().astype(np.float64)
+        return actions if self.shield is None else self.shield.team(obs, actions)

@@ -123,15 +123,17 @@ class NStepAssembler:
         self.gamma = float(gamma)
         self.ring: list[dict] = []   # oldest first, at most n entries
 
-    def push(self, obs, act, reward, terminated, truncated, next_obs) -> list[dict]:
+    def push(self, obs, act, reward, terminated, truncated, next_obs, label=None) -> list[dict]:
         """Take one env step; returns transitions now complete (a list of dicts of arrays).
 
         obs / next_obs: bundles (tuples in OBS_KEYS order) of arrays (B, ...); next_obs is the
         observation after the step (the ended episode's last one where an episode ended).
-        act (B, U, 2), reward (B, U), terminated / truncated (B,).
+        act (B, U, 2), reward (B, U), terminated / truncated (B,); label (B, U, 2) a teacher's
+        action at ``obs`` (the executed action when None), carried with the transition.
         """
         done = terminated | truncated
-        self.ring.append({"obs": obs, "act": act, "rew": reward, "done": done})
+        self.ring.append({"obs": obs, "act": act, "rew": reward, "done": done,
+                          "label": act if label is None else label})
         out: list[dict] = []
         b = len(done)
         if len(self.ring) > self.n:
@@ -159,6 +161,7 @@ class NStepAssembler:
             out.append({
                 "obs": tuple(a[sel] for a in entry["obs"]),
                 "act": entry["act"][sel],
+                "label": entry["label"][sel],
                 "ret": ret[sel].astype(np.float32),
                 "next_obs": tuple(a[sel] for a in next_obs),
                 "disc": disc[sel].astype(np.float32),

@@ -14,6 +14,7 @@ import csv
 import json
 import math
 import os
+import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hgam_fly.baselines.steering import Shield
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.learning.algos import explores_by_sampling, make_learner
 from hgam_fly.learning.ddpg import DdpgSettings
@@ -57,11 +59,52 @@ class TrainConfig:
     bc_updates: int = 3000             # behaviour-cloning (actor) + policy-evaluation (critic) warm-up updates
     bc_lr: float = 1e-3                # actor learning rate of the cloning warm-up (supervised, so faster)
     bc_weight: float = 0.5             # weight of the BC term in the actor loss once RL starts...
-    bc_decay_steps: int = 1_000_000    # ...decaying linearly to 0 over these env steps
+    bc_decay_steps: int = 1_000_000    # ...decaying linearly to bc_floor over these env steps
+    bc_floor: float = 0.0
+    teacher: str | None = None         # a stateless policy queried at every observation ("greedy-cover"):
+    dagger_rounds: int = 4             # DAgger rounds (round r acts with the learner in a share 1 - 2^-r)...
+    dagger_episodes: int = 64          # ...of this many episodes each...
+    dagger_updates: int = 2000         # ...then this many cloning updates on every label so far
+    critic_warmup: int = 2000          # critic-only updates on the learner's own data before RL starts
+    shield: bool = True                # the learned actors' headings pass through the obstacle steering
+                                       # shield (hgam_fly.baselines.steering.Shield) before the env
     checkpoint_every_s: float = 300.0
     log_every_s: float = 20.0
     ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
     maac: MaacSettings = field(default_factory=MaacSettings)
+
+
+def apply_setting(cfg: TrainConfig, item: str) -> None:
+    """Set one ``FIELD=VALUE`` (``ddpg.FIELD`` / ``maac.FIELD`` for the nested settings) on
+    ``cfg``, converting the value to the field's type; ValueError names what is wrong."""
+    import dataclasses
+
+    if "=" not in item:
+        raise ValueError(f"expected FIELD=VALUE, got {item!r}")
+    key, text = item.split("=", 1)
+    target, name = cfg, key.strip()
+    if "." in name:
+        head, name = name.split(".", 1)
+        if head not in ("ddpg", "maac"):
+            raise ValueError(f"unknown settings group {head!r} in {key!r}; groups: ddpg, maac")
+        target = getattr(cfg, head)
+    fields = {f.name: f for f in dataclasses.fields(target)}
+    if name not in fields:
+        raise ValueError(f"unknown setting {key!r}; known: {', '.join(sorted(fields))}")
+    current = getattr(target, name)
+    kind = type(current) if current is not None else str
+    if kind is bool:
+        value = text.lower() in ("1", "true", "yes", "on")
+    elif kind in (int, float):
+        try:
+            value = kind(float(text)) if kind is int else kind(text)
+        except ValueError:
+            raise ValueError(f"{key} takes a number, got {text!r}") from None
+    elif kind is str:
+        value = None if text.lower() == "none" else text
+    else:
+        raise ValueError(f"{key} cannot be set from the command line")
+    setattr(target, name, value)
 
 
 def _bundle_shapes(env: BatchedEnv) -> dict:
@@ -71,8 +114,8 @@ def _bundle_shapes(env: BatchedEnv) -> dict:
            "graph": ((u, 2, N_NBR), np.float32), "graph_mask": ((u, 2), np.bool_), "alive": ((u,), np.bool_)}
     shapes = {f"obs_{k}": v for k, v in obs.items()}
     shapes.update({f"next_{k}": v for k, v in obs.items()})
-    shapes.update({"act": ((u, 2), np.float32), "ret": ((u,), np.float32), "disc": ((), np.float32),
-                   "demo": ((), np.bool_)})
+    shapes.update({"act": ((u, 2), np.float32), "label": ((u, 2), np.float32), "ret": ((u,), np.float32),
+                   "disc": ((), np.float32), "demo": ((), np.bool_)})
     return shapes
 
 
@@ -82,7 +125,7 @@ def _flatten(transitions: list[dict], demo: bool = False) -> dict[str, np.ndarra
         for key, arrs in (("obs", t["obs"]), ("next", t["next_obs"])):
             for name, a in zip(OBS_KEYS, arrs, strict=True):
                 out.setdefault(f"{key}_{name}", []).append(a)
-        for name in ("act", "ret", "disc"):
+        for name in ("act", "label", "ret", "disc"):
             out.setdefault(name, []).append(t[name])
         out.setdefault("demo", []).append(np.full(len(t["disc"]), demo))
     return {k: np.concatenate(v) for k, v in out.items()}
@@ -113,6 +156,13 @@ class Trainer:
         self.wall = 0.0
         self.demo_steps = 0
         self.recent: list[dict] = []
+        self.shield = Shield.from_profile(self.profile) if cfg.shield else None
+        self.teacher = None
+        if cfg.teacher:
+            from hgam_fly.baselines import make_policy
+
+            self.teacher = make_policy(cfg.teacher, self.profile)
+            self.teacher.reset(self.env, np.arange(self.env.num_envs))
 
     # --- acting ------------------------------------------------------------------------
     def noise_std(self) -> float:
@@ -129,22 +179,33 @@ class Trainer:
         a += self.rng.normal(0.0, self.noise_std(), a.shape)
         return np.clip(a, -1.0, 1.0)
 
-    def collect_step(self, obs, action: np.ndarray, demo: bool = False):
+    def collect_step(self, obs, action: np.ndarray, demo: bool = False, label: np.ndarray | None = None):
         """Step the env with ``action``, store the N-step transitions that became complete (flagged
-        ``demo`` or not), count the env steps; returns the StepResult."""
+        ``demo`` or not, with ``label`` (B, U, 2), a teacher's action at ``obs``, when given), count
+        the env steps; returns the StepResult."""
         before = obs_bundle(obs)
-        res = self.env.step(action)
+        # The replay keeps the actor's own action; the shield is part of the world it acts on.
+        res = self.env.step(action if self.shield is None or (demo and self.teacher is None)
+                            else self.shield.team(obs, action))
         after = obs_bundle(res.obs)
         if res.final is not None:
             # Where an episode ended, the transition's next observation is its last one.
             after = tuple(a.copy() for a in after)
             for a, f in zip(after, obs_bundle(res.final), strict=True):
                 a[res.final_envs] = f
-        ready = self.nstep.push(before, action.astype(np.float32), res.reward, res.terminated, res.truncated, after)
+        lab = None if label is None else label.astype(np.float32)
+        ready = self.nstep.push(before, action.astype(np.float32), res.reward, res.terminated, res.truncated, after,
+                                label=lab)
         if ready:
             self.replay.add(_flatten(ready, demo=demo))
         self.env_steps += self.cfg.num_envs
+        if self.teacher is not None and res.final is not None:
+            self.teacher.reset(self.env, res.final_envs)
         return res
+
+    def teacher_label(self, obs) -> np.ndarray | None:
+        """The teacher's actions (B, U, 2) at ``obs``, or None without a teacher."""
+        return None if self.teacher is None else self.teacher.act(self.env, obs)
 
     # --- learning ----------------------------------------------------------------------
     def learn(self) -> dict[str, float]:
@@ -166,10 +227,61 @@ class Trainer:
 
     def _bc_kwargs(self) -> dict:
         c = self.cfg
-        if not c.demo_policy or not hasattr(self.agent, "clone_step"):
+        if not (c.demo_policy or c.teacher) or not hasattr(self.agent, "clone_step"):
             return {}
         left = max(0.0, 1.0 - (self.env_steps - self.demo_steps) / max(c.bc_decay_steps, 1))
-        return {"bc_weight": c.bc_weight * left}
+        return {"bc_weight": c.bc_floor + (c.bc_weight - c.bc_floor) * left}
+
+    # --- a queryable teacher: DAgger ------------------------------------------------------
+    def dagger(self, log=None) -> None:
+        """Imitation before RL (Ross et al., 2011): round r acts with the learner's deterministic
+        actor in a share ``1 - 2^-r`` of the worlds' steps and with the teacher elsewhere, labels
+        every visited observation with the teacher's action, then clones all labels so far
+        (``dagger_updates`` steps, uniform over the replay) while the critics evaluate; ends with
+        ``critic_warmup`` critic-only updates on the learner's own behaviour."""
+        c = self.cfg
+        obs = self.env.reset()
+        self.teacher.reset(self.env, np.arange(self.env.num_envs))
+        for r in range(c.dagger_rounds + 1):
+            share = 1.0 - 0.5**r
+            done = 0
+            while done < c.dagger_episodes:
+                label = self.teacher_label(obs)
+                student = self._deterministic(obs)
+                use = self.rng.random(self.env.num_envs) < share
+                action = np.where(use[:, None, None], student, label)
+                action = np.clip(action + self.rng.normal(0.0, c.demo_noise, action.shape), -1.0, 1.0)
+                res = self.collect_step(obs, action, demo=True, label=label)
+                obs = res.obs
+                done += len(res.episodes)
+                for ep in res.episodes:
+                    self.episodes += 1
+                    self.recent.append(_episode_row(ep, self.env.n_muav, self.env.n_cuav))
+            if log is not None and self.recent:
+                log(self, r, share)
+            if r == c.dagger_rounds:
+                break
+            for _ in range(c.dagger_updates):
+                idx = self.replay.rng.integers(0, len(self.replay), c.batch)
+                batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
+                self.agent.clone_step(batch, lr=c.bc_lr)
+                self.agent.update(batch, torch.ones(c.batch), train_actor=False)
+                self.agent.soft_update()
+        for i in range(c.critic_warmup):
+            idx, w = self.replay.sample(c.batch, i % len(self.agent.roles), c.beta0)
+            batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
+            res = self.agent.update(batch, torch.from_numpy(w), train_actor=False)
+            for role in self.agent.roles:
+                name = "muav" if role == 0 else "cuav"
+                self.replay.update_priorities(idx, res.pop(f"{name}_td_abs").numpy(), role)
+            self.agent.soft_update()
+        self.demo_steps = self.env_steps
+        self.nstep = NStepAssembler(c.n_step, c.ddpg.gamma)   # the RL phase starts fresh episodes
+
+    def _deterministic(self, obs) -> np.ndarray:
+        bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
+        with torch.no_grad():
+            return self.agent.act(bundle).numpy().astype(np.float64)
 
     # --- demonstrations ----------------------------------------------------------------
     def collect_demonstrations(self) -> None:
@@ -260,8 +372,9 @@ class Trainer:
         self.env._started = cnt["env_started"]
 
 
-def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
-    """Run (or resume) a training run; ``progress(trainer, row)`` is called at each log."""
+def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None) -> Trainer:
+    """Run (or resume) a training run; ``progress(trainer, row)`` is called at each log and
+    ``dagger_log(trainer, round, share)`` after each DAgger round."""
     # One intra-op thread: these small networks gain nothing from two, and two spin against the
     # env's numba workers for the same cores.
     torch.set_num_threads(1)
@@ -285,6 +398,18 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
     if cfg.demo_policy and tr.env_steps == 0:
         tr.collect_demonstrations()
         tr.save()
+    if cfg.teacher and tr.env_steps == 0:
+        def round_done(t, r, share):
+            t.recent = t.recent[-cfg.dagger_episodes:]       # this round's episodes only
+            log.writerow(_row(t, {}))
+            fh.flush()
+            if dagger_log is not None:
+                dagger_log(t, r, share)
+        tr.dagger(log=round_done)
+        tr.recent = []
+        tr.save()
+        # The imitation-only actors, kept to compare with what RL makes of them.
+        shutil.copyfile(tr.out / "checkpoint.pt", tr.out / "checkpoint-dagger.pt")
     obs = tr.env.reset()
     last_ckpt = last_log = time.perf_counter()
     start_wall = time.perf_counter() - tr.wall
@@ -293,7 +418,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None) -> Trainer:
     try:
         while tr.env_steps < cfg.budget:
             action = tr.act(obs)
-            res = tr.collect_step(obs, action)
+            res = tr.collect_step(obs, action, demo=tr.teacher is not None, label=tr.teacher_label(obs))
             obs = res.obs
             for ep in res.episodes:
                 tr.episodes += 1

@@ -89,19 +89,25 @@ class ExportedActors:
     """The TorchScript actors of one exported policy folder."""
 
     def __init__(self, folder: Path, manifest: dict, actors: dict):
+        from hgam_fly.baselines.steering import Shield
+
         self.folder = folder
         self.manifest = manifest
         self.actors = actors
+        shield = manifest.get("action", {}).get("shield")
+        self.shield = None if shield is None else Shield.from_dict(shield)
 
     def act_role(self, role: str, obs: np.ndarray, nbr: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Headings (K, 2) for K UAVs of one role; inputs as in the module docstring."""
+        """Headings (K, 2) for K UAVs of one role; inputs as in the module docstring. Behind the
+        actor, the action shield its manifest names (if any)."""
         import torch
 
         with torch.no_grad():
             out = self.actors[role](torch.from_numpy(np.ascontiguousarray(obs, np.float32)),
                                     torch.from_numpy(np.ascontiguousarray(nbr, np.float32)),
                                     torch.from_numpy(np.ascontiguousarray(mask, bool)))
-        return out.numpy().astype(np.float64)
+        out = out.numpy().astype(np.float64)
+        return out if self.shield is None else self.shield(np.asarray(obs, np.float64), out)
 
 
 def load_actors(folder: str | Path, profile) -> ExportedActors:

@@ -91,3 +91,17 @@ def test_importance_weights_by_hand():
     expect = {0: 1.0, 1: 1.0 / 3.0}
     for i, wi in zip(idx, w, strict=True):
         assert wi == pytest.approx(expect[int(i)], rel=1e-5)
+
+
+def test_nstep_carries_the_label_of_the_transitions_first_step():
+    asm = NStepAssembler(2, 0.5)
+    for t in range(3):
+        out = asm.push(_obs(t), np.full((1, 1, 2), t, np.float32), np.ones((1, 1)), np.array([False]),
+                       np.array([False]), _obs(t + 1), label=np.full((1, 1, 2), 10 + t, np.float32))
+    # the transition emitted at t = 2 starts at t = 1: its action is 1 and its label 11
+    assert out[0]["act"][0, 0, 0] == 1 and out[0]["label"][0, 0, 0] == 11
+    # without a label the executed action stands in for it
+    plain = NStepAssembler(1, 0.5)
+    out = plain.push(_obs(0), np.full((1, 1, 2), 3.0, np.float32), np.ones((1, 1)), np.array([False]),
+                     np.array([False]), _obs(1))
+    assert out[0]["label"][0, 0, 0] == 3.0

@@ -1,0 +1,29 @@
+"""`hgam-fly train --set FIELD=VALUE`: typed, nested, and refusing what does not exist."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("torch")
+
+from hgam_fly.learning.train import TrainConfig, apply_setting
+
+
+def test_settings_are_converted_to_the_fields_type():
+    cfg = TrainConfig()
+    apply_setting(cfg, "bc_floor=0.1")
+    apply_setting(cfg, "dagger_rounds=6")
+    apply_setting(cfg, "ddpg.lr_actor=5e-5")
+    apply_setting(cfg, "teacher=greedy-cover")
+    assert cfg.bc_floor == 0.1 and cfg.dagger_rounds == 6 and isinstance(cfg.dagger_rounds, int)
+    assert cfg.ddpg.lr_actor == 5e-5 and cfg.teacher == "greedy-cover"
+    apply_setting(cfg, "teacher=none")
+    assert cfg.teacher is None
+
+
+@pytest.mark.parametrize("item, words", [("nonsense", "FIELD=VALUE"), ("bc_flor=1", "unknown setting"),
+                                         ("ddpg.nope=1", "unknown setting"), ("x.y=1", "settings group"),
+                                         ("batch=big", "takes a number")])
+def test_bad_settings_name_the_problem(item, words):
+    with pytest.raises(ValueError, match=words):
+        apply_setting(TrainConfig(), item)
