@@ -29,6 +29,7 @@ from hgam_fly.learning.ddpg import DdpgSettings
 from hgam_fly.learning.maac import MaacSettings
 from hgam_fly.learning.replay import OBS_KEYS, NStepAssembler, PrioritizedReplay, obs_bundle
 from hgam_fly.profile import load_profile
+from hgam_fly.world.layout import VALIDATION_SEED_BASE
 from hgam_fly.world.observation import N_NBR
 
 
@@ -68,6 +69,9 @@ class TrainConfig:
     critic_warmup: int = 2000          # critic-only updates on the learner's own data before RL starts
     shield: bool = True                # the learned actors' headings pass through the obstacle steering
                                        # shield (hgam_fly.baselines.steering.Shield) before the env
+    validate_every: int = 100_000      # env steps between validations of the deterministic actors...
+    validate_episodes: int = 32        # ...on this many validation episodes (seeds 10000..); the best
+                                       # C so far is kept as checkpoint-best.pt
     checkpoint_every_s: float = 300.0
     log_every_s: float = 20.0
     ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
@@ -155,6 +159,7 @@ class Trainer:
         self.episodes = 0
         self.wall = 0.0
         self.demo_steps = 0
+        self.best_validation = float("-inf")
         self.recent: list[dict] = []
         self.shield = Shield.from_profile(self.profile) if cfg.shield else None
         self.teacher = None
@@ -278,6 +283,15 @@ class Trainer:
         self.demo_steps = self.env_steps
         self.nstep = NStepAssembler(c.n_step, c.ddpg.gamma)   # the RL phase starts fresh episodes
 
+    def validate(self) -> dict[str, float]:
+        """Metrics of the deterministic, shielded actors on the validation episodes."""
+        from hgam_fly.evaluation.runner import evaluate
+
+        c = self.cfg
+        res = evaluate(self.profile, _LivePolicy(self), c.validate_episodes, seed=VALIDATION_SEED_BASE,
+                       trace_first=False)
+        return {f"validation/{k}": float(res.summary[k]["mean"]) for k in ("C", "omega", "upsilon", "D", "F")}
+
     def _deterministic(self, obs) -> np.ndarray:
         bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
         with torch.no_grad():
@@ -325,7 +339,8 @@ class Trainer:
             "actor_opt": [o.state_dict() for o in self.agent.actor_opt],
             "critic_opt": [o.state_dict() for o in self.agent.critic_opt],
             "counters": {"env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
-                         "wall": self.wall, "env_started": self.env._started, "demo_steps": self.demo_steps},
+                         "wall": self.wall, "env_started": self.env._started, "demo_steps": self.demo_steps,
+                         "best_validation": self.best_validation},
             "recent": self.recent[-100:],
             "rng": {"np": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
                     "replay": self.replay.rng.bit_generator.state},
@@ -349,6 +364,7 @@ class Trainer:
         self.env_steps, self.updates = cnt["env_steps"], cnt["updates"]
         self.episodes, self.wall = cnt["episodes"], cnt["wall"]
         self.demo_steps = cnt.get("demo_steps", 0)
+        self.best_validation = cnt.get("best_validation", float("-inf"))
         self.rng.bit_generator.state = state["rng"]["np"]
         torch.set_rng_state(state["rng"]["torch"])
         self.replay.rng.bit_generator.state = state["rng"]["replay"]
@@ -389,12 +405,31 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
               "losses/muav_critic_loss", "losses/muav_actor_loss", "losses/cuav_critic_loss", "losses/cuav_actor_loss",
               "losses/muav_q_mean", "losses/cuav_q_mean", "losses/muav_alpha", "losses/cuav_alpha",
               "losses/muav_entropy", "losses/cuav_entropy", "losses/attention_logit_sq",
-              "losses/muav_bc_loss", "losses/cuav_bc_loss"]
+              "losses/muav_bc_loss", "losses/cuav_bc_loss",
+              "validation/C", "validation/omega", "validation/upsilon", "validation/D", "validation/F"]
     new_file = not csv_path.exists() or not resume
     fh = open(csv_path, "w" if new_file else "a", newline="")
     log = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
     if new_file:
         log.writeheader()
+    def validate_now(losses: dict) -> None:
+        """Validate, log, checkpoint; keep checkpoint-best.pt for the best validation C."""
+        scores = tr.validate()
+        log.writerow({"env_steps": tr.env_steps, "updates": tr.updates, "episodes": tr.episodes,
+                      "wall_s": round(tr.wall, 1), **scores})
+        fh.flush()
+        if writer is not None:
+            for k, v in scores.items():
+                writer.add_scalar(k, v, tr.env_steps)
+        if progress is not None:
+            progress(tr, {**_row(tr, losses), **scores})
+        better = scores["validation/C"] > tr.best_validation
+        if better:
+            tr.best_validation = scores["validation/C"]
+        tr.save()
+        if better:
+            shutil.copyfile(tr.out / "checkpoint.pt", tr.out / "checkpoint-best.pt")
+
     if cfg.demo_policy and tr.env_steps == 0:
         tr.collect_demonstrations()
         tr.save()
@@ -407,6 +442,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
                 dagger_log(t, r, share)
         tr.dagger(log=round_done)
         tr.recent = []
+        if cfg.validate_every:
+            validate_now({})
         tr.save()
         # The imitation-only actors, kept to compare with what RL makes of them.
         shutil.copyfile(tr.out / "checkpoint.pt", tr.out / "checkpoint-dagger.pt")
@@ -415,6 +452,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
     start_wall = time.perf_counter() - tr.wall
     losses: dict[str, float] = {}
     debt = 0.0
+    next_validation = (tr.env_steps // cfg.validate_every + 1) * cfg.validate_every if cfg.validate_every else None
     try:
         while tr.env_steps < cfg.budget:
             action = tr.act(obs)
@@ -444,6 +482,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
                     progress(tr, row)
                 tr.recent = tr.recent[-200:]
                 last_log = now
+            if next_validation is not None and tr.env_steps >= next_validation:
+                next_validation += cfg.validate_every
+                validate_now(losses)
+                last_ckpt = time.perf_counter()
             if now - last_ckpt >= cfg.checkpoint_every_s:
                 tr.save()
                 last_ckpt = now
@@ -453,6 +495,24 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
         if writer is not None:
             writer.close()
     return tr
+
+
+class _LivePolicy:
+    """A trainer's current actors as a batched-env policy: deterministic, behind the shield."""
+
+    name = "learner"
+
+    def __init__(self, trainer: Trainer):
+        self.tr = trainer
+
+    def reset(self, env, envs) -> None:
+        pass
+
+    def act(self, env, obs) -> np.ndarray:
+        bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
+        with torch.no_grad():
+            a = self.tr.agent.act(bundle).numpy().astype(np.float64)
+        return a if self.tr.shield is None else self.tr.shield.team(obs, a)
 
 
 def _episode_row(ep, n_muav: int, n_cuav: int) -> dict:

@@ -20,6 +20,9 @@ from hgam_fly.profile import NewPoisEvent, Profile
 from hgam_fly.world.geometry import obstacle_distance
 
 TRAINING_SEED_BASE = 2**32
+# Validation episodes, for choosing settings and checkpoints: seeds 10000.., disjoint from the
+# evaluation seeds every table uses (0..9999) and from every training episode (>= 2**32).
+VALIDATION_SEED_BASE = 10_000
 
 
 def training_episode_seed(run_seed: int, episode: int) -> int:

@@ -64,3 +64,25 @@ def test_demonstrations_fill_the_replay_and_clone_the_teacher(tmp_path):
         err = (tr.agent.act(obs)[:, :2] - batch["act"][:, :2]).pow(2).sum(-1).mean()
         err0 = (fresh.agent.act(obs)[:, :2] - batch["act"][:, :2]).pow(2).sum(-1).mean()
     assert err < 0.8 * err0
+
+
+@pytest.mark.slow
+def test_dagger_labels_every_transition_and_validation_keeps_the_best(tmp_path):
+    import csv
+
+    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=5, budget=20_000, out=str(tmp_path / "run"),
+                      num_envs=8, batch=32, buffer=30_000, teacher="greedy-cover", dagger_rounds=1,
+                      dagger_episodes=8, dagger_updates=30, critic_warmup=10, start_episodes=0, updates_per_step=0.2,
+                      validate_every=4000, validate_episodes=2, checkpoint_every_s=1e9, log_every_s=1e9)
+    tr = train(cfg)
+    n = len(tr.replay)
+    assert tr.replay.data["demo"][:n].all()
+    # round 1 acted with the learner half the time: there, the executed action is not the label
+    differ = np.abs(tr.replay.data["act"][:n] - tr.replay.data["label"][:n]).max(axis=(1, 2)) > 0.2
+    assert 0.1 < differ.mean() < 0.95
+    run = tmp_path / "run"
+    assert (run / "checkpoint-dagger.pt").is_file() and (run / "checkpoint-best.pt").is_file()
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    scores = [float(r["validation/C"]) for r in rows if r["validation/C"]]
+    assert len(scores) >= 2 and all(0.0 <= c <= 1.0 for c in scores)
+    assert tr.best_validation == pytest.approx(max(scores))
