@@ -5,6 +5,7 @@
     hgam-fly train --profile paper-2m1c --algo hgam --seed 0
     hgam-fly export --checkpoint runs/RUN --out policies/paper-2m1c-hgam
     hgam-fly sim --no-agents --uavs 2m1c     # the vehicles alone, for any MAVLink client
+    hgam-fly fly --connect udpin://0.0.0.0:14540 --role muav --index 0 --arm   # PX4 SITL or a real vehicle
     hgam-fly bench env|sim|learner
     hgam-fly profiles
 
@@ -128,7 +129,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         return 2
     import signal
 
-    from hgam_fly.learning.train import TrainConfig, train
+    from hgam_fly.learning.train import TrainConfig, apply_setting, train
 
     def stop(signum, frame):
         raise KeyboardInterrupt
@@ -141,7 +142,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     tuning = {k: v for k, v in (("noise_start", args.noise_start), ("updates_per_step", args.updates_per_step))
               if v is not None}
     cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=args.budget, out=out_dir,
-                      view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo, **tuning)
+                      view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo,
+                      teacher=args.teacher, **tuning)
+    try:
+        for item in args.set:
+            apply_setting(cfg, item)
+    except ValueError as exc:
+        console.print(f"[red]error:[/red] --set: {exc}")
+        return 2
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
         task = bar.add_task(f"{args.algo} on {args.profile}", total=args.budget, status="collecting")
@@ -151,8 +159,19 @@ def cmd_train(args: argparse.Namespace) -> int:
                 f"C {row['charts/C']:.3f}  len {row['charts/episode_length']:.0f}  "
                 f"R_muav {row['charts/return_muav']:.1f}  R_cuav {row['charts/return_cuav']:.1f}  "
                 f"ep {tr.episodes}  upd {tr.updates}"))
+            if "validation/C" in row:
+                console.print(f"validation at {tr.env_steps} env steps ({tr.wall / 60:.1f} min): deterministic C "
+                              f"{row['validation/C']:.3f}  D {row['validation/D']:.3f}  F {row['validation/F']:.3f}"
+                              f"  (best {tr.best_validation:.3f})")
 
-        tr = train(cfg, resume=args.resume, progress=show)
+        def dagger_round(tr, r, share):
+            row = tr.recent
+            c_mean = sum(x["C"] for x in row) / max(len(row), 1)
+            bar.update(task, completed=tr.env_steps, status=f"DAgger round {r}: C {c_mean:.3f}")
+            console.print(f"DAgger round {r}: learner acts in {share:.0%} of steps, C {c_mean:.3f} "
+                          f"over {len(row)} episodes, {tr.env_steps} env steps")
+
+        tr = train(cfg, resume=args.resume, progress=show, dagger_log=dagger_round)
         bar.update(task, completed=tr.env_steps)
     console.print(f"run folder: {out_dir} (progress.csv, checkpoint.pt); {tr.episodes} episodes, "
                   f"{tr.updates} updates, {tr.wall:.0f} s")
@@ -280,6 +299,12 @@ def cmd_agent(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def cmd_fly(args: argparse.Namespace) -> int:
+    from hgam_fly.agent.cli import cmd_fly as run
+
+    return run(args)
+
+
 def cmd_bench_sim(args: argparse.Namespace) -> int:
     from hgam_fly.bench.link_bench import format_link_bench, run_link_bench
     from hgam_fly.bench.sim_bench import format_sim_bench, run_fleet_bench, step_response
@@ -351,6 +376,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="learner updates per batched env step (default 1)")
     tr.add_argument("--demo", choices=("greedy", "planner"), default=None,
                     help="start from demonstrations of a baseline (behaviour cloning, then RL; see docs/learning.md)")
+    tr.add_argument("--teacher", choices=("greedy-cover",), default=None,
+                    help="imitate a stateless teacher first (DAgger), then RL with a decaying imitation term "
+                         "(see docs/learning.md)")
+    tr.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="any other training setting, e.g. --set bc_floor=0.1 --set ddpg.lr_actor=5e-5 "
+                         "(fields of hgam_fly.learning.train.TrainConfig; repeatable)")
     tr.set_defaults(func=cmd_train)
 
     ex = sub.add_parser("export", help="turn a training run's actors into TorchScript files and a manifest")
@@ -417,6 +448,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_agent_arguments(ag)
     ag.set_defaults(func=cmd_agent)
+
+    fl = sub.add_parser("fly", help="the agent against an external autopilot (PX4 SITL or real), shadow mission")
+    from hgam_fly.agent.cli import add_fly_arguments
+
+    add_fly_arguments(fl)
+    fl.set_defaults(func=cmd_fly)
 
     pr = sub.add_parser("profiles", help="list the shipped mission profiles")
     pr.set_defaults(func=cmd_profiles)

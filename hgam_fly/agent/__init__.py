@@ -1,10 +1,14 @@
 """Flying agents: one per UAV, over MAVLink (issue 5).
 
 - :mod:`~hgam_fly.agent.perception`: a UAV's perception from MAVLink messages -> the world's encoder;
+- :mod:`~hgam_fly.agent.tracking`: team mates' constant-velocity Kalman filters (late or lost relay messages);
 - :mod:`~hgam_fly.agent.policy`: the policy one UAV flies (greedy through a world of one, exported actors);
 - :mod:`~hgam_fly.agent.agent`: :class:`Agent`, start-up, decisions, safety filter, setpoints, shutdown;
 - :mod:`~hgam_fly.agent.cli`: ``hgam-fly agent``; ``python -m hgam_fly.agent`` runs one;
-- :mod:`~hgam_fly.agent.team`: :func:`fly_mission`, the simulator plus one agent process per UAV.
+- :mod:`~hgam_fly.agent.fly`: ``hgam-fly fly``, the agent against an external autopilot, mission in shadow mode;
+- :mod:`~hgam_fly.agent.team`: :func:`fly_mission`, the simulator plus one agent process per UAV (and
+  failure injection: a killed agent, a degraded team relay);
+- :mod:`~hgam_fly.agent.relay_bench`: C with the nominal and a degraded team relay, same seeds.
 
 Nothing here imports the training code (``hgam_fly.learning``): a companion computer installs none.
 """

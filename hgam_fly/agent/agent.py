@@ -13,7 +13,9 @@ Takeoff mode's MPC_TKO_SPEED, and the mission clock is running) -> the mission.
 Each decision (once per mission step, ``step_s`` of vehicle time): the agent asks the vehicle for
 its fresh HGAM_MISSION_STATUS, HGAM_POIS_IN_VIEW (a MUAV) and OBSTACLE_DISTANCE
 (MAV_CMD_REQUEST_MESSAGE), so that it sees the world as the world's last step left it; then
-:class:`~hgam_fly.agent.perception.Perception` -> the world's encoder -> the policy -> heading
+:class:`~hgam_fly.agent.perception.Perception` (team mates from the relay's HGAM_TEAM_STATE,
+predicted to now by their Kalman filters, :mod:`hgam_fly.agent.tracking`, for the observation
+and for the safety filter's separation alike) -> the world's encoder -> the policy -> heading
 and step fraction (:func:`hgam_fly.dynamics.kinematic.headings`) x the mission speed
 (``step_length`` units per ``step_s``, 5.2 m/s in the ``paper`` world) -> the safety filter
 (:class:`hgam_fly.safety.cbf.SafetyFilter`, in metres and seconds in the mission frame's axes:
@@ -31,6 +33,11 @@ the statuses imply (``time - step * step_s``, the smallest seen).
 Ctrl-C (or SIGTERM, see ``__main__``), a link silent for ``link_timeout_s`` wall seconds, the end
 of the mission or ``max_wall_s``: the agent commands Hold, then Land (short, bounded tries), and
 returns its :class:`AgentReport` (decisions, safety interventions and fallbacks, decision latency).
+
+Subclasses change the mission source and what is sent through a few hooks: ``_perceive``
+(which messages reach the perception), ``_poll_mission`` (the step to decide, or None),
+``_keep_offboard``, ``_on_decision``, ``_send_setpoint`` and ``_shutdown``;
+:class:`hgam_fly.agent.fly.FlyAgent` (``hgam-fly fly``) is the one there is.
 """
 
 from __future__ import annotations
@@ -45,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from hgam_fly.agent.perception import Perception
+from hgam_fly.agent.perception import Perception, TrackingNoise
 from hgam_fly.agent.policy import load_agent_policy
 from hgam_fly.dynamics.kinematic import headings
 from hgam_fly.errors import HgamFlyError
@@ -111,6 +118,11 @@ class AgentConfig:
     setpoint_hz: float = 25.0                # real time: setpoint stream rate
     safety_margin_m: float | None = None     # added to the UAV radius; None: one mission step of travel
     safety: bool = True
+    # team mates' Kalman filters (perception.TrackingNoise): None -> the airframe's MPC_ACC_HOR
+    track_accel_std_m_s2: float | None = None
+    track_pos_std_m: float = 0.1             # noise of a mate's report (its own estimate)
+    track_vel_std_m_s: float = 0.1
+    track_max_predict_s: float = 1.0         # the longest a silent mate is extrapolated
     startup_timeout_s: float = 120.0         # vehicle seconds for the whole start-up
     link_timeout_s: float = 3.0              # no frame from the vehicle for this long: the link is lost
     command_timeout_s: float = 0.5
@@ -154,6 +166,8 @@ class AgentReport:
 class Agent:
     """One UAV's agent (see the module docstring)."""
 
+    sends_commands = True    # False: a passive agent (``hgam-fly fly --dry-run``) that changes nothing
+
     def __init__(self, config: AgentConfig):
         self.config = cfg = config
         self.profile = load_profile(cfg.profile)
@@ -170,7 +184,10 @@ class Agent:
                              f"are MUAVs and {m}..{u - 1} CUAVs, so UAV {cfg.index} is a {role.upper()}.")
         self.role = role
         self.sysid = cfg.index + 1
-        self.perception = Perception(p, cfg.index, self.scale)
+        accel = cfg.track_accel_std_m_s2
+        noise = TrackingNoise(accel_std_m_s2=float(self.airframe.autopilot.MPC_ACC_HOR) if accel is None else accel,
+                              pos_std_m=cfg.track_pos_std_m, vel_std_m_s=cfg.track_vel_std_m_s)
+        self.perception = Perception(p, cfg.index, self.scale, max_predict_s=cfg.track_max_predict_s, tracking=noise)
         self.policy = load_agent_policy(cfg.policy, p, cfg.index, seed=cfg.seed + cfg.index)
         self.unit_m, self.step_s = float(self.scale.unit_m), float(self.scale.step_s)
         self.speed_m_s = self.scale.speed_m_s(p.uav.step_length)
@@ -183,6 +200,9 @@ class Agent:
         self._latency: list[float] = []
         self._fallback_log: list[dict] = []
         self.cmd_ne_m_s = np.zeros(2)             # the certified horizontal velocity: north, east
+        self.policy_ne_m_s = np.zeros(2)          # the policy's velocity before the safety filter
+        self.last_info: dict[str, Any] = {}       # the safety filter's report on the last decision
+        self._lockstep_step = -1                  # the lockstep step being answered
         self._hb: Any = None
         self._sys_status: Any = None
         self._rx_wall = time.monotonic()
@@ -211,7 +231,7 @@ class Agent:
             "COMMAND_ACK", "PARAM_VALUE", "HGAM_MISSION_STATUS", "HGAM_POIS_IN_VIEW", "HGAM_TEAM_STATE",
             "HGAM_LOCKSTEP")}
         link.on_message(self._on_message)
-        link.on_message(self.perception.handle)
+        link.on_message(self._perceive)
         obs, graph, mask = self.perception.observe()
         self.policy.act(obs.copy(), graph.copy(), mask.copy())
         self.acc_hor_m_s2 = float(self.airframe.autopilot.MPC_ACC_HOR)
@@ -231,6 +251,9 @@ class Agent:
                 self._run_lockstep()
             else:
                 self._run_realtime()
+        except AgentError as err:
+            reason = f"refused: {err}"
+            raise
         except _Stop as stop:
             reason = stop.reason
         except KeyboardInterrupt:
@@ -265,6 +288,7 @@ class Agent:
             if pending is None or pending[0] <= self._answered:
                 continue
             step, now_s = pending
+            self._lockstep_step = step
             self._tick(now_s)
             self._answered = step
             self.report.steps_answered += 1
@@ -294,6 +318,9 @@ class Agent:
         return t + (time.monotonic() - self._pos_rx_wall)
 
     # ------------------------------------------------------------------ messages
+
+    def _perceive(self, msg: Any) -> None:
+        self.perception.handle(msg)
 
     def _on_message(self, msg: Any) -> None:
         self._rx_wall = time.monotonic()
@@ -344,7 +371,7 @@ class Agent:
     def _on_connected(self) -> None:
         link = self.link
         self._enter(_CONNECT, self._start_s)
-        if self.config.lockstep and self._lockstep_pending is not None:
+        if self.config.lockstep and self._lockstep_pending is not None and self.sends_commands:
             # at short lockstep periods position telemetry comes every period
             period_s = None
             lock = link.latest.get("HGAM_LOCKSTEP")
@@ -443,6 +470,20 @@ class Agent:
             self._next_poll_s = -math.inf
 
     def _phase_mission(self, now_s: float) -> None:
+        self._keep_offboard(now_s)
+        step = self._poll_mission(now_s)
+        if step is None:
+            return
+        self.report.last_mission_step = step
+        if not self.perception.alive or step >= self.profile.world.max_steps:
+            self.cmd_ne_m_s[:] = 0.0
+            self._enter(_ENDED, now_s)
+            raise _Stop("mission ended" if self.perception.alive
+                        else "left the mission (collision, empty battery or loss)")
+        self.decide(now_s)
+        self._on_decision(now_s, step)
+
+    def _keep_offboard(self, now_s: float) -> None:
         if self._mode[0] != PX4_MAIN["OFFBOARD"] and now_s - self._last_offboard_try_s > 1.0:
             # a failsafe (geofence, offboard loss) took the vehicle to Hold: count it, ask again
             self.report.mode_losses += 1
@@ -452,25 +493,27 @@ class Agent:
             except LinkError as err:
                 if isinstance(err, LinkTimeoutError):
                     raise
+
+    def _poll_mission(self, now_s: float) -> int | None:
+        """The mission step the perception now holds, when it is one not decided yet; else None.
+        Here the vehicle carries the mission payload: ask it for the step's status, PoIs and
+        lasers (:mod:`hgam_fly.agent.fly` runs the mission world inside the agent instead)."""
         if now_s < self._next_poll_s:
-            return
+            return None
         link, timeout = self.link, self.config.command_timeout_s
         status = link.request_message("HGAM_MISSION_STATUS", timeout_s=timeout)
         step = int(status.step)
         if step <= self.report.last_mission_step:
             self._next_poll_s = now_s + 1e-6        # not stepped yet: ask again next period
-            return
+            return None
         if self.role == "muav":
             link.request_message("HGAM_POIS_IN_VIEW", timeout_s=timeout)
         link.request_message("OBSTACLE_DISTANCE", timeout_s=timeout)
-        self.report.last_mission_step = step
         self._next_poll_s = self._t0_s + (step + 1) * self.step_s - 1e-6
-        if not self.perception.alive or step >= self.profile.world.max_steps:
-            self.cmd_ne_m_s[:] = 0.0
-            self._enter(_ENDED, now_s)
-            raise _Stop("mission ended" if self.perception.alive
-                        else "left the mission (collision, empty battery or loss)")
-        self.decide(now_s)
+        return step
+
+    def _on_decision(self, now_s: float, step: int) -> None:
+        """Called after each decision (a subclass logs it)."""
 
     def _phase_ended(self, now_s: float) -> None:
         raise _Stop("mission ended")
@@ -489,15 +532,17 @@ class Agent:
         unit, frac = headings(action, self.profile)
         v_cmd = unit * (float(frac) * self.speed_m_s)           # (east, north) m/s
         v = v_cmd
+        self.policy_ne_m_s[:] = (v_cmd[1], v_cmd[0])
         if self.safety is not None:
             per = self.perception
-            pos_m = np.array([per.pos_ned_m[1], per.pos_ned_m[0]])
+            pos_m = per.pos * self.unit_m                           # mission frame: x east, y north
             vel_m = np.array([per.vel_ned_m_s[1], per.vel_ned_m_s[0]])
             near = per.same_layer_mates(tolerance=2.0 * self.profile.uav.radius)
             state = SafetyState(pos=pos_m, vel=vel_m, ranges=per.laser * self.unit_m,
-                                others_pos=per.mates_pos[near] * self.unit_m,
-                                others_vel=per.mates_vel_unit_s[near] * self.unit_m)
+                                others_pos=per.pred_pos[near] * self.unit_m,
+                                others_vel=per.pred_vel_unit_s[near] * self.unit_m)
             v, info = self.safety.certify(state, v_cmd)
+            self.last_info = info
             self.report.interventions += int(info["intervened"])
             self.report.intervention_m_s += float(info["change"])
             self.report.fallbacks += int(info["fallback"])

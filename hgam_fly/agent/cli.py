@@ -1,10 +1,14 @@
-"""The ``hgam-fly agent`` command line: one agent for one UAV, over MAVLink.
+"""The ``hgam-fly agent`` and ``hgam-fly fly`` command lines: one agent for one UAV, over MAVLink.
 
     hgam-fly agent --connect udpin://127.0.0.1:14540 --role muav --index 0 --profile paper-2m1c \
         --policy greedy --lockstep
+    hgam-fly fly --connect udpin://0.0.0.0:14540 --role muav --index 0 --profile paper-2m1c --arm
+    hgam-fly fly --connect udpin://0.0.0.0:14540 --role muav --index 0 --dry-run
 
-``add_agent_arguments`` adds the options to a parser; ``cmd_agent`` runs the agent and prints its
-report (one JSON object on stdout); ``python -m hgam_fly.agent`` is the same command on its own.
+``add_agent_arguments`` / ``add_fly_arguments`` add the options to a parser; ``cmd_agent`` /
+``cmd_fly`` run the agent and print its report (one JSON object on stdout); ``python -m
+hgam_fly.agent`` is ``hgam-fly agent`` on its own. ``fly`` is the same agent against an external
+autopilot, the mission world in shadow mode inside it (:mod:`hgam_fly.agent.fly`).
 """
 
 from __future__ import annotations
@@ -19,13 +23,14 @@ from hgam_fly.agent.agent import Agent, AgentConfig
 READY = "ready:"
 
 
-def add_agent_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``hgam-fly agent``."""
-    parser.add_argument("--connect", default="udpin://127.0.0.1:14540", metavar="URL",
+def add_agent_arguments(parser: argparse.ArgumentParser, connect: str = "udpin://127.0.0.1:14540",
+                        role_required: bool = False) -> None:
+    """The options of ``hgam-fly agent`` (``hgam-fly fly`` adds its own, see :func:`add_fly_arguments`)."""
+    parser.add_argument("--connect", default=connect, metavar="URL",
                         help="udpin://HOST:PORT the agent listens on; vehicle i sends to 14540+i (default %(default)s)")
     parser.add_argument("--index", type=int, default=0, help="the UAV's index in the team, MUAVs first (default 0)")
-    parser.add_argument("--role", choices=("muav", "cuav"), default=None,
-                        help="checked against --index (default: the index's role)")
+    parser.add_argument("--role", choices=("muav", "cuav"), default=None, required=role_required,
+                        help="checked against --index" + ("" if role_required else " (default: the index's role)"))
     parser.add_argument("--profile", default="paper-2m1c", metavar="NAME|FILE",
                         help="mission profile (default %(default)s)")
     parser.add_argument("--policy", default="greedy", metavar="greedy|random|NAME|PATH",
@@ -48,12 +53,65 @@ def add_agent_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", type=Path, default=None, metavar="FILE", help="also write the report here (JSON)")
 
 
+def _agent_fields(args: argparse.Namespace) -> dict:
+    return dict(connect=args.connect, index=args.index, role=args.role, profile=args.profile,
+                policy=args.policy, lockstep=args.lockstep, world=args.world, airframe=args.airframe,
+                seed=args.seed, setpoint_hz=args.setpoint_hz, safety_margin_m=args.safety_margin_m,
+                safety=not args.no_safety, startup_timeout_s=args.startup_timeout,
+                link_timeout_s=args.link_timeout, max_wall_s=args.max_wall, report_path=args.report)
+
+
 def config_from_args(args: argparse.Namespace) -> AgentConfig:
-    return AgentConfig(connect=args.connect, index=args.index, role=args.role, profile=args.profile,
-                       policy=args.policy, lockstep=args.lockstep, world=args.world, airframe=args.airframe,
-                       seed=args.seed, setpoint_hz=args.setpoint_hz, safety_margin_m=args.safety_margin_m,
-                       safety=not args.no_safety, startup_timeout_s=args.startup_timeout,
-                       link_timeout_s=args.link_timeout, max_wall_s=args.max_wall, report_path=args.report)
+    return AgentConfig(**_agent_fields(args))
+
+
+def add_fly_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``hgam-fly fly``: the agent's, plus arming, dry run and the shadow mission."""
+    add_agent_arguments(parser, connect="udpin://0.0.0.0:14540", role_required=True)
+    parser.add_argument("--arm", action="store_true",
+                        help="allow the agent to arm and take off; without it a disarmed (or landed) vehicle is "
+                             "refused, and only a vehicle already armed and in the air is flown")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="send nothing that changes the vehicle: perceive, decide and log the setpoints "
+                             "(setpoints.csv in the run folder) from the telemetry as it is")
+    parser.add_argument("--episode-seed", type=int, default=0,
+                        help="the shadow mission's layout of PoIs and obstacles (default 0)")
+    parser.add_argument("--anchor", choices=("start", "origin"), default="start",
+                        help="start: the vehicle's position when the mission starts is its UAV's start position "
+                             "in the layout (default); origin: its local NED origin is the world's origin corner")
+    parser.add_argument("--run-dir", type=Path, default=None, metavar="DIR",
+                        help="where setpoints.csv, agent.json and shadow.json go (default: a new runs/fly/STAMP)")
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    """Fly one external vehicle (or dry-run beside it); prints the report as JSON and a summary
+    line of the shadow mission. 0 when the mission ended normally, 1 otherwise; a refusal
+    (no --arm) raises :class:`~hgam_fly.agent.agent.AgentError` (status 2 from the CLI)."""
+    import signal
+
+    from hgam_fly.agent.fly import FlyAgent, FlyConfig, shadow_summary
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    # a terminated `fly` (systemd, a parent process) must still command Hold and Land
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        agent = FlyAgent(FlyConfig(**_agent_fields(args), arm=args.arm, dry_run=args.dry_run,
+                                   episode_seed=args.episode_seed, anchor=args.anchor, run_dir=args.run_dir))
+        agent.open()
+        mode = "dry run: nothing will be sent" if args.dry_run else ("may arm" if args.arm else "will not arm")
+        print(f"{READY} fly {agent.config.index} ({agent.role}, {agent.policy.name}, {mode}) listening on "
+              f"{agent.host}:{agent.port}; run folder {agent.run_dir}", file=sys.stderr, flush=True)
+        try:
+            report = agent.run()
+        finally:
+            if agent.shadow.started_s is not None:       # a refusal has no mission to sum up
+                print(shadow_summary(agent), file=sys.stderr, flush=True)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    print(json.dumps(report.to_dict()), flush=True)
+    return 0 if report.exit_reason == "mission ended" else 1
 
 
 def cmd_agent(args: argparse.Namespace) -> int:

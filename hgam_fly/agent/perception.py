@@ -17,10 +17,18 @@ define them; mission frame: x east, y north, mission units):
 - ``HGAM_POIS_IN_VIEW``: the PoIs in view (ids, positions, remaining data), assembled from its
   parts (same ``time_usec``); a new complete view replaces the old one;
 - ``HGAM_TEAM_STATE``: team mates (position, velocity in units per second -> units per step,
-  battery fraction, role, alive, a MUAV's mission energy for a CUAV's team block); positions
-  are predicted to the observation time along the mate's velocity (at most ``max_predict_s``);
+  battery fraction, role, alive, a MUAV's mission energy for a CUAV's team block). Each mate's
+  position and velocity go through its constant-velocity Kalman filter
+  (:class:`~hgam_fly.agent.tracking.NeighbourTracker`, noise from :class:`TrackingNoise`), and
+  the observation uses the filter's prediction at the observation time (at most
+  ``max_predict_s`` ahead), so a late or lost relay message costs a prediction, not a jump;
 - ``HGAM_MISSION_STATUS``: own mission step ``t``, mission energy (remaining, charged,
   consumed), alive.
+
+Beside an external autopilot the mission world runs inside the agent (:mod:`hgam_fly.agent.fly`):
+it hands its payload and laser scan straight to :meth:`Perception.take_payload` and
+:meth:`Perception.take_laser_scan`, the same fields the messages above carry, and
+``ned_offset_m`` shifts the vehicle's local NED frame onto the mission's.
 
 The coverage map (G, G) is kept on board, as a real team would: :func:`mark_visited` with the
 own position (a MUAV) at every observation and every MUAV mate's position as it arrives.
@@ -33,12 +41,15 @@ an observation from telemetry equals the env's for the same state (``tests/agent
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from hgam_fly.agent.tracking import NeighbourTracker
 from hgam_fly.profile import Profile
-from hgam_fly.sim.airframe import WorldScale
+from hgam_fly.sim.airframe import WorldScale, load_airframe
+from hgam_fly.sim.payload import LaserScan, MissionPayload
 from hgam_fly.world.observation import (
     N_NBR,
     encode_cuav,
@@ -53,16 +64,38 @@ UINT16_MAX = 0xFFFF
 ROLE_MUAV, ROLE_CUAV = 0, 1
 
 
+@dataclass(frozen=True)
+class TrackingNoise:
+    """Noise of the team mates' Kalman filters, in metres and seconds.
+
+    ``accel_std_m_s2``: how hard a mate may change its velocity between reports (white
+    acceleration); a multirotor's horizontal acceleration limit, MPC_ACC_HOR, is the natural
+    value. ``pos_std_m`` / ``vel_std_m_s``: the noise of a report, which carries the mate's own
+    estimate (PX4's EKF on a good GPS fix: decimetres, decimetres per second)."""
+
+    accel_std_m_s2: float
+    pos_std_m: float = 0.1
+    vel_std_m_s: float = 0.1
+
+    @classmethod
+    def for_airframe(cls, airframe: str = "sih-quad", **kw: float) -> TrackingNoise:
+        """The airframe's MPC_ACC_HOR as the acceleration noise."""
+        return cls(accel_std_m_s2=float(load_airframe(airframe).autopilot.MPC_ACC_HOR), **kw)
+
+
 class Perception:
     """What one UAV knows, from the messages its vehicle sends (see the module docstring).
 
     Arrays (vehicle index axis U, MUAVs first): ``pos`` (2,) units, ``vel`` (2,) units per step,
     ``laser`` (N,) units, ``mates_pos`` (U, 2) units, ``mates_vel`` (U, 2) units per step,
     ``mates_batt`` (U,) fraction, ``mates_ok`` (U,) bool (False for self and for mates never
-    heard of), ``team_energy`` (M, 2) battery units (remaining, charged), ``visited`` (G, G) bool.
+    heard of), ``team_energy`` (M, 2) battery units (remaining, charged), ``visited`` (G, G) bool;
+    after :meth:`observe`, ``pred_pos`` (U, 2) units and ``pred_vel_unit_s`` (U, 2) units per
+    second: the mates as their Kalman filters predict them at the observation time (own row: own state).
     """
 
-    def __init__(self, profile: Profile, index: int, scale: WorldScale, *, max_predict_s: float = 1.0):
+    def __init__(self, profile: Profile, index: int, scale: WorldScale, *, max_predict_s: float = 1.0,
+                 tracking: TrackingNoise | None = None):
         self.profile = profile
         self.scale = scale
         self.index = int(index)
@@ -82,7 +115,8 @@ class Perception:
         self.pos = np.zeros(2)
         self.vel = np.zeros(2)
         self.alt = math.nan                    # units above the ground
-        self.pos_ned_m = np.full(3, math.nan)
+        self.pos_ned_m = np.full(3, math.nan)   # the vehicle's own local NED frame
+        self.ned_offset_m = np.zeros(3)         # added to it to give the mission frame's NED
         self.vel_ned_m_s = np.zeros(3)
         self.position_time_s = math.nan        # vehicle clock of the last LOCAL_POSITION_NED
         self.t = 0.0                           # mission step
@@ -103,6 +137,13 @@ class Perception:
         self.mates_ok = np.zeros(u, bool)
         self.team_energy = np.zeros((m, 2))
         self.team_ok = np.zeros(m, bool)
+        noise = tracking if tracking is not None else TrackingNoise.for_airframe()
+        self.tracker = NeighbourTracker(u, accel_std=noise.accel_std_m_s2 / self.unit_m,
+                                        pos_std=noise.pos_std_m / self.unit_m,
+                                        vel_std=noise.vel_std_m_s / self.unit_m, max_predict_s=max_predict_s)
+        self.pred_pos = np.zeros((u, 2))        # mates predicted to the last observation, units
+        self.pred_vel_unit_s = np.zeros((u, 2))  # and their velocity, units per second
+        self._pred_vel = np.zeros((u, 2))       # the same in units per step, for the encoder
         # PoIs in view (sorted by world id: the env scans PoIs in id order, ties keep that order)
         self.poi_ids = np.zeros(0, np.int64)
         self.poi_pos = np.zeros((0, 2))
@@ -118,7 +159,6 @@ class Perception:
         size = scratch_size(profile)
         self._scratch_f = np.zeros(size)
         self._scratch_i = np.zeros(size, np.int64)
-        self._pred_pos = np.zeros((u, 2))
         self._one_ok = np.ones(1, bool)
         self._beam_of_entry: dict[tuple[float, float, int], np.ndarray] = {}
         self.counts: dict[str, int] = {}
@@ -150,7 +190,7 @@ class Perception:
         if not (np.isfinite(ned).all() and np.isfinite(vel).all()):
             return
         self.pos_ned_m, self.vel_ned_m_s = ned, vel
-        xy, alt = self.scale.from_ned_m(ned)
+        xy, alt = self.scale.from_ned_m(ned + self.ned_offset_m)
         self.pos[:] = xy
         self.alt = float(alt)
         # (east, north) m/s -> units per step, the batched env's velocity
@@ -186,6 +226,17 @@ class Perception:
         self.laser[beams] = ranges
         self.laser_time_s = msg.time_usec / 1e6
 
+    def take_laser_scan(self, scan: LaserScan, time_s: float) -> None:
+        """Laser ranges handed over directly (a mission world inside the agent): the same
+        mapping as OBSTACLE_DISTANCE, in metres instead of whole centimetres."""
+        r = np.asarray(scan.ranges_m, dtype=np.float64).ravel()
+        used = min(r.shape[0], round(360.0 / scan.increment_deg))
+        r = r[:used]
+        beams = self._beams(float(scan.increment_deg), float(scan.angle_offset_deg), used)
+        self.laser[beams] = np.where(np.isfinite(r) & (r < scan.max_m), np.minimum(r / self.unit_m, self.view),
+                                     self.view)
+        self.laser_time_s = float(time_s)
+
     def _on_pois(self, msg: Any) -> None:
         parts = self._parts.setdefault(int(msg.time_usec), [])
         parts.append(msg)
@@ -202,11 +253,16 @@ class Perception:
             ys += list(p.y[:n])
             rem += list(p.remaining[:n])
         del self._parts[int(msg.time_usec)]
-        order = np.argsort(np.asarray(ids, np.int64), kind="stable")
-        self.poi_ids = np.asarray(ids, np.int64)[order]
-        self.poi_pos = np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], -1)[order].reshape(-1, 2)
-        self.poi_data = np.asarray(rem, np.float64)[order]
-        self.poi_ok = np.ones(len(ids), bool)
+        self._set_pois(np.asarray(ids, np.int64),
+                       np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], -1).reshape(-1, 2),
+                       np.asarray(rem, np.float64))
+
+    def _set_pois(self, ids: np.ndarray, pos: np.ndarray, data: np.ndarray) -> None:
+        order = np.argsort(ids, kind="stable")
+        self.poi_ids = ids[order]
+        self.poi_pos = pos[order].reshape(-1, 2)
+        self.poi_data = data[order]
+        self.poi_ok = np.ones(ids.shape[0], bool)
 
     def _on_team_state(self, msg: Any) -> None:
         j = int(msg.mate_system) - 1
@@ -214,7 +270,9 @@ class Perception:
             return
         sample_s = msg.time_usec / 1e6
         if sample_s < self.mates_time_s[j]:
-            return      # an older copy overtaken by a newer one
+            self.tracker.stale += 1
+            return      # an older copy overtaken by a newer one: the filter holds a later state
+        self.tracker.update(j, sample_s, (msg.x, msg.y), (msg.vx, msg.vy))
         self.mates_time_s[j] = sample_s
         self.mates_pos[j] = (msg.x, msg.y)
         self.mates_alt[j] = msg.z
@@ -232,40 +290,56 @@ class Perception:
 
     def _on_status(self, msg: Any) -> None:
         self.status = msg
-        self.t = float(msg.step)
-        self.alive = bool(msg.alive)
+        self._set_status(msg.step, msg.alive, msg.energy_remaining, msg.energy_charged, msg.energy_consumed)
+
+    def _set_status(self, step: int, alive: bool, remaining: float, charged: float, consumed: float) -> None:
+        self.t = float(step)
+        self.alive = bool(alive)
         if self.role == "muav":
-            self.energy[:] = (msg.energy_remaining, msg.energy_charged, msg.energy_consumed)
-            self.team_energy[self.index] = (msg.energy_remaining, msg.energy_charged)
-            self.team_ok[self.index] = bool(msg.alive)
+            self.energy[:] = (remaining, charged, consumed)
+            self.team_energy[self.index] = (remaining, charged)
+            self.team_ok[self.index] = bool(alive)
+
+    def take_payload(self, payload: MissionPayload) -> None:
+        """A mission payload handed over directly (a mission world inside the agent): what
+        HGAM_MISSION_STATUS and HGAM_POIS_IN_VIEW carry."""
+        self._set_status(payload.step, payload.alive, payload.energy_remaining, payload.energy_charged,
+                         payload.energy_consumed)
+        if self.role == "muav":
+            v = payload.pois
+            self._set_pois(np.asarray(v.ids, np.int64), np.asarray(v.pos, np.float64),
+                           np.asarray(v.remaining, np.float64))
+        self.counts["payload"] = self.counts.get("payload", 0) + 1
 
     # ------------------------------------------------------------------ the observation
 
     def observe(self, now_s: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The actor's input now: observation (D,) float32, local graph (2, Dn) float32 and its
         mask (2,) bool (views of internal buffers; copy to keep). ``now_s`` (vehicle clock, s):
-        predict team mates to this time; None uses their last reported positions."""
+        predict team mates to this time (their Kalman filters' predictions, also left in
+        ``pred_pos`` / ``pred_vel_unit_s``); None: their filters' latest states."""
         p = self.params
         if self.role == "muav":
             self.team_energy[self.index] = self.energy[:2]
             self.team_ok[self.index] = self.alive
             if self.alive:
                 mark_visited(self.visited, self.pos[None], self._one_ok, p.width, p.height)
-        pred = self._pred_pos
-        pred[:] = self.mates_pos
-        if now_s is not None:
-            age = np.clip(now_s - self.mates_time_s, 0.0, self.max_predict_s)
-            age = np.where(np.isfinite(age), age, 0.0)
-            pred += self.mates_vel_unit_s * age[:, None]
+        pred, pred_vel = self.pred_pos, self.pred_vel_unit_s
+        t_pos, t_vel = self.tracker.predict(now_s if now_s is not None else -math.inf)
+        known = self.tracker.known[:, None]
+        pred[:] = np.where(known, t_pos, self.mates_pos)
+        pred_vel[:] = np.where(known, t_vel, self.mates_vel_unit_s)
         pred[self.index] = self.pos
+        pred_vel[self.index] = self.vel / self.step_s
+        np.multiply(pred_vel, self.step_s, out=self._pred_vel)
         team_pos = pred[: self.n_muav]
         if self.role == "muav":
             encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self.vel, self.t, self.energy,
-                        pred, self.mates_vel, self.mates_batt, self.mates_role, self.mates_ok,
+                        pred, self._pred_vel, self.mates_batt, self.mates_role, self.mates_ok,
                         self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f, self._scratch_i)
         else:
             encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self.vel, self.t,
-                        pred, self.mates_vel, self.mates_batt, self.mates_role, self.mates_ok,
+                        pred, self._pred_vel, self.mates_batt, self.mates_role, self.mates_ok,
                         np.ascontiguousarray(team_pos), self.team_energy, self.team_ok, self.visited,
                         self._scratch_f, self._scratch_i)
         return self.obs, self.graph, self.graph_mask

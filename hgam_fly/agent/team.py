@@ -9,9 +9,16 @@ at its start positions inside its walls, binds every vehicle's endpoint, spawns 
 hgam_fly.agent`` for each UAV (vehicle ``i`` sends to the agent's port ``base_port + i``), waits
 until every agent has bound its port and warmed up (the ``ready:`` line of its log), and only
 then starts the simulator's clock in a thread. It returns when the episode ends (or
-``max_wall_s``). Whatever happens (an agent failing to start, an exception, Ctrl-C), the
-``finally`` stops the clock, asks each agent to stop (SIGTERM: Hold, Land, exit), kills any
-that do not exit within ``stop_timeout_s`` and waits for every child: no process is left behind.
+``max_wall_s``). An agent process that exits while the mission runs (it crashed, or
+``kill_at_step`` killed it with SIGKILL, which leaves it no time to command anything) is
+released from the lockstep clock (:meth:`Simulator.release`): its vehicle, no longer streaming
+setpoints, goes to Hold after COM_OF_LOSS_T (PX4's offboard-loss failsafe) and the others fly
+on. ``relay_latency_s`` / ``relay_jitter_s`` / ``relay_loss`` set the team relay
+(:class:`~hgam_fly.sim.relay.TeamRelay`; default the simulator's nominal link).
+
+Whatever happens (an agent failing to start, an exception, Ctrl-C), the ``finally`` stops the
+clock, asks each agent to stop (SIGTERM: Hold, Land, exit), kills any that do not exit within
+``stop_timeout_s`` and waits for every child: no process is left behind.
 
 Everything a run leaves goes to ``tlog_dir/<stamp>/``: ``vehicle-<sysid>.tlog``,
 ``agent-<i>.log`` (its stderr), ``agent-<i>.json`` (its report: decisions, safety
@@ -33,7 +40,7 @@ from pathlib import Path
 
 from hgam_fly.agent.cli import READY
 from hgam_fly.sim.errors import SimError
-from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
+from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet, mode_name
 
 FLY_PERIOD_S = 0.05   # lockstep control period: setpoints at 20 Hz of vehicle time (MAVSDK's rate), 10 per mission step
 
@@ -62,6 +69,10 @@ class TeamResult:
     pids: list[int] = field(default_factory=list)             # the agent processes (all reaped on return)
     sim: SimReport | None = None
     trace: object | None = None        # the flown episode (EpisodeTrace) for its trajectory figure
+    # agents killed on purpose (kill_at_step): index -> mission step, sim time and NED position then
+    killed: dict[int, dict] = field(default_factory=dict)
+    final_vehicles: list[dict] = field(default_factory=list)   # each vehicle at the end: mode, armed, ...
+    relay: dict[str, int] = field(default_factory=dict)         # the team relay's counters
 
     @property
     def realtime_factor(self) -> float:
@@ -121,13 +132,17 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 max_wall_s: float = 900.0, agent_start_timeout_s: float = 90.0, stop_timeout_s: float = 5.0,
                 lockstep_timeout_s: float = 5.0, agent_args: tuple[str, ...] = (),
                 progress: Callable[[Simulator], None] | None = None, progress_every_s: float = 1.0,
-                python: str = sys.executable) -> TeamResult:
+                python: str = sys.executable, relay_latency_s: float | None = None,
+                relay_jitter_s: float | None = None, relay_loss: float | None = None,
+                kill_at_step: dict[int, int] | None = None) -> TeamResult:
     """Fly one mission of ``profile`` (a shipped name or a YAML path; episode ``seed``) with one
     ``policy`` agent process per UAV; returns its metrics and logs (see the module docstring).
 
     ``period_s``: the simulator's control period (default :data:`FLY_PERIOD_S` in lockstep, the
     simulator's 0.01 s in real time). ``agent_args``: extra ``hgam-fly agent`` options for every
     agent. ``progress(sim)`` is called every ``progress_every_s`` wall seconds while it flies.
+    ``relay_*``: the team relay (None: :class:`SimConfig`'s nominal values). ``kill_at_step``:
+    ``{agent index: mission step}``, SIGKILL that agent once the mission reaches that step.
     """
     from hgam_fly.sim.airframe import load_world_scale
     from hgam_fly.sim.mission import MissionWorld
@@ -140,9 +155,15 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     run_dir = new_run_dir(tlog_dir)
     if period_s is None and lockstep:
         period_s = FLY_PERIOD_S
+    relay = {k: v for k, v in (("relay_latency_s", relay_latency_s), ("relay_jitter_s", relay_jitter_s),
+                               ("relay_loss", relay_loss)) if v is not None}
     cfg = SimConfig(realtime=not lockstep, period_s=period_s, seed=seed, base_port=base_port,
                     bind_base_port=bind_base_port, tlog_dir=run_dir, lockstep_timeout_s=lockstep_timeout_s,
-                    geo_origin_deg=(origin.lat_deg, origin.lon_deg))
+                    geo_origin_deg=(origin.lat_deg, origin.lon_deg), **relay)
+    kills = dict(kill_at_step or {})
+    for i in kills:
+        if not 0 <= i < n:
+            raise TeamError(f"kill_at_step names agent {i}, but the team {mission.profile.team} has agents 0..{n - 1}.")
     fleet = make_fleet(str(mission.profile.team), airframe=airframe, world=world, starts_ned_m=mission.start_ned_m(),
                        geofence_ned_m=mission.geofence_ned_m)
     procs: list[subprocess.Popen] = []
@@ -153,6 +174,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     thread = None
     flight_wall = 0.0
     exit_codes: list[int | None] = []
+    killed: dict[int, dict] = {}
+    released: set[int] = set()
     try:
         for i, ep in enumerate(sim.endpoints):
             host, port = ep.remote
@@ -168,7 +191,17 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         thread = sim.start_background(max_wall_s=max_wall_s)
         next_progress = time.perf_counter() + progress_every_s
         while thread.is_alive():
-            thread.join(0.2)
+            thread.join(0.01 if len(killed) < len(kills) else 0.2)
+            for i, at_step in kills.items():
+                if i not in killed and mission.step >= at_step and procs[i].poll() is None:
+                    procs[i].kill()
+                    snap = sim.fleet.snapshot(i)
+                    killed[i] = {"step": mission.step, "sim_time_s": float(sim.clock.sim_time_s),
+                                 "pos_ned_m": snap.pos_ned_m.tolist(), "mode": mode_name(snap.main_mode, snap.sub_mode)}
+            for i, proc in enumerate(procs):
+                if i not in released and proc.poll() is not None:
+                    sim.release(i)       # gone: the clock must not wait for it at every step
+                    released.add(i)
             if all(proc.poll() is not None for proc in procs):
                 sim.stop()               # nobody left to fly: end the run instead of timing out every step
             if progress is not None and time.perf_counter() >= next_progress:
@@ -191,15 +224,23 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             agents.append(json.loads(path.read_text()))
         except (OSError, json.JSONDecodeError):
             agents.append(None)
+    final = []
+    for i in range(n):
+        snap = sim.fleet.snapshot(i)
+        final.append({"mode": mode_name(snap.main_mode, snap.sub_mode), "armed": bool(snap.armed),
+                      "failsafe": snap.failsafe, "pos_ned_m": snap.pos_ned_m.tolist(),
+                      "speed_m_s": float((snap.vel_ned_m_s ** 2).sum() ** 0.5), "alive": mission.alive(i)})
     result = TeamResult(
         metrics=dict(outcome.metrics), steps=outcome.steps, max_steps=outcome.max_steps, ended=outcome.ended,
         cause=outcome.cause, wall_s=time.perf_counter() - wall0, flight_wall_s=flight_wall,
         sim_time_s=report.sim_time_s, lockstep_timeouts=report.lockstep_timeouts, tlogs=list(report.tlogs),
         run_dir=run_dir, agents=agents, exit_codes=exit_codes, pids=[proc.pid for proc in procs], sim=report,
-        trace=mission.trace(policy))
+        trace=mission.trace(policy), killed=killed, final_vehicles=final,
+        relay=dict(vars(sim.relay.counters)) if sim.relay is not None else {})
     (run_dir / "metrics.json").write_text(json.dumps(
         {"profile": str(profile), "policy": policy, "seed": seed, "lockstep": lockstep, "steps": result.steps,
          "cause": result.cause, "metrics": result.metrics, "wall_s": result.wall_s,
          "flight_wall_s": result.flight_wall_s, "sim_time_s": result.sim_time_s,
-         "lockstep_timeouts": result.lockstep_timeouts, "agents": agents}, indent=2))
+         "lockstep_timeouts": result.lockstep_timeouts, "relay": {**relay, **result.relay}, "killed": killed,
+         "final_vehicles": final, "agents": agents}, indent=2))
     return result

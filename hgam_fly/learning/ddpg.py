@@ -67,6 +67,34 @@ def _bc_loss(pi: torch.Tensor, act: torch.Tensor, alive: torch.Tensor, demo: tor
     return (err * m).sum() / m.sum().clamp_min(1.0)
 
 
+def clone_actors(learner, batch: dict[str, torch.Tensor], lr: float | None = None) -> dict[str, float]:
+    """One behaviour-cloning step of every actor of ``learner`` (anything with ``act``,
+    ``roles``, ``role_slice``, ``actors`` and ``actor_opt``) on the batch's labels, at learning
+    rate ``lr`` (the optimizers' own when None)."""
+    obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
+    pi_all = learner.act(obs)
+    logs = {}
+    total = torch.zeros(())
+    for role in learner.roles:
+        sl = learner.role_slice(role)
+        bc = _bc_loss(pi_all[:, sl], batch["label"][:, sl], obs["alive"][:, sl].float(), batch["demo"])
+        total = total + bc
+        logs[f"{_ROLE_NAMES[role]}_bc_loss"] = float(bc.detach())
+    for opt in learner.actor_opt:
+        opt.zero_grad(set_to_none=True)
+    total.backward()
+    for role in learner.roles:
+        opt = learner.actor_opt[role]
+        saved = [g["lr"] for g in opt.param_groups]
+        if lr is not None:
+            for g in opt.param_groups:
+                g["lr"] = lr
+        opt.step()
+        for g, value in zip(opt.param_groups, saved, strict=True):
+            g["lr"] = value
+    return logs
+
+
 class MultiAgentDdpg(nn.Module):
     """Actors, critics, their targets and optimizers for one team."""
 
@@ -174,28 +202,7 @@ class MultiAgentDdpg(nn.Module):
     def clone_step(self, batch: dict[str, torch.Tensor], lr: float | None = None) -> dict[str, float]:
         """One behaviour-cloning step of every actor on the batch's demonstration actions, at
         learning rate ``lr`` (the actors' own when None)."""
-        obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
-        pi_all = self.act(obs)
-        logs = {}
-        total = torch.zeros(())
-        for role in self.roles:
-            sl = self.role_slice(role)
-            bc = _bc_loss(pi_all[:, sl], batch["label"][:, sl], obs["alive"][:, sl].float(), batch["demo"])
-            total = total + bc
-            logs[f"{_ROLE_NAMES[role]}_bc_loss"] = float(bc.detach())
-        for opt in self.actor_opt:
-            opt.zero_grad(set_to_none=True)
-        total.backward()
-        for role in self.roles:
-            opt = self.actor_opt[role]
-            saved = [g["lr"] for g in opt.param_groups]
-            if lr is not None:
-                for g in opt.param_groups:
-                    g["lr"] = lr
-            opt.step()
-            for g, value in zip(opt.param_groups, saved, strict=True):
-                g["lr"] = value
-        return logs
+        return clone_actors(self, batch, lr)
 
     @torch.no_grad()
     def soft_update(self, tau: float | None = None) -> None:

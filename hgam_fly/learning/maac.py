@@ -59,6 +59,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from hgam_fly.learning.ddpg import _bc_loss, clone_actors
 from hgam_fly.learning.networks import mlp
 
 _ROLE_NAMES = ("muav", "cuav")
@@ -256,9 +257,14 @@ class Maac(nn.Module):
         """Exploratory actions (K, U, 2) sampled from the policies (use instead of added noise)."""
         return self.sample(bundle)[0]
 
-    def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor) -> dict[str, float | torch.Tensor]:
+    def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor, bc_weight: float = 0.0,
+               train_actor: bool = True, train_critic: bool = True) -> dict[str, float | torch.Tensor]:
         """One critic step and one actor (and temperature) step for every role on one batch.
-        Returns losses, Q means, temperatures, entropies and, per role, |TD| per sample (K,)."""
+        Returns losses, Q means, temperatures, entropies and, per role, |TD| per sample (K,).
+
+        ``bc_weight`` adds the same imitation term as the DDPG learners
+        (:meth:`hgam_fly.learning.ddpg.MultiAgentDdpg.update`) on the deterministic action
+        ``tanh(mean)``; ``train_actor`` / ``train_critic`` skip a half (warm-up phases)."""
         obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
         nxt = {k[5:]: v for k, v in batch.items() if k.startswith("next_")}
         critic, target = self.critics[0], self.target_critics[0]
@@ -282,12 +288,18 @@ class Maac(nn.Module):
             logs[f"{name}_critic_loss"] = float(loss.detach())
             logs[f"{name}_q_mean"] = float((q[:, sl].detach() * alive_r).sum() / denom)
             logs[f"{name}_td_abs"] = td[:, sl].detach().abs().sum(-1) / alive_r.sum(-1).clamp_min(1.0)
-        self.critic_opt[0].zero_grad(set_to_none=True)
-        critic_loss.backward()
-        n_uav = self.n_muav + self.n_cuav
-        nn.utils.clip_grad_norm_(critic.parameters(), self.s.grad_clip_critic * n_uav)
-        self.critic_opt[0].step()
+        if train_critic:
+            self.critic_opt[0].zero_grad(set_to_none=True)
+            critic_loss.backward()
+            n_uav = self.n_muav + self.n_cuav
+            nn.utils.clip_grad_norm_(critic.parameters(), self.s.grad_clip_critic * n_uav)
+            self.critic_opt[0].step()
         logs["attention_logit_sq"] = float(reg.detach())
+        if not train_actor:
+            return logs
+        demo = batch.get("demo")
+        use_bc = bc_weight > 0.0 and demo is not None and bool(demo.any())
+        mean_act = self.act(obs) if use_bc else None
 
         a_pi, logp = self.sample(obs)
         critic.requires_grad_(False)       # the actor loss needs dQ/da, not the critic's own gradients
@@ -305,6 +317,11 @@ class Maac(nn.Module):
             logs[f"{name}_actor_loss"] = float(loss.detach())
             logs[f"{name}_alpha"] = float(alpha[sl][0])
             logs[f"{name}_entropy"] = float(-(logp_r.detach() * alive_r).sum() / denom)
+            if use_bc:
+                bc = _bc_loss(mean_act[:, sl], batch["label"][:, sl], alive_r, demo)
+                scale = (q_pi[:, sl].detach().abs() * alive_r).sum() / denom
+                total = total + bc_weight * scale.clamp_min(1.0) * bc
+                logs[f"{name}_bc_loss"] = float(bc.detach())
             if self.s.auto_alpha:
                 gap = (logp_r.detach() + self.s.target_entropy) * alive_r
                 total = total - self.log_alpha[role] * gap.sum() / denom
@@ -315,6 +332,11 @@ class Maac(nn.Module):
             nn.utils.clip_grad_norm_(self.actors[role].parameters(), self.s.grad_clip_actor)
             self.actor_opt[role].step()
         return logs
+
+    def clone_step(self, batch: dict[str, torch.Tensor], lr: float | None = None) -> dict[str, float]:
+        """One behaviour-cloning step of every actor's deterministic action on the batch's labels
+        (as :meth:`hgam_fly.learning.ddpg.MultiAgentDdpg.clone_step`)."""
+        return clone_actors(self, batch, lr)
 
     @torch.no_grad()
     def soft_update(self, tau: float | None = None) -> None:

@@ -189,6 +189,7 @@ class Simulator:
         self._started = False
         self._socks = [ep.sock for ep in self.endpoints]
         self._by_fd = {ep.sock.fileno(): ep for ep in self.endpoints}
+        self._waited = list(self.endpoints)     # lockstep waits for these vehicles' clients
 
     # ---------------------------------------------------------------- ClockHost
 
@@ -203,7 +204,13 @@ class Simulator:
             self._by_fd[sock.fileno()].poll()
 
     def all_ready(self) -> bool:
-        return all(ep.lockstep_ready for ep in self.endpoints)
+        return all(ep.lockstep_ready for ep in self._waited)
+
+    def release(self, i: int) -> None:
+        """Lockstep no longer waits for vehicle ``i``'s client (it is gone; thread-safe): the
+        vehicle flies on as its autopilot decides (an offboard vehicle: Hold after COM_OF_LOSS_T)
+        and the other vehicles' clients keep the clock."""
+        self._waited = [ep for ep in self._waited if ep.index != i]
 
     def beacon(self) -> None:
         for ep in self.endpoints:

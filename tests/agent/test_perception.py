@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from hgam_fly.agent.agent import layer_altitudes
-from hgam_fly.agent.perception import Perception
+from hgam_fly.agent.perception import Perception, TrackingNoise
 from hgam_fly.agent.policy import load_agent_policy
 from hgam_fly.errors import PolicyError
 from hgam_fly.sim.client import VehicleLink
@@ -25,6 +25,9 @@ from tests.sim.fakes import FakeFleet, free_base_port
 STREAMS = ("LOCAL_POSITION_NED", "HGAM_MISSION_STATUS", "HGAM_POIS_IN_VIEW", "OBSTACLE_DISTANCE")
 # OBSTACLE_DISTANCE carries whole centimetres: 0.5 cm over 20 m/unit and a 4-unit view range
 LASER_ATOL = 0.005 / 20.0 / 4.0 + 1e-6
+# The mates' Kalman filters told that the reports are exact (the simulator's are), so the
+# observation must equal the world's; how the filters blend noisy reports is tests/agent/test_tracking.py's.
+EXACT_REPORTS = TrackingNoise(accel_std_m_s2=3.0, pos_std_m=1e-6, vel_std_m_s=1e-6)
 
 
 def _fly_and_perceive(profile, seed: int = 1, steps: int = 4):
@@ -40,7 +43,7 @@ def _fly_and_perceive(profile, seed: int = 1, steps: int = 4):
     endpoints = [VehicleEndpoint(i, fleet, ports, now_s=lambda: clock[0], payload=mission.payload_provider(),
                                  lasers=mission.laser_provider()) for i in range(n)]
     links = [VehicleLink(base + i, target_system=i + 1) for i in range(n)]
-    perceptions = [Perception(profile, i, scale) for i in range(n)]
+    perceptions = [Perception(profile, i, scale, tracking=EXACT_REPORTS) for i in range(n)]
     for link, per in zip(links, perceptions, strict=True):
         link.on_message(per.handle)
     centre = np.array(profile.world.size[:2]) / 2
