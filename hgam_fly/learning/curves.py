@@ -2,9 +2,11 @@
 
     path = plot_training_curves(["runs/hgam-s0", "runs/hgam-s1", "runs/maddpg-s0"], "runs/curves.png")
 
-Three panels over env steps (worlds x steps collected): (a) the data collection ratio C, (b) the
+Panels over env steps (worlds x steps collected): (a) the data collection ratio C, (b) the
 episode length, (c) the reward sum of the team per episode, ``M * return_muav + C * return_cuav``
-(``charts/return_*`` are means over the role's UAVs; M and C come from the run's ``config.json``).
+(``charts/return_*`` are means over the role's UAVs; M and C come from the run's ``config.json``),
+all while exploring; and, when a run logged validations, (d) C of its deterministic actors on the
+validation episodes (seeds 10000..), the figure that tells how good the policy itself is.
 Each logged row is already a mean over the last 100 episodes; ``smooth`` adds an exponential
 moving average over rows (TensorBoard's, bias-corrected; 0 draws the rows as logged).
 
@@ -47,9 +49,10 @@ SEED_ALPHA = 0.35
 ALGO_COLOURS = {"hgam": "#1f77b4", "maddpg": "#2ca02c", "maac": "#ff7f0e", "greedy": "#7f7f7f",
                 "planner": "#9467bd"}
 SPARE_COLOURS = ("#d62728", "#17becf", "#8c564b", "#e377c2", "#bcbd22", "#393b79", "#637939")
-PANELS = (("C", "(a) data collection ratio C", "C"),
+PANELS = (("C", "(a) data collection ratio C (exploring)", "C"),
           ("episode_length", "(b) episode length", "steps"),
           ("reward_sum", "(c) reward sum (team, per episode)", "reward"))
+VALIDATION_PANEL = ("validation_C", "(d) validation C (deterministic actors)", "C")
 
 
 @dataclass
@@ -66,6 +69,14 @@ class RunCurves:
     C: np.ndarray
     episode_length: np.ndarray
     reward_sum: np.ndarray
+    validation_steps: np.ndarray      # (V,) env steps of the validation rows
+    validation_C: np.ndarray          # (V,)
+
+    def series(self, key: str) -> tuple[np.ndarray, np.ndarray]:
+        """(x, y) of one panel's curve."""
+        if key == "validation_C":
+            return self.validation_steps, self.validation_C
+        return self.env_steps, getattr(self, key)
 
 
 def read_progress(path: str | Path) -> dict[str, np.ndarray]:
@@ -84,8 +95,10 @@ def read_progress(path: str | Path) -> dict[str, np.ndarray]:
             row = {k: _float(raw.get(k)) for k in fields}
             if not math.isfinite(row["env_steps"]):
                 continue
-            while kept and kept[-1]["env_steps"] >= row["env_steps"]:
-                kept.pop()   # the resumed run logs these steps again
+            # A resumed run logs these steps again; a validation row may share a training row's step.
+            while kept and (kept[-1]["env_steps"] > row["env_steps"] or (
+                    kept[-1]["env_steps"] == row["env_steps"] and _is_validation(kept[-1]) == _is_validation(row))):
+                kept.pop()
             kept.append(row)
     if not kept:
         raise HgamFlyError(f"{path}: no logged rows yet; a run writes its first row after log_every_s seconds.")
@@ -104,12 +117,19 @@ def load_run(run_dir: str | Path, label: str | None = None) -> RunCurves:
         label = algo if view in (None, "", "local") else f"{algo} ({view} view)"
     n = len(cols["env_steps"])
     nan = np.full(n, np.nan)
-    ret_m = cols.get("charts/return_muav", nan)
-    ret_c = np.nan_to_num(cols.get("charts/return_cuav", nan)) if n_cuav else np.zeros(n)
+    val_c = cols.get("validation/C", nan)
+    is_val = np.isfinite(val_c)
+    train = ~is_val
+    if not train.any():
+        raise HgamFlyError(f"{run_dir / 'progress.csv'}: no training rows yet, only validations.")
+    ret_m = cols.get("charts/return_muav", nan)[train]
+    ret_c = np.nan_to_num(cols.get("charts/return_cuav", nan))[train] if n_cuav else np.zeros(int(train.sum()))
     return RunCurves(path=run_dir, label=label, algo=algo, n_muav=n_muav, n_cuav=n_cuav,
-                     env_steps=cols["env_steps"], wall_s=cols.get("wall_s", nan), C=cols.get("charts/C", nan),
-                     episode_length=cols.get("charts/episode_length", nan),
-                     reward_sum=n_muav * ret_m + n_cuav * ret_c)
+                     env_steps=cols["env_steps"][train], wall_s=cols.get("wall_s", nan)[train],
+                     C=cols.get("charts/C", nan)[train],
+                     episode_length=cols.get("charts/episode_length", nan)[train],
+                     reward_sum=n_muav * ret_m + n_cuav * ret_c,
+                     validation_steps=cols["env_steps"][is_val], validation_C=val_c[is_val])
 
 
 def plot_training_curves(run_dirs: list[Path | str], path: str | Path, labels: list[str] | None = None,
@@ -128,24 +148,31 @@ def plot_training_curves(run_dirs: list[Path | str], path: str | Path, labels: l
     for run in runs:
         groups.setdefault(run.label, []).append(run)
     colours = _colours(groups)
+    panels = PANELS + ((VALIDATION_PANEL,) if any(len(r.validation_C) for r in runs) else ())
 
-    fig = Figure(figsize=FIG_SIZE_IN, dpi=DPI, layout="constrained")
+    width = FIG_SIZE_IN[0] * len(panels) / len(PANELS)
+    fig = Figure(figsize=(width, FIG_SIZE_IN[1]), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, len(PANELS))
+    axes = fig.subplots(1, len(panels))
     handles = []
     for label, members in groups.items():
         colour = colours[label]
-        for ax, (key, _, _) in zip(axes, PANELS, strict=True):
-            x, mean, lo, hi = aggregate([(r.env_steps, getattr(r, key)) for r in members], smooth)
-            ax.plot(x, mean, color=colour, lw=1.6)
-            if len(members) > 1:
+        for ax, (key, _, _) in zip(axes, panels, strict=True):
+            have = [r for r in members if len(r.series(key)[0])]
+            if not have:
+                continue
+            k_smooth = 0.0 if key == "validation_C" else smooth    # validations are drawn as measured
+            x, mean, lo, hi = aggregate([r.series(key) for r in have], k_smooth)
+            ax.plot(x, mean, color=colour, lw=1.6, marker="o" if key == "validation_C" else None, ms=2.5)
+            if len(have) > 1:
                 ax.fill_between(x, lo, hi, color=colour, alpha=BAND_ALPHA, lw=0)
-                for r in members:   # each seed faintly, over its whole length
-                    ax.plot(r.env_steps, ema(getattr(r, key), smooth), color=colour, lw=0.6, alpha=SEED_ALPHA)
+                for r in have:   # each seed faintly, over its whole length
+                    rx, ry = r.series(key)
+                    ax.plot(rx, ema(ry, k_smooth), color=colour, lw=0.6, alpha=SEED_ALPHA)
         text = legend_label(label, members)
         handles.append(Patch(fc=mpl.colors.to_rgba(colour, 0.35), ec=colour, label=text) if len(members) > 1
                        else Line2D([], [], color=colour, lw=1.6, label=text))
-    for ax, (key, panel_title, ylabel) in zip(axes, PANELS, strict=True):
+    for ax, (key, panel_title, ylabel) in zip(axes, panels, strict=True):
         ax.set_title(panel_title, fontsize=10)
         ax.set_xlabel("env steps (worlds x steps)", fontsize=9)
         ax.set_ylabel(ylabel, fontsize=9)
@@ -153,7 +180,7 @@ def plot_training_curves(run_dirs: list[Path | str], path: str | Path, labels: l
         ax.tick_params(labelsize=8)
         ax.grid(True, lw=0.4, alpha=0.5)
         ax.set_xlim(left=0)
-        if key == "C":
+        if key in ("C", "validation_C"):
             ax.set_ylim(0.0, 1.0)
         elif key == "episode_length":
             ax.set_ylim(bottom=0.0)
@@ -214,6 +241,10 @@ def legend_label(label: str, members: list[RunCurves]) -> str:
 
 
 # --- helpers ---------------------------------------------------------------------------
+def _is_validation(row: dict[str, float]) -> bool:
+    return math.isfinite(row.get("validation/C", math.nan))
+
+
 def _float(text: str | None) -> float:
     try:
         return float(text) if text not in (None, "") else math.nan

@@ -22,7 +22,7 @@ from hgam_fly.learning.curves import (
 
 FIELDS = ["env_steps", "updates", "episodes", "wall_s", "charts/C", "charts/omega", "charts/upsilon", "charts/D",
           "charts/F", "charts/episode_length", "charts/return_muav", "charts/return_cuav", "charts/noise_std",
-          "losses/muav_critic_loss"]
+          "losses/muav_critic_loss", "validation/C"]
 
 
 def _run(tmp_path, name, rows, algo="hgam", team=None, view=None, config=True):
@@ -114,3 +114,15 @@ def test_bad_inputs_say_what_to_fix(tmp_path):
         plot_training_curves([d], tmp_path / "x.png")
     with pytest.raises(HgamFlyError, match="one label per run"):
         plot_training_curves([d], tmp_path / "x.png", labels=["a", "b"])
+
+
+def test_validation_rows_make_their_own_panel_and_leave_the_training_curves_alone(tmp_path):
+    rows = [_row(1000, 0.2), {"env_steps": 1000, "validation/C": 0.5}, _row(2000, 0.3),
+            {"env_steps": 3000, "validation/C": 0.7}, _row(4000, 0.4)]
+    run = load_run(_run(tmp_path, "v", rows))
+    assert list(run.env_steps) == [1000, 2000, 4000] and list(run.C) == [0.2, 0.3, 0.4]
+    assert list(run.validation_steps) == [1000, 3000] and list(run.validation_C) == [0.5, 0.7]
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(plot_training_curves([run.path], tmp_path / "v.png"))
+    assert img.shape[1] == round(FIG_SIZE_IN[0] * 4 / 3 * DPI)      # a fourth panel
