@@ -247,6 +247,7 @@ class Trainer:
         c = self.cfg
         obs = self.env.reset()
         self.teacher.reset(self.env, np.arange(self.env.num_envs))
+        wall0, t0 = self.wall, time.perf_counter()
         for r in range(c.dagger_rounds + 1):
             share = 1.0 - 0.5**r
             done = 0
@@ -262,6 +263,7 @@ class Trainer:
                 for ep in res.episodes:
                     self.episodes += 1
                     self.recent.append(_episode_row(ep, self.env.n_muav, self.env.n_cuav))
+            self.wall = wall0 + time.perf_counter() - t0
             if log is not None and self.recent:
                 log(self, r, share)
             if r == c.dagger_rounds:
@@ -282,6 +284,7 @@ class Trainer:
             self.agent.soft_update()
         self.demo_steps = self.env_steps
         self.nstep = NStepAssembler(c.n_step, c.ddpg.gamma)   # the RL phase starts fresh episodes
+        self.wall = wall0 + time.perf_counter() - t0
 
     def validate(self) -> dict[str, float]:
         """Metrics of the deterministic, shielded actors on the validation episodes."""
@@ -421,11 +424,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
         if writer is not None:
             for k, v in scores.items():
                 writer.add_scalar(k, v, tr.env_steps)
-        if progress is not None:
-            progress(tr, {**_row(tr, losses), **scores})
         better = scores["validation/C"] > tr.best_validation
         if better:
             tr.best_validation = scores["validation/C"]
+        if progress is not None:
+            progress(tr, {**_row(tr, losses), **scores})
         tr.save()
         if better:
             shutil.copyfile(tr.out / "checkpoint.pt", tr.out / "checkpoint-best.pt")
