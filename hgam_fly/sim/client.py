@@ -18,6 +18,7 @@ the vehicle's frames come from. It keeps the latest message of each type in ``la
 from __future__ import annotations
 
 import math
+import select
 import socket
 import time
 from collections import deque
@@ -27,7 +28,7 @@ from typing import Any
 from hgam_fly.sim.dialect import load_dialect
 from hgam_fly.sim.errors import LinkError, LinkTimeoutError
 from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN, decode_custom_mode
-from hgam_fly.sim.framing import FramePacker, split_frames
+from hgam_fly.sim.framing import FrameDecoder, FramePacker, split_frames
 from hgam_fly.sim.signing import setup_signing
 
 MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
@@ -57,10 +58,11 @@ class VehicleLink:
         if signing_key is not None:
             setup_signing(self.mav, signing_key, allow_unsigned=(), link_id=link_id)
         self._packer = FramePacker(self.mav)
+        self._decoder = FrameDecoder(self.mav)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind((listen_host, listen_port))
-        self.sock.settimeout(0.0)
+        self.sock.setblocking(False)      # waits go through select, so reads never block
         self.target_system = target_system
         self.vehicle_addr: tuple | None = None
         self.latest: dict[str, Any] = {}
@@ -96,30 +98,34 @@ class VehicleLink:
     def pump(self, timeout_s: float = 0.0, max_datagrams: int = 10_000) -> list[Any]:
         """Read what has arrived (waiting up to ``timeout_s`` for the first datagram)."""
         out: list[Any] = []
-        self.sock.settimeout(timeout_s if timeout_s > 0 else 0.0)
+        if timeout_s > 0 and not select.select([self.sock], [], [], timeout_s)[0]:
+            return out
+        recvfrom, fast_decode = self.sock.recvfrom, self._decoder.decode
+        wanted = self.decode_only
         for _ in range(max_datagrams):
             try:
-                data, addr = self.sock.recvfrom(65535)
-            except (BlockingIOError, TimeoutError):
+                data, addr = recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
                 break
-            finally:
-                self.sock.settimeout(0.0)
             for kind, chunk in split_frames(data):
                 if kind != "frame":
                     continue
-                if self.decode_only is not None and _msg_id(chunk) not in self.decode_only:
+                if wanted is not None and _msg_id(chunk) not in wanted:
                     self.skipped += 1
                     continue
                 try:
-                    msg = self.mav.decode(bytearray(chunk))
+                    msg = fast_decode(chunk)
+                    if msg is None:
+                        msg = self.mav.decode(bytearray(chunk))
                 except Exception:  # a frame we cannot check or read: a client ignores it
                     continue
                 mtype = msg.get_type()
                 if mtype.startswith("UNKNOWN"):
                     continue
+                src = msg.get_srcSystem()
                 if self.target_system is None:
-                    self.target_system = msg.get_srcSystem()
-                if msg.get_srcSystem() != self.target_system:
+                    self.target_system = src
+                if src != self.target_system:
                     continue
                 self.vehicle_addr = addr
                 self.latest[mtype] = msg

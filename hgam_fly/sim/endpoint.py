@@ -57,7 +57,7 @@ import numpy as np
 from hgam_fly.sim.dialect import load_dialect
 from hgam_fly.sim.errors import SimConfigError
 from hgam_fly.sim.fleet_api import FleetApi, VehicleSnapshot, encode_custom_mode
-from hgam_fly.sim.framing import IFLAG_SIGNED, MAGIC_V2, FramePacker, split_frames
+from hgam_fly.sim.framing import IFLAG_SIGNED, MAGIC_V2, FrameDecoder, FramePacker, split_frames
 from hgam_fly.sim.payload import LaserProvider, PayloadProvider, SharedState
 from hgam_fly.sim.signing import ALLOW_UNSIGNED, setup_signing
 from hgam_fly.sim.tlog import TlogWriter
@@ -281,6 +281,7 @@ class VehicleEndpoint:
             setup_signing(self.mav, self.config.signing_key, allow_unsigned=self.config.allow_unsigned,
                           link_id=self.index & 0xFF)
         self._packer = FramePacker(self.mav)
+        self._decoder = FrameDecoder(self.mav)
         self._outbox: dict[tuple, list[bytes]] = {}
         self._dests: list[tuple] | None = None
 
@@ -340,14 +341,16 @@ class VehicleEndpoint:
         self._param_queue: list[int] = []
         self._last_hb_key: tuple | None = None
         self._logged_errors: set[str] = set()
-        # A stream is due no earlier than this; a command may have changed the arming state or mode
-        # (answered by an immediate HEARTBEAT at the next send_streams).
-        self._earliest_due = 0.0
+        # The streams that are on, and the earliest time one is due; a command may have changed the
+        # arming state or mode (answered by an immediate HEARTBEAT at the next send_streams).
+        self._update_earliest_due()
         self._state_dirty = True
         # lockstep: the step announced last, and whether this vehicle's client is done with it
         self.lockstep_step = -1
         self.lockstep_ready = False
         self.lockstep_on_setpoint = True
+        self._beacon_period_s = math.nan
+        self._beacon_period_us = 0
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -409,6 +412,9 @@ class VehicleEndpoint:
             return
         limit = self.config.max_datagram_bytes
         for addr, frames in self._outbox.items():
+            if sum(map(len, frames)) <= limit:     # the usual case: everything fits one datagram
+                self._sendto(b"".join(frames), addr)
+                continue
             chunk: list[bytes] = []
             size = 0
             for frame in frames:
@@ -433,40 +439,50 @@ class VehicleEndpoint:
         """Send every stream due at ``now_s()`` (each at most once), queued PARAM_VALUEs, and an
         immediate HEARTBEAT when the arming state or mode changed."""
         now = self.now_s()
-        if self._earliest_due > now + 1e-9 and not self._state_dirty:
+        due_by = now + 1e-9
+        if self._earliest_due > due_by and not self._state_dirty:
             if self._param_queue:
                 self._send_param_batch()
             return  # nothing due: skip the snapshot (the fleet's costliest call for us)
         self._state_dirty = False
         snap = self.fleet.snapshot(self.index)
+        next_due = self._next_due
         hb_key = (snap.armed, snap.main_mode, snap.sub_mode)
         if hb_key != self._last_hb_key and self._interval_s["HEARTBEAT"] is not None:
-            self._next_due["HEARTBEAT"] = now
-        for name, interval in self._interval_s.items():
-            if interval is None or self._next_due[name] > now + 1e-9:
-                continue
-            nxt = self._next_due[name] + interval
-            # never burst to catch up: a late stream resumes its rate from now
-            self._next_due[name] = nxt if nxt > now else now + interval
-            try:
-                msgs = self._builders[name](snap, now)
-            except Exception as err:
-                self.counters.tx_errors += 1
-                self._log_once(f"stream {name}", err)
-                continue
-            for frame in msgs:
-                self.send(frame)
-            if name == "HEARTBEAT":
-                self._last_hb_key = hb_key
-                if self._hb_phase_s is not None:   # after the first one, heartbeats keep the vehicle's phase
-                    self._next_due[name] = max(self._hb_phase_s, now + 1e-6)
-                    self._hb_phase_s = None
-        self._update_earliest_due()
+            next_due["HEARTBEAT"] = now
+        earliest = math.inf
+        for name, interval, builder in self._streams_on:
+            due = next_due[name]
+            if due <= due_by:
+                nxt = due + interval
+                # never burst to catch up: a late stream resumes its rate from now
+                next_due[name] = nxt if nxt > now else now + interval
+                try:
+                    msgs = builder(snap, now)
+                except Exception as err:
+                    self.counters.tx_errors += 1
+                    self._log_once(f"stream {name}", err)
+                    msgs = None
+                if msgs is not None:
+                    for frame in msgs:
+                        self.send(frame)
+                    if name == "HEARTBEAT":
+                        self._last_hb_key = hb_key
+                        if self._hb_phase_s is not None:   # after the first one, heartbeats keep the vehicle's phase
+                            next_due[name] = max(self._hb_phase_s, now + 1e-6)
+                            self._hb_phase_s = None
+                due = next_due[name]
+            if due < earliest:
+                earliest = due
+        self._earliest_due = earliest
         if self._param_queue:
             self._send_param_batch()
 
     def _update_earliest_due(self) -> None:
-        dues = [self._next_due[n] for n, iv in self._interval_s.items() if iv is not None]
+        """The streams that are on (in DEFAULT_STREAM_HZ order, with their builders) and the earliest
+        time one is due; again after every rate change."""
+        self._streams_on = [(name, iv, self._builders[name]) for name, iv in self._interval_s.items() if iv is not None]
+        dues = [self._next_due[name] for name, _, _ in self._streams_on]
         self._earliest_due = min(dues) if dues else math.inf
 
     def _send_param_batch(self) -> None:
@@ -501,8 +517,11 @@ class VehicleEndpoint:
         self.send_lockstep_beacon(period_s)
 
     def send_lockstep_beacon(self, period_s: float) -> None:
+        if period_s != self._beacon_period_s:    # the period is the same every step: convert it once
+            self._beacon_period_s = period_s
+            self._beacon_period_us = _clip_int(period_s * 1e6, 0, 0xFFFFFFFF, 0)
         self.send(self._pack("HGAM_LOCKSTEP", self._now_us(), self.lockstep_step & 0xFFFFFFFF,
-                             _clip_int(period_s * 1e6, 0, 0xFFFFFFFF, 0), 0))
+                             self._beacon_period_us, 0))
 
     # ------------------------------------------------------------------ stream builders
 
@@ -549,14 +568,10 @@ class VehicleEndpoint:
             _clip_int(s.battery_current_a * 100.0, -1, 32767, -1), -1, -1, pct, 0, charge, [0, 0, 0, 0], 0, 0)]
 
     def _local_position(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        p, v = s.pos_ned_m, s.vel_ned_m_s
-        return [self._pack("LOCAL_POSITION_NED", self._boot_ms(), float(p[0]), float(p[1]), float(p[2]),
-                                                   float(v[0]), float(v[1]), float(v[2]))]
+        return [self._pack("LOCAL_POSITION_NED", self._boot_ms(), *s.pos_ned_m.tolist(), *s.vel_ned_m_s.tolist())]
 
     def _attitude(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        a, w = s.att_rpy_rad, s.rates_rad_s
-        return [self._pack("ATTITUDE", self._boot_ms(), float(a[0]), float(a[1]), float(a[2]),
-                                         float(w[0]), float(w[1]), float(w[2]))]
+        return [self._pack("ATTITUDE", self._boot_ms(), *s.att_rpy_rad.tolist(), *s.rates_rad_s.tolist())]
 
     def ned_to_geodetic(self, ned: np.ndarray) -> tuple[float, float, float]:
         """(lat_deg, lon_deg, alt_m AMSL) of a point of the shared local NED frame (flat earth)."""
@@ -662,7 +677,7 @@ class VehicleEndpoint:
         c = self.counters
         c.rx_datagrams += 1
         c.rx_bytes += len(data)
-        decode = self.mav.decode
+        fast_decode, decode = self._decoder.decode, self.mav.decode
         for kind, chunk in split_frames(data):
             if kind == "junk":
                 c.rx_bad_prefix += 1
@@ -674,7 +689,9 @@ class VehicleEndpoint:
                 c.rx_malformed += 1  # an incompatibility flag we do not know: MAVLink says drop it
                 continue
             try:
-                msg = decode(bytearray(chunk))
+                msg = fast_decode(chunk)
+                if msg is None:   # signed, damaged, or a message with arrays: pymavlink's checks decide
+                    msg = decode(bytearray(chunk))
             except self._m.MAVError as err:
                 self._count_bad(str(err), chunk)
                 continue
@@ -841,9 +858,8 @@ class VehicleEndpoint:
         if not self._for_me(msg.target_system, msg.target_component):
             return
         ok = self.fleet.set_position_target_local_ned(
-            self.index, int(msg.coordinate_frame), int(msg.type_mask),
-            np.array([msg.x, msg.y, msg.z]), np.array([msg.vx, msg.vy, msg.vz]),
-            np.array([msg.afx, msg.afy, msg.afz]), float(msg.yaw), float(msg.yaw_rate))
+            self.index, int(msg.coordinate_frame), int(msg.type_mask), (msg.x, msg.y, msg.z),
+            (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), float(msg.yaw), float(msg.yaw_rate))
         if ok:
             self.counters.setpoints_accepted += 1
         else:

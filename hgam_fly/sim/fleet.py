@@ -8,7 +8,9 @@
 The bodies and the position -> velocity -> acceleration -> attitude/thrust loops are
 :class:`hgam_fly.dynamics.multirotor.MultirotorBodies` (the batched env's ``multirotor`` motion
 runs the same kernel). On top of them this module runs, every ``1 / autopilot_hz`` of simulation
-time and vectorized over vehicles, what PX4's commander and navigator do:
+time, what PX4's commander and navigator do (the per-tick logic and the mode entries are numba
+kernels in :mod:`hgam_fly.sim.autopilot`, looping over vehicles; this class holds the state,
+takes the commands and setpoints, and reports snapshots):
 
 - **arming**: refused (TEMPORARILY_REJECTED, as PX4) unless healthy, the battery is above
   ``BAT_LOW_THR``, the vehicle is on the ground and inside the geofence; disarming is refused
@@ -50,7 +52,9 @@ from pydantic import ValidationError
 
 from hgam_fly.dynamics.multirotor import MultirotorBodies, param_order
 from hgam_fly.errors import EnvUsageError
+from hgam_fly.sim import autopilot
 from hgam_fly.sim.airframe import INT_PARAMS, Airframe, AutopilotSpec, load_airframe
+from hgam_fly.sim.autopilot import FAILSAFES, FS_NONE, RTL_LAND, STATE_FIELDS
 from hgam_fly.sim.fleet_api import (
     ARM_DISARM_FORCE,
     LANDED_IN_AIR,
@@ -86,11 +90,6 @@ AUTO, OFFBOARD = PX4_MAIN["AUTO"], PX4_MAIN["OFFBOARD"]
 TAKEOFF, LOITER, RTL, LAND = PX4_AUTO_SUB["TAKEOFF"], PX4_AUTO_SUB["LOITER"], PX4_AUTO_SUB["RTL"], PX4_AUTO_SUB["LAND"]
 # Modes that exist in PX4 but need a pilot (sticks) or a mission: known, refused.
 _REFUSED_MAIN = {PX4_MAIN[m] for m in ("MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED")}
-
-FAILSAFES = ("", "offboard_loss", "low_battery", "geofence")
-FS_NONE, FS_OFFBOARD, FS_BATTERY, FS_GEOFENCE = range(len(FAILSAFES))
-
-RTL_CLIMB, RTL_TRANSIT, RTL_LAND = range(3)
 
 WindSpec = None | np.ndarray | Callable[[float], np.ndarray] | tuple[np.ndarray, np.ndarray]
 
@@ -150,6 +149,26 @@ class Fleet:
         self._ob_yaw = np.full(v, np.nan)
         self._ob_yawrate = np.full(v, np.nan)
         self._ob_time = np.full(v, -np.inf)
+        # the arrays the autopilot kernels work on, in hgam_fly.sim.autopilot.STATE_FIELDS order;
+        # every one is updated in place from here on, never rebound
+        b = self.bodies
+        fence = self._fence if self._fence is not None else np.zeros(6)
+        emu = np.array([self._emu.takeoff_climb_m, self._emu.takeoff_climb_rate_m_s, self._emu.geofence_margin_m])
+        named = {
+            "params": b.params, "cols": autopilot.state_cols(self._col), "emu": emu,
+            "has_fence": self._fence is not None, "fence": fence,
+            "pos": b.pos, "vel": b.vel, "att": b.att, "ground_s": b.ground_s, "soc": b.soc,
+            "armed": self.armed, "landed": self.landed, "main_mode": self.main_mode, "sub_mode": self.sub_mode,
+            "home": self.home_ned_m, "failsafe_code": self.failsafe_code, "target": self._target,
+            "target_yaw": self._target_yaw, "land_ne": self._land_ne, "rtl_phase": self._rtl_phase,
+            "flew": self._flew, "bat_level": self._bat_level, "gf_breached": self._gf_breached,
+            "ob_pos": self._ob_pos, "ob_vel": self._ob_vel, "ob_acc": self._ob_acc, "ob_yaw": self._ob_yaw,
+            "ob_yawrate": self._ob_yawrate, "ob_time": self._ob_time,
+            "pos_sp": b.pos_sp, "vel_sp": b.vel_sp, "acc_sp": b.acc_sp, "yaw_sp": b.yaw_sp,
+            "yawrate_sp": b.yawrate_sp, "vxy_max": b.vxy_max, "vz_up": b.vz_up, "vz_dn": b.vz_dn,
+            "motors_on": b.motors_on, "idle": b.idle,
+        }
+        self._state = tuple(named[name] for name in STATE_FIELDS)
         self._place(start_ned_m)
         self.set_wind(wind)
         self._tick()
@@ -225,15 +244,12 @@ class Fleet:
             landed_state = LANDED_IN_AIR
         soc = float(b.soc[i])
         healthy = bool(self.healthy[i])
-        armable = healthy and soc > b.params[i, self._col["BAT_LOW_THR"]] and bool(self._inside(b.pos[i:i + 1], 0.0)[0])
+        pos = b.pos[i].copy()
+        armable = healthy and soc > b.params[i, self._col["BAT_LOW_THR"]] and self._inside_one(pos)
         return VehicleSnapshot(
-            time_s=self._k * self._h, pos_ned_m=b.pos[i].copy(), vel_ned_m_s=b.vel[i].copy(),
-            att_rpy_rad=b.att[i].copy(), rates_rad_s=b.rates[i].copy(), armed=bool(self.armed[i]),
-            main_mode=main, sub_mode=sub, landed_state=landed_state, battery_remaining=soc,
-            battery_voltage_v=float(b.voltage_v[i]), battery_current_a=float(b.current_a[i]),
-            home_ned_m=self.home_ned_m[i].copy(), failsafe=FAILSAFES[self.failsafe_code[i]],
-            healthy=healthy, armable=armable,
-        )
+            self._k * self._h, pos, b.vel[i].copy(), b.att[i].copy(), b.rates[i].copy(), bool(self.armed[i]),
+            main, sub, landed_state, soc, float(b.voltage_v[i]), float(b.current_a[i]), self.home_ned_m[i].copy(),
+            FAILSAFES[self.failsafe_code[i]], healthy, armable)
 
     def landed_state(self) -> np.ndarray:
         """(V,) MAV_LANDED_STATE: on ground, taking off, landing, in air."""
@@ -364,6 +380,8 @@ class Fleet:
         or (T, V, 3))`` interpolated linearly in time (held beyond the ends). Gusts are any of
         these that vary in time."""
         v = self.n_vehicles
+        # calm or constant wind is written once here; functions and tables again every tick
+        self._wind_constant = wind is None or not (callable(wind) or isinstance(wind, tuple))
         if wind is None:
             self._wind = lambda t: np.zeros(3)
         elif callable(wind):
@@ -399,121 +417,18 @@ class Fleet:
 
     # --- the autopilot tick -------------------------------------------------------------------
     def _tick(self) -> None:
-        b = self.bodies
-        self._update_wind()
-        self.landed[:] = b.ground_s >= self.param("LNDMC_TRIG_TIME")      # in place: callers hold views
-        self._flew |= self.armed & (b.ground_s == 0)
-        # touchdown: Land and Return's landing disarm; otherwise COM_DISARM_LAND after a flight
-        touchdown = self.armed & self.landed & self._landing_now()
-        after_flight = self.armed & self._flew & (b.ground_s >= self.param("LNDMC_TRIG_TIME")
-                                                  + self.param("COM_DISARM_LAND"))
-        after_flight &= ~((self.main_mode == AUTO) & (self.sub_mode == TAKEOFF))
-        self._disarm(touchdown | after_flight)
-        self._failsafes()
-        self._navigate()
-        self._write_setpoints()
-
-    def _failsafes(self) -> None:
-        b, t = self.bodies, self.time_s
-        airborne = self.armed & ~self.landed
-        # offboard loss -> Hold
-        lost = (self.main_mode == OFFBOARD) & (t - self._ob_time > self.param("COM_OF_LOSS_T"))
-        if lost.any():
-            self._enter_hold(np.flatnonzero(lost))
-            self.failsafe_code[lost] = FS_OFFBOARD
-        # geofence, predictive: on each new breach of the stopping point
-        if self._fence is not None:
-            stop = self._stopping_point()
-            breach = airborne & ~self._inside(stop, 0.0)
-            new = breach & ~self._gf_breached
-            self._gf_breached = breach
-            action = self.param("GF_ACTION").astype(np.int64)
-            new &= action != 0
-            if new.any():
-                self.failsafe_code[new] = FS_GEOFENCE
-                hold = np.flatnonzero(new & (action == 2))
-                if len(hold):
-                    self._enter_hold(hold)
-                    self._target[hold] = self._clamp_inside(self._target[hold])
-                self._enter_return(np.flatnonzero(new & (action == 3)))
-                self._enter_land(np.flatnonzero(new & (action == 5)))
-        # low battery: at BAT_CRIT_THR and BAT_EMERGEN_THR, once per level
-        q = b.soc
-        level = np.where(q <= self.param("BAT_EMERGEN_THR"), 3,
-                         np.where(q <= self.param("BAT_CRIT_THR"), 2, np.where(q <= self.param("BAT_LOW_THR"), 1, 0)))
-        new = airborne & (level > self._bat_level) & (level >= 2)
-        act = self.param("COM_LOW_BAT_ACT").astype(np.int64)
-        if new.any():
-            landing = self._landing_now()
-            to_land = new & ~landing & (((act == 3) & (level == 3)) | (act == 2))
-            to_rtl = new & ~landing & (act == 3) & (level == 2) & ~self._in_mode(AUTO, RTL)
-            self._enter_land(np.flatnonzero(to_land))
-            self._enter_return(np.flatnonzero(to_rtl))
-            self.failsafe_code[to_land | to_rtl] = FS_BATTERY
-        self._bat_level = np.where(airborne, level, 0)
-
-    def _navigate(self) -> None:
-        b, ap = self.bodies, self._p
-        armed = self.armed
-        # Takeoff done -> Hold at the takeoff point
-        tko = armed & self._in_mode(AUTO, TAKEOFF) & ~self.landed
-        at_alt = np.abs(b.pos[:, 2] - self._target[:, 2]) < ap("NAV_MC_ALT_RAD")
-        done = tko & at_alt
-        if done.any():
-            self.sub_mode[done] = LOITER
-        rtl = armed & self._in_mode(AUTO, RTL)
-        climbed = rtl & (self._rtl_phase == RTL_CLIMB) & at_alt
-        if climbed.any():
-            self._rtl_phase[climbed] = RTL_TRANSIT
-            self._target[climbed, :2] = self.home_ned_m[climbed, :2]
-        arrived = rtl & (self._rtl_phase == RTL_TRANSIT) & (
-            np.hypot(*(b.pos[:, :2] - self.home_ned_m[:, :2]).T) < ap("NAV_ACC_RAD"))
-        if arrived.any():
-            self._rtl_phase[arrived] = RTL_LAND
-            self._land_ne[arrived] = self.home_ned_m[arrived, :2]
+        """The autopilot logic of every vehicle, run every 1 / autopilot_hz (land detector, failsafes,
+        navigation, controller setpoints): :func:`hgam_fly.sim.autopilot.autopilot_tick`."""
+        if not self._wind_constant:
+            self._update_wind()
+        autopilot.autopilot_tick(self._k * self._h, *self._state)
 
     def _write_setpoints(self) -> None:
-        b, ap, v = self.bodies, self._p, self.n_vehicles
-        ps = np.full((v, 3), np.nan)
-        vs = np.full((v, 3), np.nan)
-        acc = np.full((v, 3), np.nan)
-        ysp = self._target_yaw.copy()
-        yr = np.full(v, np.nan)
-        vxy = ap("MPC_XY_CRUISE").copy()
-        vup = ap("MPC_Z_VEL_MAX_UP").copy()
-        positional = self._in_mode(AUTO, LOITER) | self._in_mode(AUTO, TAKEOFF) | (
-            self._in_mode(AUTO, RTL) & (self._rtl_phase != RTL_LAND))
-        ps[positional] = self._target[positional]
-        tko = self._in_mode(AUTO, TAKEOFF)
-        vup[tko] = ap("MPC_TKO_SPEED")[tko]
-        landing = self._landing_now()
-        if landing.any():
-            ps[landing, :2] = self._land_ne[landing]
-            vs[landing, 2] = self._land_speed()[landing]
-        ob = self.main_mode == OFFBOARD
-        if ob.any():
-            ps[ob], vs[ob], acc[ob] = self._ob_pos[ob], self._ob_vel[ob], self._ob_acc[ob]
-            ysp[ob], yr[ob] = self._ob_yaw[ob], self._ob_yawrate[ob]
-            vxy[ob] = ap("MPC_XY_VEL_MAX")[ob]
-        # a landed vehicle idles until its setpoint asks it up (PX4's takeoff detection)
-        emu = self._emu
-        up = (np.isfinite(ps[:, 2]) & (ps[:, 2] < b.pos[:, 2] - emu.takeoff_climb_m)) | (
-            np.isfinite(vs[:, 2]) & (vs[:, 2] < -emu.takeoff_climb_rate_m_s))
-        b.pos_sp[:], b.vel_sp[:], b.acc_sp[:] = ps, vs, acc
-        b.yaw_sp[:], b.yawrate_sp[:] = ysp, yr
-        b.vxy_max[:], b.vz_up[:], b.vz_dn[:] = vxy, vup, ap("MPC_Z_VEL_MAX_DN")
-        b.motors_on[:] = self.armed
-        b.idle[:] = self.armed & self.landed & ~up
+        autopilot.write_setpoints(*self._state)
 
     # --- mode entry (idx: int array of vehicles) ------------------------------------------------
     def _enter_hold(self, idx: np.ndarray) -> None:
-        if len(idx) == 0:
-            return
-        b = self.bodies
-        self.main_mode[idx], self.sub_mode[idx] = AUTO, LOITER
-        stop = self._stopping_point()[idx]
-        self._target[idx] = np.where(self.landed[idx, None], b.pos[idx], stop)
-        self._target_yaw[idx] = b.att[idx, 2]
+        autopilot.enter_hold(np.asarray(idx, np.int64), *self._state)
 
     def _enter_takeoff(self, idx: np.ndarray, height_m: np.ndarray, yaw_rad: np.ndarray) -> None:
         b = self.bodies
@@ -524,24 +439,10 @@ class Fleet:
         self._target_yaw[idx] = np.where(np.isfinite(yaw_rad), yaw_rad, b.att[idx, 2])
 
     def _enter_land(self, idx: np.ndarray) -> None:
-        if len(idx) == 0:
-            return
-        self.main_mode[idx], self.sub_mode[idx] = AUTO, LAND
-        self._land_ne[idx] = self.bodies.pos[idx, :2]
-        self._target_yaw[idx] = self.bodies.att[idx, 2]
+        autopilot.enter_land(np.asarray(idx, np.int64), *self._state)
 
     def _enter_return(self, idx: np.ndarray) -> None:
-        if len(idx) == 0:
-            return
-        b = self.bodies
-        self.main_mode[idx], self.sub_mode[idx] = AUTO, RTL
-        self._rtl_phase[idx] = RTL_CLIMB
-        z_rtl = np.minimum(b.pos[idx, 2], self.home_ned_m[idx, 2] - self.param("RTL_RETURN_ALT")[idx])
-        if self._fence is not None:
-            z_rtl = np.maximum(z_rtl, self._fence[4] + self._emu.geofence_margin_m)
-        self._target[idx, :2] = b.pos[idx, :2]
-        self._target[idx, 2] = z_rtl
-        self._target_yaw[idx] = b.att[idx, 2]
+        autopilot.enter_return(np.asarray(idx, np.int64), *self._state)
 
     # --- commands -------------------------------------------------------------------------------
     def _cmd_arm(self, i: int, p: list[float]) -> int:
@@ -627,38 +528,16 @@ class Fleet:
         return MAV_RESULT_ACCEPTED
 
     # --- helpers --------------------------------------------------------------------------------
-    def _p(self, name: str) -> np.ndarray:
-        return self.param(name)
-
     def _in_mode(self, main: int, sub: int) -> np.ndarray:
         return (self.main_mode == main) & (self.sub_mode == sub)
 
     def _landing_now(self) -> np.ndarray:
         return self._in_mode(AUTO, LAND) | (self._in_mode(AUTO, RTL) & (self._rtl_phase == RTL_LAND))
 
-    def _land_speed(self) -> np.ndarray:
-        ap = self._p
-        height = self.home_ned_m[:, 2] - self.bodies.pos[:, 2]
-        alt1, alt2 = ap("MPC_LAND_ALT1"), ap("MPC_LAND_ALT2")
-        fast, slow = ap("MPC_Z_VEL_MAX_DN"), ap("MPC_LAND_SPEED")
-        frac = np.clip((height - alt2) / np.maximum(alt1 - alt2, 1e-9), 0.0, 1.0)
-        return slow + frac * (fast - slow)
-
     def _disarm(self, mask: np.ndarray) -> None:
         self.armed[mask] = False
         self._flew[mask] = False
         self.bodies.motors_on[mask] = False
-
-    def _stopping_point(self) -> np.ndarray:
-        """(V, 3) where each vehicle stops if it brakes now at the reference's acceleration limits."""
-        b, ap = self.bodies, self._p
-        v = b.vel
-        stop = b.pos.copy()
-        stop[:, :2] += v[:, :2] * np.linalg.norm(v[:, :2], axis=1, keepdims=True) / (2 * ap("MPC_ACC_HOR")[:, None])
-        a_z = np.where(v[:, 2] > 0, ap("MPC_ACC_UP_MAX"), ap("MPC_ACC_DOWN_MAX"))
-        stop[:, 2] += v[:, 2] * np.abs(v[:, 2]) / (2 * a_z)
-        stop[:, 2] = np.minimum(stop[:, 2], 0.0)
-        return stop
 
     def _inside(self, pts: np.ndarray, margin: float) -> np.ndarray:
         if self._fence is None:
@@ -667,13 +546,13 @@ class Fleet:
         return ((pts[:, 0] >= f[0] + margin) & (pts[:, 0] <= f[1] - margin) & (pts[:, 1] >= f[2] + margin)
                 & (pts[:, 1] <= f[3] - margin) & (pts[:, 2] >= f[4] + margin))
 
-    def _clamp_inside(self, pts: np.ndarray) -> np.ndarray:
-        f, m = self._fence, self._emu.geofence_margin_m
-        out = pts.copy()
-        out[:, 0] = np.clip(out[:, 0], f[0] + m, f[1] - m)
-        out[:, 1] = np.clip(out[:, 1], f[2] + m, f[3] - m)
-        out[:, 2] = np.maximum(out[:, 2], f[4] + m)
-        return out
+    def _inside_one(self, pos_ned_m: np.ndarray) -> bool:
+        """:meth:`_inside` for one point (3,), in scalars."""
+        f = self._fence
+        if f is None:
+            return True
+        n, e, d = pos_ned_m.tolist()
+        return bool(f[0] <= n <= f[1] and f[2] <= e <= f[3] and d >= f[4])
 
     def _setpoint_in_limits(self, i: int, pos: list[float], vel: list[float], acc: list[float],
                             yaw_rate: float) -> bool:
@@ -682,10 +561,10 @@ class Fleet:
         for x in pos:
             if x == x and abs(x) > lim:             # x == x: not NaN (an unused axis)
                 return False
-        vx, vy, vz = (x if x == x else 0.0 for x in vel)
+        vx, vy, vz = [x if x == x else 0.0 for x in vel]
         if vx * vx + vy * vy > vxy2 or not -vup <= vz <= vdn:
             return False
-        ax, ay, az = (x if x == x else 0.0 for x in acc)
+        ax, ay, az = [x if x == x else 0.0 for x in acc]
         if ax * ax + ay * ay > axy2 or abs(az) > az_max:
             return False
         return abs(yaw_rate) <= yr_max

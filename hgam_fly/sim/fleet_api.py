@@ -15,8 +15,7 @@ parameter types) are defined here once, so neither side imports pymavlink for th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -70,9 +69,9 @@ def decode_custom_mode(custom_mode: int) -> tuple[int, int]:
     return (int(custom_mode) >> 16) & 0xFF, (int(custom_mode) >> 24) & 0xFF
 
 
-@dataclass(frozen=True)
-class VehicleSnapshot:
-    """One vehicle's state as telemetry reports it."""
+class VehicleSnapshot(NamedTuple):
+    """One vehicle's state as telemetry reports it (immutable; a NamedTuple because the endpoint
+    takes one per vehicle for every telemetry burst, and a tuple is the cheapest record to build)."""
 
     time_s: float
     pos_ned_m: np.ndarray          # (3,)
@@ -109,7 +108,8 @@ class FleetApi(Protocol):
 
     def set_position_target_local_ned(self, i: int, frame: int, type_mask: int, pos: np.ndarray,
                                       vel: np.ndarray, acc: np.ndarray, yaw: float, yaw_rate: float) -> bool:
-        """Take an offboard setpoint (MAV_FRAME_LOCAL_NED 1 or MAV_FRAME_BODY_NED 8). Returns
+        """Take an offboard setpoint (MAV_FRAME_LOCAL_NED 1 or MAV_FRAME_BODY_NED 8); ``pos``,
+        ``vel``, ``acc`` are (3,) arrays or sequences of three floats (the endpoint passes tuples). Returns
         False, changing nothing, for NaN/inf in a used field, an out-of-range value or an
         unsupported frame; the caller counts those rejections."""
 

@@ -1,30 +1,34 @@
-"""MAVLink 2 framing on the hot path: pack frames and split datagrams without pymavlink's per-byte parser.
+"""MAVLink 2 framing on the hot path: pack, split and decode frames without pymavlink's general code.
 
     packer = FramePacker(mav)                    # mav: a pymavlink MAVLink object (ids, seq, signing)
     frame = packer.pack("LOCAL_POSITION_NED", time_boot_ms, x, y, z, vx, vy, vz)
+    decoder = FrameDecoder(mav)
     for kind, chunk in split_frames(datagram):   # "frame", "junk" or "truncated"
-        msg = mav.decode(bytearray(chunk))       # pymavlink's own checks: CRC, signature, payload
+        msg = decoder.decode(chunk)              # the common frames, quickly
+        if msg is None:                          # the rest: pymavlink's own checks and errors
+            msg = mav.decode(bytearray(chunk))
 
 Why: a vehicle sends tens of messages per control period and a lockstep step is a few hundred
 microseconds, so pymavlink's message objects and its byte-at-a-time parser state machine are
 most of the cost. :meth:`FramePacker.pack` writes exactly the bytes ``MAVLink.<name>_encode(...)
 .pack(mav)`` would (MAVLink 2, trailing zeros stripped, CRC extra, signature when signing is on;
 a test compares them byte for byte), and :func:`split_frames` cuts a datagram into frames by
-their length fields, leaving every check to pymavlink's ``decode``.
+their length fields. :meth:`FrameDecoder.decode` gives the message ``MAVLink.decode`` gives for
+the frames that need none of its general path (unsigned MAVLink 2, signing off, a known message
+without array or string fields, length and CRC right; a test compares them field by field) and
+None for every other frame, which the caller hands to ``MAVLink.decode`` for its checks, errors
+and signature handling.
 """
 
 from __future__ import annotations
 
 import hashlib
+import operator
 import re
 import struct
-from collections.abc import Iterator
+import sys
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
-
-try:
-    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
-except ImportError:  # pragma: no cover - fastcrc comes with pymavlink
-    _mcrf4xx = None
 
 MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
@@ -36,23 +40,25 @@ _CRC = struct.Struct("<H")
 _START = re.compile(b"[\xfd\xfe]")
 
 
-def crc16(data: bytes, crc: int = 0xFFFF) -> int:
+def _crc16_python(data: bytes, crc: int = 0xFFFF) -> int:
     """CRC-16/MCRF4XX (MAVLink's X.25 checksum)."""
-    if _mcrf4xx is not None:
-        return _mcrf4xx(data, crc)
-    for b in data:  # pragma: no cover
+    for b in data:
         tmp = b ^ (crc & 0xFF)
         tmp = (tmp ^ (tmp << 4)) & 0xFF
         crc = (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
     return crc
 
 
+try:  # the same checksum in C; bound directly, as every frame in and out takes two calls
+    from fastcrc.crc16 import mcrf4xx as crc16
+except ImportError:  # pragma: no cover - fastcrc comes with pymavlink
+    crc16 = _crc16_python
+
+
 class FramePacker:
     """Packs MAVLink 2 frames for one pymavlink ``MAVLink`` object (its ids, sequence and signing)."""
 
     def __init__(self, mav: Any) -> None:
-        import sys
-
         self.mav = mav
         module = sys.modules[type(mav).__module__]
         self._classes = {cls.msgname: cls for cls in module.mavlink_map.values()}
@@ -68,38 +74,107 @@ class FramePacker:
             is_char = cls.fieldtypes[idx] == "char"
             order.append((idx, alen if (alen and not is_char) else 0))
             defaults[idx] = b"" if is_char else ([0] * alen if alen else 0)
-        plan = (cls.unpacker, cls.crc_extra, cls.id, tuple(order), tuple(defaults))
+        flatten: Callable[[tuple], Sequence[Any]]
+        if any(alen for _, alen in order):
+            def flatten(args: tuple, order: tuple = tuple(order)) -> Sequence[Any]:
+                flat: list[Any] = []
+                for idx, alen in order:
+                    if alen:
+                        flat.extend(args[idx])
+                    else:
+                        flat.append(args[idx])
+                return flat
+        elif len(order) == 1:
+            def flatten(args: tuple) -> Sequence[Any]:
+                return (args[0],)
+        else:
+            flatten = operator.itemgetter(*(idx for idx, _ in order))   # argument order -> wire order
+        plan = (cls.unpacker.pack, bytes([cls.crc_extra]), cls.id & 0xFFFF, cls.id >> 16, flatten,
+                len(defaults), tuple(defaults))
         self._plans[name] = plan
         return plan
 
     def pack(self, name: str, *args: Any) -> bytes:
         """The frame of message ``name`` with fields ``args`` in the order of ``MAVLink.<name>_encode``;
         trailing fields left out (MAVLink 2 extensions) are zero."""
-        unpacker, crc_extra, msg_id, order, defaults = self._plans.get(name) or self._plan(name)
-        if len(args) < len(defaults):
+        plan = self._plans.get(name) or self._plan(name)
+        pack_payload, crc_extra, id_low, id_high, flatten, n_fields, defaults = plan
+        if len(args) < n_fields:
             args = args + defaults[len(args):]
-        flat: list[Any] = []
-        for idx, alen in order:
-            if alen:
-                flat.extend(args[idx])
-            else:
-                flat.append(args[idx])
-        payload = unpacker.pack(*flat)
+        payload = pack_payload(*flatten(args))
         stripped = payload.rstrip(b"\x00") or payload[:1]
         mav = self.mav
         signing = mav.signing
         signed = signing.sign_outgoing
-        header = _HEADER.pack(MAGIC_V2, len(stripped), IFLAG_SIGNED if signed else 0, 0, mav.seq, mav.srcSystem,
-                              mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)
-        body = header + stripped
-        crc = crc16(bytes([crc_extra]), crc16(body[1:]))
-        frame = body + _CRC.pack(crc)
+        body = _HEADER.pack(MAGIC_V2, len(stripped), IFLAG_SIGNED if signed else 0, 0, mav.seq, mav.srcSystem,
+                            mav.srcComponent, id_low, id_high) + stripped
+        frame = body + _CRC.pack(crc16(crc_extra, crc16(body[1:])))
         mav.seq = (mav.seq + 1) & 0xFF
         if signed:
             frame += _SIGN_TS.pack(signing.link_id, signing.timestamp)[:7]
             frame += hashlib.sha256(signing.secret_key + frame).digest()[:6]
             signing.timestamp += 1
         return frame
+
+
+class FrameDecoder:
+    """The fast path of ``MAVLink.decode`` for one pymavlink ``MAVLink`` object (see the module docstring)."""
+
+    def __init__(self, mav: Any) -> None:
+        self.mav = mav
+        module = sys.modules[type(mav).__module__]
+        self._map = module.mavlink_map
+        self._header = module.MAVLink_header
+        self._plans: dict[int, tuple | None] = {}
+
+    def _plan(self, msg_id: int) -> tuple | None:
+        cls = self._map.get(msg_id)
+        plan = None
+        # messages with arrays or strings take pymavlink's own path (their fields need regrouping)
+        if cls is not None and sum(cls.lengths) == len(cls.lengths) and "char" not in cls.fieldtypes:
+            n = len(cls.orders)
+            to_args = operator.itemgetter(*cls.orders) if n > 1 else (lambda t: (t[0],))
+            # What the class's __init__ puts in every instance besides the fields (its name, field
+            # list, signing flags): taken from one real instance, copied into each decoded message.
+            base = {k: v for k, v in vars(cls(*([0] * n))).items() if k not in cls.fieldnames}
+            plan = (cls, cls.unpacker.unpack, cls.unpacker.size, bytes([cls.crc_extra]), to_args,
+                    tuple(cls.fieldnames), base)
+        self._plans[msg_id] = plan
+        return plan
+
+    def decode(self, chunk: bytes) -> Any | None:
+        """The message of one frame from :func:`split_frames`, as ``MAVLink.decode`` gives it; None
+        where that needs pymavlink's general path (then nothing is counted or changed)."""
+        n = len(chunk)
+        if n < 12 or chunk[0] != MAGIC_V2 or chunk[2] != 0 or chunk[1] != n - 12 \
+                or self.mav.signing.secret_key is not None:
+            return None
+        msg_id = chunk[7] | (chunk[8] << 8) | (chunk[9] << 16)
+        plan = self._plans.get(msg_id, False)
+        if plan is False:
+            plan = self._plan(msg_id)
+        if plan is None:
+            return None
+        cls, unpack, size, crc_extra, to_args, names, base = plan
+        crc = chunk[n - 2] | (chunk[n - 1] << 8)
+        if crc16(crc_extra, crc16(chunk[1:n - 2])) != crc:
+            return None
+        payload = chunk[10:n - 2]
+        if len(payload) < size:
+            payload += bytes(size - len(payload))      # MAVLink 2 strips trailing zeros
+        elif len(payload) > size:
+            payload = payload[:size]
+        # the instance cls(*fields) would be, built without its __init__ (a third of the cost)
+        msg = cls.__new__(cls)
+        attrs = msg.__dict__
+        attrs.update(base)
+        attrs.update(zip(names, to_args(unpack(payload)), strict=True))
+        msgbuf = bytearray(chunk)
+        attrs["_msgbuf"] = msgbuf
+        attrs["_payload"] = msgbuf[6:n - 2]            # what MAVLink.decode stores there, too
+        attrs["_crc"] = crc
+        attrs["_header"] = self._header(msg_id, 0, chunk[3], chunk[1], chunk[4], chunk[5], chunk[6])
+        return msg
 
 
 def split_frames(data: bytes) -> Iterator[tuple[str, bytes]]:

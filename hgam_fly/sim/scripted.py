@@ -94,21 +94,26 @@ class ScriptedLockstepClient:
         ``idle_timeout_s``, or ``max_wall_s`` passed."""
         start = time.perf_counter()
         last_input = start
-        socks = {link.sock: v for v, link in enumerate(self.links)}
+        socks = [link.sock for link in self.links]
+        vehicle_of = {sock: v for v, sock in enumerate(socks)}
+        answered, steps = self._answered, self.plan.steps
         stats = ClientStats()
-        while min(self._answered) < self.plan.steps:
+        while min(answered) < steps:
             now = time.perf_counter()
             if now - start > max_wall_s or now - last_input > idle_timeout_s:
                 break
-            readable, _, _ = select.select(list(socks), [], [], 0.1)
-            if readable:
-                last_input = time.perf_counter()
+            readable, _, _ = select.select(socks, [], [], 0.1)
+            if not readable:
+                continue
+            last_input = time.perf_counter()
             for sock in readable:
-                v = socks[sock]
-                for msg in self.links[v].pump(0.0):
+                v = vehicle_of[sock]
+                # one datagram per socket and wake-up: a vehicle sends one per step, and select
+                # reports the socket again if more are waiting (no read that comes back empty)
+                for msg in self.links[v].pump(0.0, max_datagrams=1):
                     stats.messages += 1
-                    if msg.get_type() == "HGAM_LOCKSTEP" and msg.step > self._answered[v]:
+                    if msg.get_type() == "HGAM_LOCKSTEP" and msg.step > answered[v]:
                         self._act(v, int(msg.step))
-        stats.answered = list(self._answered)
+        stats.answered = list(answered)
         stats.wall_s = time.perf_counter() - start
         return stats

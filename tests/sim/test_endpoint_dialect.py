@@ -14,7 +14,7 @@ import pytest
 
 from hgam_fly.sim.dialect import DIALECT_XML, dialect_hash, generate, load_dialect, module_path
 from hgam_fly.sim.errors import DialectError
-from hgam_fly.sim.framing import FramePacker, split_frames
+from hgam_fly.sim.framing import FrameDecoder, FramePacker, split_frames
 from hgam_fly.sim.runner import SimConfig, Simulator
 from hgam_fly.sim.signing import setup_signing
 from hgam_fly.sim.tlog import read_tlog
@@ -91,6 +91,72 @@ def test_frame_packer_writes_the_bytes_pymavlink_writes(signed):
         expected = getattr(ref, f"{cls.msgname.lower()}_encode")(*args).pack(ref)
         ref.seq = (ref.seq + 1) & 0xFF
         assert packer.pack(cls.msgname, *args) == expected, cls.msgname
+
+
+def _random_args(cls, rng: random.Random) -> list:
+    """Arguments for ``MAVLink.<name>_encode`` of message class ``cls``: zeros, extremes and random values."""
+    args = []
+    for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True):
+        alen = cls.array_lengths[cls.ordered_fieldnames.index(name)]
+        if ftype == "char":
+            args.append(bytes(rng.choice(b"AB\0") for _ in range(max(alen, 1))))
+            continue
+
+        def one(ftype=ftype):
+            if ftype in ("float", "double"):
+                return rng.choice([0.0, 1.5, -2.25, math.inf, -0.0, 3.0e38])
+            bits = int(re.sub(r"\D", "", ftype))
+            lo, hi = (0, 2**bits - 1) if ftype.startswith("u") else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
+            return rng.choice([0, lo, hi, rng.randint(lo, hi)])
+        args.append([one() for _ in range(alen)] if alen else one())
+    return args
+
+
+def _same_message(a, b) -> bool:
+    va, vb = vars(a), vars(b)
+    return (va.keys() == vb.keys() and vars(va["_header"]) == vars(vb["_header"])
+            and all(repr(va[k]) == repr(vb[k]) for k in va if k != "_header"))   # repr: -0.0, inf, nan
+
+
+def test_frame_decoder_gives_the_messages_pymavlink_decode_gives():
+    m = load_dialect()
+    rng = random.Random(3)
+    sender = m.MAVLink(None, 7, 190)
+    receiver = m.MAVLink(None, 1, 1)
+    decoder, packer = FrameDecoder(receiver), FramePacker(sender)
+    fast = 0
+    for cls in m.mavlink_map.values():
+        for _ in range(20):
+            frame = packer.pack(cls.msgname, *_random_args(cls, rng))
+            mine = decoder.decode(frame)
+            theirs = receiver.decode(bytearray(frame))
+            if mine is None:   # only messages with arrays or strings take pymavlink's path
+                assert any(n > 1 for n in cls.lengths) or "char" in cls.fieldtypes, cls.msgname
+                continue
+            fast += 1
+            assert _same_message(mine, theirs), cls.msgname
+            assert mine.get_msgbuf() == frame and mine.get_srcSystem() == 7 and mine.get_type() == cls.msgname
+    assert fast > 1000     # most messages, among them every one the lockstep loop reads
+
+
+def test_frame_decoder_leaves_damaged_signed_and_unknown_frames_to_pymavlink():
+    m = load_dialect()
+    packer = FramePacker(m.MAVLink(None, 7, 190))
+    frame = packer.pack("SET_POSITION_TARGET_LOCAL_NED", 0, 1, 1, 1, 0x9C7, 0.0, 0.0, 0.0, 1.0, 2.0, 0.0, 0.0, 0.0,
+                        0.0, 0.0, 0.0)
+    decoder = FrameDecoder(m.MAVLink(None, 1, 1))
+    assert decoder.decode(frame) is not None
+    bad_crc = frame[:-1] + bytes([frame[-1] ^ 0xFF])
+    unknown = bytearray(frame)
+    unknown[7:10] = (0xABCDEF).to_bytes(3, "little")
+    for refused in (bad_crc, frame[:-3], frame + b"\0", bytes(unknown), b"\xfe" + frame[1:]):
+        assert decoder.decode(refused) is None
+    signer = m.MAVLink(None, 7, 190)
+    setup_signing(signer, b"k" * 32, initial_timestamp=1000)
+    assert decoder.decode(FramePacker(signer).pack("PING", 1, 2, 0, 0)) is None      # signed
+    keyed = m.MAVLink(None, 1, 1)
+    setup_signing(keyed, b"k" * 32)
+    assert FrameDecoder(keyed).decode(frame) is None      # signing on: pymavlink checks who may send unsigned
 
 
 def test_split_frames_cuts_by_length_and_reports_junk_and_truncation():

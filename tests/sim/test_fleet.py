@@ -441,6 +441,55 @@ def test_same_commands_give_bit_identical_flights():
     np.testing.assert_array_equal(run(), run())
 
 
+def test_the_autopilot_kernels_take_the_fleet_state_in_one_order():
+    import inspect
+
+    from hgam_fly.sim import autopilot
+
+    def params(kernel) -> tuple[str, ...]:
+        return tuple(inspect.signature(kernel.py_func).parameters)
+
+    # the fleet splats its state tuple into every kernel: a name out of place would wire the wrong array
+    assert params(autopilot.autopilot_tick) == ("time_s", *autopilot.STATE_FIELDS)
+    assert params(autopilot.write_setpoints) == autopilot.STATE_FIELDS
+    for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return):
+        assert params(entry) == ("idx", *autopilot.STATE_FIELDS)
+    assert len(Fleet(2)._state) == len(autopilot.STATE_FIELDS)
+
+
+def test_a_vehicle_flies_the_same_alone_as_in_a_team():
+    # the autopilot and the physics run one vehicle at a time: team mates must not leak into each other
+    fence = np.array([-30.0, 30.0, -30.0, 30.0, -25.0, 0.0])
+    starts = np.array([[0.0, 0.0, 0.0], [5.0, 5.0, -8.0], [-5.0, 0.0, 0.0]])
+
+    def fly(f: Fleet, vehicles: list[int]) -> np.ndarray:
+        """Vehicle k of ``vehicles`` (its index in the team) gets the team's commands for k."""
+        track = []
+        for j, k in enumerate(vehicles):
+            if k != 1:
+                arm(f, j)
+                f.command_long(j, MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, 5.0 + k))
+        f.step(4.0)
+        for j, k in enumerate(vehicles):
+            offboard(f, (2.0 + k, -1.0, 0.0), j)
+        for n in range(200):
+            if n < 100:        # then the setpoints stop: offboard loss -> Hold
+                for j, k in enumerate(vehicles):
+                    send_vel(f, (2.0 + k, 1.0 - k, 0.0), j)
+            if n == 150:
+                for j in range(len(vehicles)):
+                    f.command_long(j, MAV_CMD_NAV_RETURN_TO_LAUNCH, ())
+            f.step(0.05)
+            track.append(np.concatenate([f.pos_ned_m, f.vel_ned_m_s, f.main_mode[:, None], f.sub_mode[:, None]], 1))
+        return np.stack(track)          # (T, V, 8)
+
+    team = fly(Fleet(3, start_ned_m=starts, geofence_ned_m=fence), [0, 1, 2])
+    for k in range(3):
+        alone = fly(Fleet(1, start_ned_m=starts[k:k + 1], geofence_ned_m=fence), [k])
+        np.testing.assert_array_equal(team[:, k], alone[:, 0])
+    assert set(team[-1, :, 7]) == {RTL}            # and all three got somewhere: Return after the loss
+
+
 def test_fleet_bench_reports_its_figures():
     r = run_fleet_bench(n_vehicles=4, seconds=0.5)
     assert r["n_vehicles"] == 4 and r["sim_seconds"] == pytest.approx(0.5) and r["physics_hz"] == 250

@@ -220,3 +220,28 @@ def test_run_sim_and_cmd_sim_with_a_profile(tmp_path, capsys):
     assert cmd_sim(args) == 0
     err = capsys.readouterr().err
     assert "episode seed 3" in err and "omega" in err and "upsilon" in err and "altitude layers" in err
+
+
+def test_with_on_station_the_mission_clock_waits_for_the_whole_team_on_its_layers(profile):
+    mission = MissionWorld(profile, episode_seed=0, on_station_m=0.8)
+    ground, layers = mission.start_ned_m(), mission.start_ned_m(airborne=True)   # layers 20, 35, 50 m
+    still = np.zeros_like(ground)
+    assert mission.update(0.0, ground, still) == 0 and mission.started_s is None
+    climbing = layers.copy()
+    climbing[2, 2] = -(50.0 - 0.9)                 # the CUAV 0.9 m below its layer: not yet
+    assert mission.update(10.0, climbing, still) == 0 and mission.started_s is None
+    assert mission.payload_provider().payload(0, 10.0) is None     # nothing to report before the start
+    climbing[2, 2] = -(50.0 - 0.7)                 # within 0.8 m: the mission starts here, at 12 s
+    assert mission.update(12.0, climbing, still) == 0 and mission.started_s == 12.0
+    assert mission.update(12.0 + 2.5 * mission.step_s, climbing, still) == 2   # steps count from 12 s
+    assert mission.step == 2
+
+
+def test_with_on_station_the_mission_starts_at_the_deadline_anyway(profile):
+    mission = MissionWorld(profile, episode_seed=0, on_station_m=0.8, start_deadline_s=30.0)
+    ground = mission.start_ned_m()
+    mission.update(5.0, ground, np.zeros_like(ground))
+    mission.update(34.0, ground, np.zeros_like(ground))
+    assert mission.started_s is None
+    mission.update(35.0, ground, np.zeros_like(ground))     # 30 s after the first sync: a vehicle never climbed
+    assert mission.started_s == 35.0
