@@ -6,7 +6,7 @@
     hgam-fly export --checkpoint runs/RUN --out policies/paper-2m1c-hgam
     hgam-fly sim --no-agents --uavs 2m1c     # the vehicles alone, for any MAVLink client
     hgam-fly fly --connect udpin://0.0.0.0:14540 --role muav --index 0 --arm   # PX4 SITL or a real vehicle
-    hgam-fly bench env|sim|learner
+    hgam-fly bench env|sim|learner|agent|safety|gap|relay
     hgam-fly profiles
 
 Errors we raise on purpose (:class:`hgam_fly.errors.HgamFlyError`) are printed as one sentence
@@ -129,7 +129,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         return 2
     import signal
 
-    from hgam_fly.learning.train import TrainConfig, apply_setting, train
+    from hgam_fly.learning.train import RECIPE, SCRATCH_BUDGET, TrainConfig, apply_setting, train
 
     def stop(signum, frame):
         raise KeyboardInterrupt
@@ -141,9 +141,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     out_dir = args.out or f"runs/{args.profile}-{args.algo}-s{args.seed}"
     tuning = {k: v for k, v in (("noise_start", args.noise_start), ("updates_per_step", args.updates_per_step))
               if v is not None}
-    cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=args.budget, out=out_dir,
+    recipe = {} if (args.from_scratch or args.demo) else dict(RECIPE)
+    budget = args.budget if args.budget is not None else recipe.pop("budget", SCRATCH_BUDGET)
+    recipe.pop("budget", None)
+    cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=budget, out=out_dir,
                       view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo,
-                      teacher=args.teacher, **tuning)
+                      **{**recipe, **tuning})
     try:
         for item in args.set:
             apply_setting(cfg, item)
@@ -152,7 +155,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         return 2
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
-        task = bar.add_task(f"{args.algo} on {args.profile}", total=args.budget, status="collecting")
+        task = bar.add_task(f"{args.algo} on {args.profile}", total=budget, status="collecting")
 
         def show(tr, row):
             bar.update(task, completed=tr.env_steps, status=(
@@ -218,8 +221,54 @@ def cmd_bench_learner(args: argparse.Namespace) -> int:
 def cmd_bench_agent(args: argparse.Namespace) -> int:
     from hgam_fly.bench.agent_bench import format_agent_bench, run_agent_bench
 
-    result = run_agent_bench(policy=args.policy, profile=args.profile, seed=args.seed)
-    out.print(format_agent_bench(result))
+    results = []
+    for policy in args.policy.split(","):
+        result = run_agent_bench(policy=policy, profile=args.profile, seed=args.seed, mission=args.mission,
+                                 steps=args.steps, cpu=args.cpu, idle_s=args.idle_ms / 1e3)
+        out.print(format_agent_bench(result), highlight=False, markup=False, soft_wrap=True)
+        results.append(result)
+    result = results[0] if len(results) == 1 else results
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+def cmd_bench_safety(args: argparse.Namespace) -> int:
+    from hgam_fly.bench.safety_bench import format_safety_bench, run_safety_bench
+
+    results = []
+    for motion in args.motion.split(","):
+        result = run_safety_bench(episodes=args.episodes, motion=motion, profile=args.profile, seed=args.seed,
+                                  batch=args.batch, hold_steps=args.hold_steps)
+        out.print(format_safety_bench(result), highlight=False, markup=False, soft_wrap=True)
+        results.append(result)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+def cmd_bench_gap(args: argparse.Namespace) -> int:
+    from hgam_fly.bench.gap_bench import format_gap_bench, run_gap_bench
+
+    result = run_gap_bench(policy=args.policy, profile=args.profile, episodes=args.episodes, seed=args.seed,
+                           progress=lambda line: console.print(f"  {line}", highlight=False),
+                           decompose=not args.no_decompose)
+    out.print(format_gap_bench(result), highlight=False, markup=False, soft_wrap=True)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+def cmd_bench_relay(args: argparse.Namespace) -> int:
+    from hgam_fly.agent.relay_bench import format_relay_bench, run_relay_bench
+
+    result = run_relay_bench(range(args.seed, args.seed + args.seeds), policy=args.policy, profile=args.profile,
+                             loss=args.loss, latency_s=args.latency,
+                             progress=lambda line: console.print(f"  {line}", highlight=False))
+    out.print(format_relay_bench(result), highlight=False, markup=False, soft_wrap=True)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
@@ -238,6 +287,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     """``hgam-fly sim``: with ``--no-agents`` the vehicles alone; otherwise the whole mission flown
     over MAVLink by one agent process per UAV (lockstep unless ``--realtime``)."""
     if args.no_agents:
+        if args.relay_loss is not None or args.relay_latency is not None:
+            raise HgamFlyError("--relay-loss and --relay-latency degrade the team relay between flying agents; "
+                               "drop them with --no-agents (the vehicles alone keep the nominal relay).")
         from hgam_fly.sim.runner import cmd_sim as run
 
         return run(args)
@@ -267,7 +319,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
             if sim.mission is not None:
                 console.print(f"  {sim.mission.status()}", highlight=False)
 
-        result = fly_mission(profile_name, policy=policy, seed=seed, lockstep=not args.realtime,
+        relay = {k: v for k, v in (("relay_loss", args.relay_loss), ("relay_latency_s", args.relay_latency))
+                 if v is not None}
+        result = fly_mission(profile_name, policy=policy, seed=seed, lockstep=not args.realtime, **relay,
                              tlog_dir=args.tlog_dir, world=args.world, airframe=args.airframe, progress=progress)
         m = result.metrics
         out.print(f"episode seed {seed}: {result.steps}/{result.max_steps} steps, {result.cause or 'ended'}; "
@@ -363,7 +417,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--profile", default="paper-2m1c")
     tr.add_argument("--algo", choices=("hgam", "maddpg", "maac"), default="hgam")
     tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--budget", type=int, default=2_000_000, help="env steps to collect (worlds x steps)")
+    tr.add_argument("--budget", type=int, default=None,
+                    help="env steps to collect (worlds x steps); default 450k (the recipe), 2M --from-scratch")
     tr.add_argument("--out", default=None, help="run folder (default runs/PROFILE-ALGO-sSEED)")
     tr.add_argument("--view", choices=("local", "global"), default=None)
     tr.add_argument("--uavs", default=None, metavar="TEAM")
@@ -376,9 +431,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="learner updates per batched env step (default 1)")
     tr.add_argument("--demo", choices=("greedy", "planner"), default=None,
                     help="start from demonstrations of a baseline (behaviour cloning, then RL; see docs/learning.md)")
-    tr.add_argument("--teacher", choices=("greedy-cover",), default=None,
-                    help="imitate a stateless teacher first (DAgger), then RL with a decaying imitation term "
-                         "(see docs/learning.md)")
+    tr.add_argument("--from-scratch", action="store_true",
+                    help="pure RL from random actors, without the recipe's DAgger warm start from the greedy-cover "
+                         "teacher and its imitation term (see docs/learning.md)")
     tr.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="any other training setting, e.g. --set bc_floor=0.1 --set ddpg.lr_actor=5e-5 "
                          "(fields of hgam_fly.learning.train.TrainConfig; repeatable)")
@@ -410,12 +465,53 @@ def build_parser() -> argparse.ArgumentParser:
     bl.add_argument("--json", default=None, metavar="FILE")
     bl.set_defaults(func=cmd_bench_learner)
 
-    ba = bsub.add_parser("agent", help="agent decision latency (perception + policy + safety) over one mission")
-    ba.add_argument("--policy", default="greedy")
+    ba = bsub.add_parser("agent", help="agent decision latency (perception + policy + safety), one core or a mission")
+    ba.add_argument("--policy", default="greedy", metavar="greedy|hgam|PATH[,...]",
+                    help="comma-separated: greedy, random, hgam (shipped, else exported from the committed checkpoint) "
+                         "or an exported actor folder")
     ba.add_argument("--profile", default="paper-2m1c")
     ba.add_argument("--seed", type=int, default=0)
+    ba.add_argument("--steps", type=int, default=700, help="mission steps of the one-core run")
+    ba.add_argument("--cpu", type=int, default=1, help="the CPU the one-core run pins itself to")
+    ba.add_argument("--idle-ms", type=float, default=2.0,
+                    help="one-core run: wait this long before each decision, as an agent blocks on its link "
+                         "(0: back to back, caches warm)")
+    ba.add_argument("--mission", action="store_true",
+                    help="time the decisions inside one whole mission over MAVLink (agents beside the simulator)")
     ba.add_argument("--json", default=None, metavar="FILE")
     ba.set_defaults(func=cmd_bench_agent)
+
+    bsf = bsub.add_parser("safety", help="collisions of random flyers with the safety layer off and on (batched world)")
+    bsf.add_argument("--episodes", type=int, default=200)
+    bsf.add_argument("--motion", default="kinematic,multirotor", metavar="kinematic|multirotor[,...]",
+                     help="the batched world's motion model(s)")
+    bsf.add_argument("--hold-steps", type=int, default=1,
+                     help="hold each random action this many steps (1: a new draw every step)")
+    bsf.add_argument("--profile", default="paper-2m1c")
+    bsf.add_argument("--seed", type=int, default=0, help="first episode seed")
+    bsf.add_argument("--batch", type=int, default=50, help="episodes run side by side")
+    bsf.add_argument("--json", default=None, metavar="FILE")
+    bsf.set_defaults(func=cmd_bench_safety)
+
+    bg = bsub.add_parser("gap", help="the sim-to-loop gap: eval and sim of one policy on the same seeds")
+    bg.add_argument("--policy", default="greedy")
+    bg.add_argument("--profile", default="paper-2m1c")
+    bg.add_argument("--episodes", type=int, default=20)
+    bg.add_argument("--seed", type=int, default=0, help="first episode seed")
+    bg.add_argument("--no-decompose", action="store_true",
+                    help="skip the batched runs with the safety layer (where the gap comes from)")
+    bg.add_argument("--json", default=None, metavar="FILE")
+    bg.set_defaults(func=cmd_bench_gap)
+
+    br = bsub.add_parser("relay", help="the team relay degraded: the same seeds flown nominal and lossy/late")
+    br.add_argument("--seeds", type=int, default=5, help="episode seeds --seed .. --seed+N-1")
+    br.add_argument("--seed", type=int, default=0, help="first episode seed")
+    br.add_argument("--policy", default="greedy")
+    br.add_argument("--profile", default="paper-2m1c")
+    br.add_argument("--loss", type=float, default=0.3, help="fraction of relay copies lost")
+    br.add_argument("--latency", type=float, default=0.3, help="relay latency, seconds")
+    br.add_argument("--json", default=None, metavar="FILE")
+    br.set_defaults(func=cmd_bench_relay)
 
     cu = sub.add_parser("curves", help="training curves of run folders (C, episode length, reward; paper Fig. 6)")
     cu.add_argument("runs", nargs="+", help="run folders written by `hgam-fly train`")
@@ -440,6 +536,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the agents' policy (default: the shipped HGAM policy, else greedy)")
     sm.add_argument("--episodes", type=int, default=1, help="missions to fly, seeds --seed, --seed+1, ...")
     sm.add_argument("--realtime", action="store_true", help="fly in real time instead of lockstep")
+    sm.add_argument("--relay-loss", type=float, default=None, metavar="FRACTION",
+                    help="fraction of team-relay copies lost (default: the simulator's nominal relay, no loss)")
+    sm.add_argument("--relay-latency", type=float, default=None, metavar="SECONDS",
+                    help="team-relay latency (default: the simulator's nominal 50 ms)")
     sm.add_argument("--json", default=None, metavar="FILE", help="write every episode's metrics as JSON")
     sm.set_defaults(func=cmd_sim)
 

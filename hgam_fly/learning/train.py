@@ -78,6 +78,15 @@ class TrainConfig:
     maac: MaacSettings = field(default_factory=MaacSettings)
 
 
+# The recipe that trains the shipped policies (docs/learning.md): DAgger from the stateless
+# greedy-cover teacher behind the action shield, then CTDE fine-tuning with a decaying imitation
+# term; 450k env steps in all. `hgam-fly train` uses it unless --from-scratch.
+RECIPE = {"teacher": "greedy-cover", "budget": 450_000, "dagger_rounds": 6, "dagger_episodes": 64,
+          "dagger_updates": 3000, "critic_warmup": 3000, "noise_start": 0.2, "noise_decay_steps": 150_000,
+          "bc_weight": 1.0, "bc_floor": 0.1, "bc_decay_steps": 150_000}
+SCRATCH_BUDGET = 2_000_000
+
+
 def apply_setting(cfg: TrainConfig, item: str) -> None:
     """Set one ``FIELD=VALUE`` (``ddpg.FIELD`` / ``maac.FIELD`` for the nested settings) on
     ``cfg``, converting the value to the field's type; ValueError names what is wrong."""
