@@ -8,7 +8,10 @@ Start-up, one step after the other, each bounded by ``startup_timeout_s`` of veh
 heartbeat and health (SYS_STATUS: GPS and pre-arm bits healthy, a position) -> arm -> takeoff
 (to MIS_TAKEOFF_ALT) -> setpoints streaming -> OFFBOARD -> climb to the UAV's altitude layer
 (the z of the setpoint; climbing in OFFBOARD at MPC_Z_VEL_MAX_UP is twice as fast as the
-Takeoff mode's MPC_TKO_SPEED, and the mission clock is running) -> the mission.
+Takeoff mode's MPC_TKO_SPEED) -> the mission. On its layer the agent holds it until the
+vehicle's HGAM_MISSION_STATUS stream says the mission runs (beside our simulator the mission
+clock starts once the whole team is on its layers, :class:`~hgam_fly.sim.mission.MissionWorld`'s
+``on_station_m``), then decides every step.
 
 Each decision (once per mission step, ``step_s`` of vehicle time): the agent asks the vehicle for
 its fresh HGAM_MISSION_STATUS, HGAM_POIS_IN_VIEW (a MUAV) and OBSTACLE_DISTANCE
@@ -54,10 +57,9 @@ import numpy as np
 
 from hgam_fly.agent.perception import Perception, TrackingNoise
 from hgam_fly.agent.policy import load_agent_policy
-from hgam_fly.dynamics.kinematic import headings
 from hgam_fly.errors import HgamFlyError
 from hgam_fly.profile import load_profile
-from hgam_fly.safety.cbf import POLYGON_SIDES, SafetyFilter, SafetyParams, SafetyState
+from hgam_fly.safety.cbf import SafetyFilter, SafetyState, mission_safety_params
 from hgam_fly.sim.airframe import load_airframe, load_world_scale
 from hgam_fly.sim.client import FRAME_LOCAL_NED, VehicleLink
 from hgam_fly.sim.errors import LinkError, LinkTimeoutError
@@ -100,6 +102,21 @@ def layer_altitudes(profile) -> np.ndarray:
     n = profile.team.size
     lo, hi = profile.world.altitude
     return np.linspace(lo, hi, n) if n > 1 else np.array([lo])
+
+
+def command_velocity(ax: float, ay: float, hover_below: float, full_step: float,
+                     speed_m_s: float) -> tuple[float, float]:
+    """The velocity (east, north) m/s an action ``(ax, ay)`` asks for: its heading and step
+    fraction (:func:`hgam_fly.dynamics.kinematic.headings`, the world's rule, computed here on two
+    floats because numpy's per-call cost on a (2,) array is most of its time) times the mission
+    speed. ``tests/agent/test_policy.py`` checks it gives what ``headings`` gives."""
+    ax, ay = min(max(ax, -1.0), 1.0), min(max(ay, -1.0), 1.0)
+    norm = math.sqrt(ax * ax + ay * ay)
+    frac = min(max((norm - hover_below) / (full_step - hover_below), 0.0), 1.0)
+    if frac <= 0.0:
+        return 0.0, 0.0
+    m, step = max(norm, 1e-12), frac * speed_m_s
+    return ax / m * step, ay / m * step
 
 
 @dataclass
@@ -154,9 +171,14 @@ class AgentReport:
     latency_p50_ms: float = math.nan
     latency_p99_ms: float = math.nan
     latency_max_ms: float = math.nan
+    # p50 and p99 (ms) of each part of a decision: "perception", "policy", "safety"
+    latency_parts_ms: dict[str, list[float]] = field(default_factory=dict)
     wall_s: float = 0.0
     phase_at_s: dict[str, float] = field(default_factory=dict)   # vehicle time each phase began
     fallback_status: dict[str, int] = field(default_factory=dict)  # solver status of each fallback
+    # decisions on which each kind of safety constraint shaped the velocity ("obstacle", "wall",
+    # "mate", "speed", "accel": the filter's info["binding"])
+    binding: dict[str, int] = field(default_factory=dict)
     messages: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -198,10 +220,15 @@ class Agent:
         self.safety: SafetyFilter | None = None
         self.phase = _CONNECT
         self._latency: list[float] = []
+        self._latency_parts: list[tuple[float, float, float]] = []   # perception, policy, safety (s)
         self._fallback_log: list[dict] = []
         self.cmd_ne_m_s = np.zeros(2)             # the certified horizontal velocity: north, east
         self.policy_ne_m_s = np.zeros(2)          # the policy's velocity before the safety filter
         self.last_info: dict[str, Any] = {}       # the safety filter's report on the last decision
+        n_beams = self.profile.sensors.laser_beams
+        self._safety_state = SafetyState(pos=np.zeros(2), vel=np.zeros(2), ranges=np.zeros(n_beams))
+        self._no_mates = np.zeros((0, 2))
+        self._v_cmd = np.zeros(2)
         self._lockstep_step = -1                  # the lockstep step being answered
         self._hb: Any = None
         self._sys_status: Any = None
@@ -399,27 +426,8 @@ class Agent:
     def _make_safety(self) -> SafetyFilter | None:
         if not self.config.safety:
             return None
-        p = self.profile
-        margin = self.config.safety_margin_m
-        if margin is None:
-            margin = p.uav.step_length * self.unit_m
-        w, h, _ = p.world.size
-        # The filter's speed polygon is scaled so that no direction exceeds v_max; with v_max the
-        # mission speed itself every full-speed command would be cut by 8% (an "intervention" at
-        # every decision). The polygon's inscribed circle is the mission speed instead: commands
-        # pass untouched, the worst direction allows 8% more, far below MPC_XY_VEL_MAX.
-        v_max = self.speed_m_s / math.cos(math.pi / POLYGON_SIDES)
-        # The barrier lets the gap h shrink at most at rate (gamma / dt) h, so closing at speed v
-        # needs a deceleration of (gamma / dt) v: keep that within half of a_max at full speed
-        # (the other half for the vehicle's velocity lag). With the filter's default 0.5 a UAV
-        # at 5.2 m/s met an obstacle it could no longer brake for (infeasible QP, then stuck
-        # inside its margin where moving out asks more than a_max allows).
-        gamma = min(0.5 * self.step_s * self.acc_hor_m_s2 / v_max, 0.9)
-        return SafetyFilter(SafetyParams(
-            dt=self.step_s, v_max=v_max, gamma=gamma, a_max=self.acc_hor_m_s2,
-            r_safe=p.uav.radius * self.unit_m + margin,
-            d_sep=2.0 * p.uav.radius * self.unit_m + margin, n_beams=p.sensors.laser_beams,
-            beam_range=p.view_range * self.unit_m, workspace=(w * self.unit_m, h * self.unit_m)))
+        return SafetyFilter(mission_safety_params(self.profile, self.unit_m, self.step_s, self.acc_hor_m_s2,
+                                                  margin_m=self.config.safety_margin_m))
 
     def _alt_m(self) -> float:
         return -float(self.perception.pos_ned_m[2]) if self.perception.has_position else math.nan
@@ -498,7 +506,10 @@ class Agent:
         """The mission step the perception now holds, when it is one not decided yet; else None.
         Here the vehicle carries the mission payload: ask it for the step's status, PoIs and
         lasers (:mod:`hgam_fly.agent.fly` runs the mission world inside the agent instead)."""
-        if now_s < self._next_poll_s:
+        if now_s < self._next_poll_s or not math.isfinite(self._t0_s):
+            # (no HGAM_MISSION_STATUS yet: the mission clock has not started, e.g. it waits for
+            # the whole team to reach its layers; a request now would go unanswered. Hold the
+            # layer until the vehicle's status stream says the mission runs.)
             return None
         link, timeout = self.link, self.config.command_timeout_s
         status = link.request_message("HGAM_MISSION_STATUS", timeout_s=timeout)
@@ -525,35 +536,52 @@ class Agent:
         ``cmd_ne_m_s`` (2,) north, east m/s."""
         t0 = time.perf_counter()
         obs, graph, mask = self.perception.observe(now_s)
-        action = np.asarray(self.policy.act(obs, graph, mask), dtype=np.float64).reshape(2)
-        if not np.isfinite(action).all():
+        t1 = time.perf_counter()
+        action = self.policy.act(obs, graph, mask)
+        t2 = time.perf_counter()
+        ax, ay = float(action[0]), float(action[1])
+        if not (math.isfinite(ax) and math.isfinite(ay)):
             self.report.bad_actions += 1
-            action = np.zeros(2)
-        unit, frac = headings(action, self.profile)
-        v_cmd = unit * (float(frac) * self.speed_m_s)           # (east, north) m/s
-        v = v_cmd
-        self.policy_ne_m_s[:] = (v_cmd[1], v_cmd[0])
+            ax = ay = 0.0
+        u = self.profile.uav
+        ve, vn = command_velocity(ax, ay, u.hover_below_norm, u.full_step_norm, self.speed_m_s)   # (east, north) m/s
+        self.policy_ne_m_s[0], self.policy_ne_m_s[1] = vn, ve
         if self.safety is not None:
-            per = self.perception
-            pos_m = per.pos * self.unit_m                           # mission frame: x east, y north
-            vel_m = np.array([per.vel_ned_m_s[1], per.vel_ned_m_s[0]])
-            near = per.same_layer_mates(tolerance=2.0 * self.profile.uav.radius)
-            state = SafetyState(pos=pos_m, vel=vel_m, ranges=per.laser * self.unit_m,
-                                others_pos=per.pred_pos[near] * self.unit_m,
-                                others_vel=per.pred_vel_unit_s[near] * self.unit_m)
-            v, info = self.safety.certify(state, v_cmd)
+            per, st, scale = self.perception, self._safety_state, self.unit_m
+            np.multiply(per.pos, scale, out=st.pos)                   # mission frame: x east, y north
+            # the setpoint the vehicle's velocity reference is ramping towards (east, north): the
+            # acceleration limit bounds the change from it, as PX4 ramps at MPC_ACC_HOR from its
+            # reference, not from the measured velocity, which lags (see SafetyState)
+            st.vel[0], st.vel[1] = self.cmd_ne_m_s[1], self.cmd_ne_m_s[0]
+            np.multiply(per.laser, scale, out=st.ranges)
+            near = per.same_layer_mates(tolerance=2.0 * u.radius)
+            if len(near):
+                st.others_pos, st.others_vel = per.pred_pos[near] * scale, per.pred_vel_unit_s[near] * scale
+            else:
+                st.others_pos = st.others_vel = self._no_mates
+            v_cmd = self._v_cmd
+            v_cmd[0], v_cmd[1] = ve, vn
+            v, info = self.safety.certify(st, v_cmd)
             self.last_info = info
-            self.report.interventions += int(info["intervened"])
-            self.report.intervention_m_s += float(info["change"])
-            self.report.fallbacks += int(info["fallback"])
+            ve, vn = float(v[0]), float(v[1])
+            if info["solved"]:
+                self.report.interventions += int(info["intervened"])
+                self.report.intervention_m_s += float(info["change"])
+                self.report.fallbacks += int(info["fallback"])
+                for kind in info["binding"]:
+                    self.report.binding[kind] = self.report.binding.get(kind, 0) + 1
             if info["fallback"]:
                 key = str(info.get("status", ""))
                 self.report.fallback_status[key] = self.report.fallback_status.get(key, 0) + 1
                 if len(self._fallback_log) < 5:
-                    self._fallback_log.append({"pos": pos_m.tolist(), "vel": vel_m.tolist(), "v_cmd": v_cmd.tolist(),
-                                               "min_range": float(state.ranges.min()), "status": key})
-        self.cmd_ne_m_s[:] = (v[1], v[0])
-        self._latency.append(time.perf_counter() - t0)
+                    self._fallback_log.append({"pos": st.pos.tolist(), "setpoint": st.vel.tolist(),
+                                               "vel": [per.vel_ned_m_s[1], per.vel_ned_m_s[0]],
+                                               "v_cmd": v_cmd.tolist(), "min_range": float(st.ranges.min()),
+                                               "status": key})
+        self.cmd_ne_m_s[0], self.cmd_ne_m_s[1] = vn, ve
+        t3 = time.perf_counter()
+        self._latency.append(t3 - t0)
+        self._latency_parts.append((t1 - t0, t2 - t1, t3 - t2))
         self.report.decisions += 1
         return self.cmd_ne_m_s
 
@@ -586,6 +614,9 @@ class Agent:
             lat = np.asarray(self._latency) * 1e3
             r.latency_p50_ms, r.latency_p99_ms = (float(x) for x in np.percentile(lat, [50, 99]))
             r.latency_max_ms = float(lat.max())
+            parts = np.asarray(self._latency_parts) * 1e3
+            r.latency_parts_ms = {name: [float(x) for x in np.percentile(parts[:, k], [50, 99])]
+                                  for k, name in enumerate(("perception", "policy", "safety"))}
         r.messages = dict(self.perception.counts)
         if self._fallback_log:
             log.warning("system %d: the safety filter fell back to braking %d times; the first: %s",

@@ -10,8 +10,15 @@ policy computes each row from that row alone) and returns that row's action. Onl
 read nothing but ``obs`` can fly this way (``greedy``, ``random``); ``planner`` plans from the
 whole world's layout and is refused.
 
+``greedy`` flies through :class:`GreedyAgentPolicy` instead: the baseline's per-role step
+(``GreedyPolicy._muav`` / ``_cuav``, the code its batch ``act`` runs for each role) on this UAV's
+row alone, with this UAV's own exploration heading, so a decision computes one role for one UAV
+(about 110 us) rather than both roles for a whole team (about 290 us); a test checks both give the
+same heading.
+
 Exported actors (``muav.pt`` / ``cuav.pt`` + ``manifest.json``, :mod:`hgam_fly.runtime.actors`)
-are called directly with a batch of one. Nothing here imports the training code.
+are called directly with a batch of one, through input tensors that share memory with numpy
+buffers held here, in ``torch.inference_mode``. Nothing here imports the training code.
 """
 
 from __future__ import annotations
@@ -78,18 +85,56 @@ class OneWorldPolicy:
         return actions[0, self.index]
 
 
+class GreedyAgentPolicy:
+    """The greedy baseline for one UAV: its role's step on its own row (see the module docstring)."""
+
+    name = "greedy"
+
+    def __init__(self, profile: Profile, index: int, seed: int = 0):
+        from hgam_fly.baselines.greedy import GreedyPolicy
+
+        self.policy = GreedyPolicy(profile, seed=seed)
+        self.role = "muav" if index < profile.team.muavs else "cuav"
+        # (B, M) = (1, 1): the exploration heading and its age of this UAV alone
+        self.policy.heading = self.policy._draw((1, 1))
+        self.policy.age = np.zeros((1, 1), np.int64)
+        self._step = self.policy._muav if self.role == "muav" else self.policy._cuav
+        size = observation_specs(profile)[self.role].size
+        self._obs = np.zeros((1, 1, size), np.float32)
+
+    def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        self._obs[0, 0] = obs
+        return np.asarray(self._step(self._obs), dtype=np.float64)[0, 0]
+
+
 class ExportedActorPolicy:
     """Exported TorchScript actors (one role's actor used), checked against the profile."""
 
     def __init__(self, folder: str | Path, profile: Profile, index: int, name: str | None = None):
+        import torch
+
         from hgam_fly.runtime.actors import load_actors
 
         self.bundle = load_actors(folder, profile)
         self.role = "muav" if index < profile.team.muavs else "cuav"
         self.name = name or self.bundle.manifest.get("algo", "actor")
+        self._torch = torch
+        self._actor = self.bundle.actors[self.role]
+        size = observation_specs(profile)[self.role].size
+        # batch-of-one inputs; the tensors share these buffers' memory
+        self._obs = np.zeros((1, size), np.float32)
+        self._graph = np.zeros((1, 2, N_NBR), np.float32)
+        self._mask = np.zeros((1, 2), bool)
+        self._inputs = tuple(torch.from_numpy(x) for x in (self._obs, self._graph, self._mask))
 
     def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        return self.bundle.act_role(self.role, obs[None], graph[None], mask[None])[0]
+        self._obs[0] = obs
+        self._graph[0] = graph
+        self._mask[0] = mask
+        with self._torch.inference_mode():
+            out = self._actor(*self._inputs).numpy().astype(np.float64)
+        shield = self.bundle.shield    # the action shield the manifest names, as ExportedActors.act_role applies it
+        return (out if shield is None else shield(self._obs.astype(np.float64), out))[0]
 
 
 def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0) -> AgentPolicy:
@@ -97,9 +142,7 @@ def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0) ->
     policy's name (``policies/<profile>-<name>/``) or the path of an exported folder."""
     if spec in OBS_ONLY_POLICIES:
         if spec == "greedy":
-            from hgam_fly.baselines.greedy import GreedyPolicy
-
-            return OneWorldPolicy(GreedyPolicy(profile, seed=seed), profile, index)
+            return GreedyAgentPolicy(profile, index, seed=seed)
         from hgam_fly.baselines.base import RandomPolicy
 
         return OneWorldPolicy(RandomPolicy(profile, seed=seed), profile, index)

@@ -4,8 +4,10 @@
     print(result.summary())            # steps, end, C, omega, upsilon, D, F, wall time
     result.tlogs                       # one .tlog per vehicle
 
-The runner builds the :class:`~hgam_fly.sim.mission.MissionWorld` (episode ``seed``) and the fleet
-at its start positions inside its walls, binds every vehicle's endpoint, spawns ``python -m
+The runner builds the :class:`~hgam_fly.sim.mission.MissionWorld` (episode ``seed``; its clock
+starts once every vehicle is within NAV_MC_ALT_RAD of its altitude layer, so take-off and climb
+are not counted against ``max_steps``, as in the batched env's episodes) and the fleet
+at its start positions on the ground inside its walls, binds every vehicle's endpoint, spawns ``python -m
 hgam_fly.agent`` for each UAV (vehicle ``i`` sends to the agent's port ``base_port + i``), waits
 until every agent has bound its port and warmed up (the ``ready:`` line of its log), and only
 then starts the simulator's clock in a thread. It returns when the episode ends (or
@@ -144,12 +146,15 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     ``relay_*``: the team relay (None: :class:`SimConfig`'s nominal values). ``kill_at_step``:
     ``{agent index: mission step}``, SIGKILL that agent once the mission reaches that step.
     """
-    from hgam_fly.sim.airframe import load_world_scale
+    from hgam_fly.sim.airframe import load_airframe, load_world_scale
     from hgam_fly.sim.mission import MissionWorld
     from hgam_fly.sim.tlog import new_run_dir
 
     wall0 = time.perf_counter()
-    mission = MissionWorld(profile, seed, world=world)
+    # The mission clock starts once every vehicle is on its altitude layer (the agents' own
+    # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
+    mission = MissionWorld(profile, seed, world=world,
+                           on_station_m=float(load_airframe(airframe).autopilot.NAV_MC_ALT_RAD))
     n = mission.n_uav
     origin = load_world_scale(world).origin
     run_dir = new_run_dir(tlog_dir)

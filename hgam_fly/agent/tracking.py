@@ -75,6 +75,7 @@ class NeighbourTracker:
         self._pos = np.zeros((self.n_uav, 2))
         self._vel = np.zeros((self.n_uav, 2))
         self._std = np.zeros(self.n_uav)
+        self._dt = np.full(self.n_uav, math.nan)   # extrapolation of the last predict() (nan: unknown)
 
     def _new_filter(self, z: np.ndarray) -> KalmanFilter:
         kf = KalmanFilter(dim_x=4, dim_z=4)
@@ -115,25 +116,33 @@ class NeighbourTracker:
     def predict(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Every known mate's position (U, 2) units and velocity (U, 2) units/s extrapolated to
         ``now_s`` (views of internal buffers, rows of unknown mates zero); the position std of
-        each prediction is in :attr:`pos_std_now`."""
+        each prediction is in :attr:`pos_std_now` (computed when asked for: the covariance
+        costs ~30 us a mate, more than the prediction, and a decision does not need it)."""
         for j, kf in enumerate(self.filters):
             if kf is None:
                 self._pos[j] = self._vel[j] = 0.0
-                self._std[j] = math.inf
+                self._dt[j] = math.nan
                 continue
             dt = min(max(now_s - self.time_s[j], 0.0), self.max_predict_s) if math.isfinite(now_s) else 0.0
             x = kf.x[:, 0]
             self._pos[j] = x[:2] + x[2:] * dt
             self._vel[j] = x[2:]
+            self._dt[j] = dt
+        return self._pos, self._vel
+
+    @property
+    def pos_std_now(self) -> np.ndarray:
+        """(U,) position std (units, the larger axis) of the last :meth:`predict`'s extrapolation,
+        from each filter's covariance as it is now; inf if unknown."""
+        for j, kf in enumerate(self.filters):
+            dt = self._dt[j]
+            if kf is None or math.isnan(dt):
+                self._std[j] = math.inf
+                continue
             if dt > 0.0:
                 f = cv_transition(dt)
                 p = f @ kf.P @ f.T + cv_process_noise(dt, self.accel_std)
             else:
                 p = kf.P
             self._std[j] = math.sqrt(max(p[0, 0], p[1, 1]))
-        return self._pos, self._vel
-
-    @property
-    def pos_std_now(self) -> np.ndarray:
-        """(U,) position std (units, the larger axis) of the last :meth:`predict`; inf if unknown."""
         return self._std

@@ -142,14 +142,21 @@ def load_actors(folder: str | Path, profile) -> ExportedActors:
 def shipped_policy_dir(name: str, profile) -> Path | None:
     """The shipped folder for a policy name (``hgam``) and a profile, or None.
 
-    Layout: ``policies/<profile name>-<algo>/``, e.g. ``policies/paper-2m1c-hgam/``.
+    Layout: ``policies/<profile name>-<algo>/``, e.g. ``policies/paper-2m1c-hgam/``; a local profile
+    switched to global view (``--view global``) looks in ``policies/<profile name>-global-<algo>/``
+    first.
     """
     try:
         root = resource_dir("policies")
     except Exception:  # no shipped policies at all
         return None
-    candidate = root / f"{profile.name}-{name}"
-    return candidate if (candidate / "manifest.json").is_file() else None
+    names = [f"{profile.name}-{name}"]
+    if profile.observation.view == "global" and not profile.name.endswith("-global"):
+        names.insert(0, f"{profile.name}-global-{name}")   # `--view global` on a local profile
+    for folder in names:
+        if (root / folder / "manifest.json").is_file():
+            return root / folder
+    return None
 
 
 class ActorPolicy:

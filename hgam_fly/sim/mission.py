@@ -18,13 +18,17 @@ the vehicles and the world:
   to mission units: ``x = east_m / unit_m``, ``y = north_m / unit_m``, altitude ``= -down_m / unit_m``.
   The world is 2-D (obstacles span every layer), so it uses ``x, y`` only.
 - **when**: one world step is ``step_s`` seconds of simulated time (0.5 s in the ``paper`` world).
-  The first :meth:`sync` starts the mission clock at the fleet's time and takes the vehicles where
-  they are (no energy charged for getting there). Each later sync adds the horizontal path flown
+  The mission clock starts at the first :meth:`sync` (``on_station_m=None``), or, with
+  ``on_station_m``, at the first sync at which every vehicle is within that many metres of its
+  altitude layer (the team has taken off and climbed: the paper's episode starts with every UAV
+  at its start position on its layer, and the time a sortie spends getting there is not the
+  mission's), at the latest ``start_deadline_s`` after the first sync. It takes the vehicles
+  where they are then (no energy charged for getting there). Each later sync adds the horizontal path flown
   since the previous sync (summed over control periods, so a vehicle weaving within a step pays
   for its whole path) and steps the world once for every ``step_s`` that has passed since the
   start, with the positions of that sync. A sync that comes late catches up: the first step it
-  takes carries the whole path, the others zero distance. Time spent taking off counts against
-  the mission's ``max_steps``, as on a real sortie.
+  takes carries the whole path, the others zero distance. Without ``on_station_m`` the time
+  spent taking off counts against the mission's ``max_steps``.
 - **mission energy** is the world's (``e_rem``, battery units of the profile), not the vehicle's
   physical battery, which the airframe models separately and BATTERY_STATUS reports.
 
@@ -106,7 +110,8 @@ class MissionWorld:
     """One mission world stepped from outside positions (see the module docstring)."""
 
     def __init__(self, profile: Profile | str | Path = "paper-2m1c", episode_seed: int = 0, *,
-                 world: str | Path | WorldScale = "paper", team: str | None = None):
+                 world: str | Path | WorldScale = "paper", team: str | None = None,
+                 on_station_m: float | None = None, start_deadline_s: float = 120.0):
         if isinstance(profile, Profile):
             self.profile = profile.with_team(team) if team is not None else profile
         else:
@@ -137,6 +142,11 @@ class MissionWorld:
         self._cyl0 = st.cyl[0][st.cyl_on[0]].copy()
         self._box0 = st.box[0][st.box_on[0]].copy()
         self._lost = np.full(self.n_uav, -1, np.int64)
+        if on_station_m is not None and not on_station_m > 0:
+            raise SimConfigError(f"on_station_m must be a distance > 0 in metres (or None), got {on_station_m!r}.")
+        self.on_station_m = on_station_m
+        self.start_deadline_s = float(start_deadline_s)
+        self.first_sync_s: float | None = None
         self.started_s: float | None = None
         self.time_s = math.nan
         self.pos_xy = self.start_xy.copy()          # (U, 2) units, latest sync
@@ -208,6 +218,11 @@ class MissionWorld:
             self.vel_xy = v[:, [1, 0]] / self.unit_m          # (east, north) = (x, y)
         s = self.env.state
         if self.started_s is None:
+            if self.first_sync_s is None:
+                self.first_sync_s = time_s
+            if not self._on_station(alt, time_s):
+                self.pos_xy = xy
+                return 0
             # The mission starts here, with the vehicles where they are.
             self.started_s = time_s
             s.pos[0] = np.where(s.alive[0][:, None], xy, s.pos[0])
@@ -237,6 +252,13 @@ class MissionWorld:
         finally:
             numba.set_num_threads(threads)
         return taken
+
+    def _on_station(self, alt_units: np.ndarray, time_s: float) -> bool:
+        """Whether the mission may start now (see ``on_station_m`` in the module docstring)."""
+        if self.on_station_m is None or time_s - self.first_sync_s >= self.start_deadline_s:
+            return True
+        gap_m = np.abs(alt_units - self.altitudes) * self.unit_m
+        return bool((gap_m[self.env.state.alive[0]] <= self.on_station_m).all())
 
     def _after(self, result: StepResult) -> None:
         self.last = result

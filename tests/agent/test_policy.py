@@ -1,0 +1,62 @@
+"""A flying agent's greedy policy gives the batched baseline's heading for the same observation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hgam_fly.agent.policy import GreedyAgentPolicy
+from hgam_fly.baselines.greedy import GreedyPolicy
+from hgam_fly.env.batched import BatchedEnv
+from hgam_fly.profile import load_profile
+
+
+@pytest.fixture(scope="module")
+def profile():
+    return load_profile("paper-2m1c")
+
+
+def test_greedy_for_one_uav_equals_the_batch_policy_row(profile):
+    # Observations the team meets while flying greedy; each UAV's agent policy must pick the
+    # batch policy's heading for its row, given the same exploration heading.
+    env = BatchedEnv(profile, num_envs=4, seed=3)
+    obs = env.reset()
+    batch = GreedyPolicy(profile, seed=0)
+    batch.reset(env, np.arange(4))
+    m = profile.team.muavs
+    agents = [GreedyAgentPolicy(profile, i, seed=0) for i in range(profile.team.size)]
+    checked = 0
+    for _ in range(60):
+        heading_before = batch.heading.copy()
+        age_before = batch.age.copy()
+        actions = batch.act(env, obs)
+        for b in range(env.num_envs):
+            for i, agent in enumerate(agents):
+                if i < m:
+                    # the agent keeps its own exploration state: give it the batch's for this row
+                    agent.policy.heading[0, 0] = heading_before[b, i]
+                    agent.policy.age[0, 0] = age_before[b, i]
+                    row = obs.muav[b, i]
+                else:
+                    row = obs.cuav[b, i - m]
+                got = agent.act(row, obs.graph[b, i], obs.graph_mask[b, i])
+                renewed = i < m and agent.policy.age[0, 0] == 1 and age_before[b, i] != 0
+                if not renewed:      # a renewed heading is a fresh random draw: streams differ
+                    np.testing.assert_allclose(got, actions[b, i], atol=1e-12)
+                    checked += 1
+        obs = env.step(actions).obs
+    assert checked > 0.9 * 60 * env.num_envs * profile.team.size
+
+
+def test_the_agents_command_velocity_is_the_worlds_heading_rule(profile):
+    from hgam_fly.agent.agent import command_velocity
+    from hgam_fly.dynamics.kinematic import headings
+
+    u = profile.uav
+    rng = np.random.default_rng(0)
+    actions = np.concatenate([rng.uniform(-1.5, 1.5, (2000, 2)), rng.uniform(-0.1, 0.1, (500, 2)),
+                              [[0.0, 0.0], [u.hover_below_norm, 0.0], [0.0, u.full_step_norm], [2.0, -3.0]]])
+    unit, frac = headings(actions, profile)
+    expected = unit * (frac * 5.2)[:, None]
+    got = np.array([command_velocity(ax, ay, u.hover_below_norm, u.full_step_norm, 5.2) for ax, ay in actions])
+    np.testing.assert_array_equal(got, expected)
