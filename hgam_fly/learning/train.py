@@ -453,7 +453,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
             if dagger_log is not None:
                 dagger_log(t, r, share)
         tr.dagger(log=round_done)
-        tr.recent = []
+        # tr.recent keeps the last round's episodes (the learner's, 98% of steps): cleared, the first
+        # rows of the RL phase would average only the episodes that ended first, the short ones.
         if cfg.validate_every:
             validate_now({})
         tr.save()
