@@ -50,6 +50,12 @@ PAPER_TABLES = {
 }
 
 
+def write_json(path: str, obj, default=None) -> None:
+    """Write ``obj`` as indented JSON at ``path`` (folders made as needed; NaN kept as NaN)."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(obj, indent=2, allow_nan=True, default=default) + "\n")
+
+
 def _fmt(stat: dict) -> str:
     mean, ci = stat["mean"], stat["ci95"]
     if math.isnan(mean):
@@ -108,8 +114,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
                 for n, r in results.items()
             },
         }
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(payload, indent=2, allow_nan=True) + "\n")
+        write_json(args.json, payload)
         console.print(f"wrote {args.json}")
     if args.plot:
         from hgam_fly.evaluation.plot import plot_traces
@@ -198,8 +203,7 @@ def cmd_bench_env(args: argparse.Namespace) -> int:
                            with_vmas=not args.no_vmas, seed=args.seed)
     out.print(format_bench(result))
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
         console.print(f"wrote {args.json}")
     return 0
 
@@ -213,8 +217,7 @@ def cmd_bench_learner(args: argparse.Namespace) -> int:
         results[algo] = run_learner_bench(algo=algo, batch=args.batch, updates=args.updates, profile=args.profile)
         out.print(format_learner_bench(results[algo]))
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+        write_json(args.json, results)
     return 0
 
 
@@ -229,8 +232,7 @@ def cmd_bench_agent(args: argparse.Namespace) -> int:
         results.append(result)
     result = results[0] if len(results) == 1 else results
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
     return 0
 
 
@@ -244,8 +246,7 @@ def cmd_bench_safety(args: argparse.Namespace) -> int:
         out.print(format_safety_bench(result), highlight=False, markup=False, soft_wrap=True)
         results.append(result)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+        write_json(args.json, results)
     return 0
 
 
@@ -257,8 +258,7 @@ def cmd_bench_gap(args: argparse.Namespace) -> int:
                            decompose=not args.no_decompose)
     out.print(format_gap_bench(result), highlight=False, markup=False, soft_wrap=True)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
     return 0
 
 
@@ -270,8 +270,7 @@ def cmd_bench_relay(args: argparse.Namespace) -> int:
                              progress=lambda line: console.print(f"  {line}", highlight=False))
     out.print(format_relay_bench(result), highlight=False, markup=False, soft_wrap=True)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
     return 0
 
 
@@ -341,8 +340,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
         payload = {"profile": profile.name, "policy": policy, "episodes": summaries,
                    "summary": summarize([e["metrics"] for e in summaries])}
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(payload, indent=2) + "\n")
+        write_json(args.json, payload)
         console.print(f"wrote {args.json}")
     return 0
 
@@ -372,8 +370,7 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
     if args.json:
         payload = {"fleet": fleet, "step_response": {k: v for k, v in step.items() if not hasattr(v, "tolist")},
                    **link}
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(payload, indent=2, default=float) + "\n")
+        write_json(args.json, payload, default=float)
     return 0
 
 
