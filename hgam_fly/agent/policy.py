@@ -32,7 +32,7 @@ from hgam_fly.errors import PolicyError
 from hgam_fly.profile import Profile
 from hgam_fly.world.observation import N_NBR, observation_specs
 
-OBS_ONLY_POLICIES = ("greedy", "random")
+OBS_ONLY_POLICIES = ("greedy", "greedy-cover", "random")
 
 
 class AgentPolicy(Protocol):
@@ -86,14 +86,17 @@ class OneWorldPolicy:
 
 
 class GreedyAgentPolicy:
-    """The greedy baseline for one UAV: its role's step on its own row (see the module docstring)."""
+    """The greedy baseline (or its stateless ``greedy-cover`` variant) for one UAV: its role's step on
+    its own row (see the module docstring)."""
 
     name = "greedy"
 
-    def __init__(self, profile: Profile, index: int, seed: int = 0):
+    def __init__(self, profile: Profile, index: int, seed: int = 0, cover: bool = False):
+        from hgam_fly.baselines.cover import CoverPolicy
         from hgam_fly.baselines.greedy import GreedyPolicy
 
-        self.policy = GreedyPolicy(profile, seed=seed)
+        self.policy = CoverPolicy(profile, seed=seed) if cover else GreedyPolicy(profile, seed=seed)
+        self.name = self.policy.name
         self.role = "muav" if index < profile.team.muavs else "cuav"
         # (B, M) = (1, 1): the exploration heading and its age of this UAV alone
         self.policy.heading = self.policy._draw((1, 1))
@@ -141,8 +144,8 @@ def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0) ->
     """The policy one UAV flies: ``greedy`` / ``random`` (seeded with ``seed``), a shipped learned
     policy's name (``policies/<profile>-<name>/``) or the path of an exported folder."""
     if spec in OBS_ONLY_POLICIES:
-        if spec == "greedy":
-            return GreedyAgentPolicy(profile, index, seed=seed)
+        if spec in ("greedy", "greedy-cover"):
+            return GreedyAgentPolicy(profile, index, seed=seed, cover=spec == "greedy-cover")
         from hgam_fly.baselines.base import RandomPolicy
 
         return OneWorldPolicy(RandomPolicy(profile, seed=seed), profile, index)

@@ -60,3 +60,31 @@ def test_the_agents_command_velocity_is_the_worlds_heading_rule(profile):
     expected = unit * (frac * 5.2)[:, None]
     got = np.array([command_velocity(ax, ay, u.hover_below_norm, u.full_step_norm, 5.2) for ax, ay in actions])
     np.testing.assert_array_equal(got, expected)
+
+
+def test_greedy_cover_for_one_uav_equals_the_batch_policy_row(profile):
+    from hgam_fly.baselines.cover import CoverPolicy
+
+    env = BatchedEnv(profile, num_envs=2, seed=4)
+    obs = env.reset()
+    batch = CoverPolicy(profile)
+    batch.reset(env, np.arange(2))
+    agents = [GreedyAgentPolicy(profile, i, cover=True) for i in range(profile.team.size)]
+    assert agents[0].name == "greedy-cover"
+    m = profile.team.muavs
+    for _ in range(40):
+        actions = batch.act(env, obs)
+        for b in range(env.num_envs):
+            for i, agent in enumerate(agents):
+                row = obs.muav[b, i] if i < m else obs.cuav[b, i - m]
+                open_cells = i >= m or (row[observation_slice(profile, "coverage")] > 0.5).any()
+                if open_cells:      # stateless while some coverage cell is open
+                    np.testing.assert_allclose(agent.act(row, obs.graph[b, i], obs.graph_mask[b, i]),
+                                               actions[b, i], atol=1e-12)
+        obs = env.step(actions).obs
+
+
+def observation_slice(profile, name):
+    from hgam_fly.world.observation import observation_specs
+
+    return observation_specs(profile)["muav"].slice(name)
