@@ -109,8 +109,8 @@ class GaussianActor(nn.Module):
         return self.mean(h), log_std
 
     def forward(self, obs: torch.Tensor, nbr: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        mean, _ = self.dist_params(obs)
-        return torch.tanh(mean)
+        # the mean alone (not dist_params), so TorchScript never compiles the std's constants
+        return torch.tanh(self.mean(self.trunk(obs)))
 
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         mean, log_std = self.dist_params(obs)

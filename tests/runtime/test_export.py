@@ -105,3 +105,13 @@ def test_loader_refuses_another_observation_layout(exported, tmp_path):
     with pytest.raises(PolicyError, match="muav observation layout"):
         load_actors(copy, load_profile("paper-2m1c"))
     assert np.isfinite(manifest["parity_max_abs_diff"])
+
+
+@pytest.mark.parametrize("algo", ["maddpg", "maac"])
+def test_every_learned_baseline_exports_and_carries_the_shield(tmp_path, algo):
+    cfg = TrainConfig(profile="paper-2m1c", algo=algo, seed=2, budget=8 * 20, out=str(tmp_path / "run"), num_envs=8,
+                      start_episodes=0, batch=16, buffer=1000, checkpoint_every_s=1e9, log_every_s=1e9)
+    train(cfg)
+    manifest = export_actors(tmp_path / "run", tmp_path / "actors", parity_samples=500)
+    assert manifest["algo"] == algo and manifest["parity_max_abs_diff"] <= 1e-5
+    assert manifest["action"]["shield"]["laser_beams"] == load_profile("paper-2m1c").sensors.laser_beams
