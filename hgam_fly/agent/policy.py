@@ -129,13 +129,21 @@ class ExportedActorPolicy:
         self._graph = np.zeros((1, 2, N_NBR), np.float32)
         self._mask = np.zeros((1, 2), bool)
         self._inputs = tuple(torch.from_numpy(x) for x in (self._obs, self._graph, self._mask))
+        # the same layers in numba when the architecture is known and matches the TorchScript
+        # actor within 1e-5 (checked here): ~50 µs a decision instead of torch's ~120-500 µs
+        from hgam_fly.runtime.numpy_actor import numpy_actor
+
+        self._fast = numpy_actor(self._actor, size, N_NBR)
 
     def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
         self._obs[0] = obs
         self._graph[0] = graph
         self._mask[0] = mask
-        with self._torch.inference_mode():
-            out = self._actor(*self._inputs).numpy().astype(np.float64)
+        if self._fast is not None:
+            out = self._fast(self._obs, self._graph, self._mask).astype(np.float64)
+        else:
+            with self._torch.inference_mode():
+                out = self._actor(*self._inputs).numpy().astype(np.float64)
         shield = self.bundle.shield    # the action shield the manifest names, as ExportedActors.act_role applies it
         return (out if shield is None else shield(self._obs.astype(np.float64), out))[0]
 

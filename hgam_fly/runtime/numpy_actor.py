@@ -1,0 +1,190 @@
+"""The exported actors' forward pass in numpy, for one decision at a time.
+
+A flying agent decides for one UAV every step; for a batch of one the TorchScript interpreter
+costs more than the arithmetic (~120 µs a call, ~0.5 ms after the agent's idle wait has cooled
+the caches). These functions run the same layers on the same weights (read from the TorchScript
+file's ``state_dict``) with a few small matrix products:
+
+- HGAM actor (:class:`hgam_fly.learning.networks.HgamActor`): per-type encoders plus type
+  embeddings, one dense attention over (self, closest MUAV, closest CUAV) with the absent ones
+  masked, an MLP head, tanh;
+- MADDPG actor (``MlpActor``): an MLP with tanh;
+- MAAC actor (``GaussianActor``): the trunk and the mean, tanh (the deterministic action).
+
+:func:`numpy_actor` recognises the architecture from the weight names and checks itself against
+the TorchScript module on random inputs; it returns None (use torch) when it does not know the
+architecture or the check fails. Inputs and outputs as the TorchScript actor: obs (K, D),
+nbr (K, 2, Dn), mask (K, 2) bool -> (K, 2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit
+
+PARITY_TOLERANCE = 1e-5
+
+
+def _leaky(x: np.ndarray, slope: float) -> np.ndarray:
+    return np.where(x > 0, x, slope * x)
+
+
+def _mlp(w: dict[str, np.ndarray], prefix: str, indices: tuple[int, ...], x: np.ndarray) -> np.ndarray:
+    """Linear layers ``prefix.i`` for i in ``indices`` with LeakyReLU(0.01) between them."""
+    for n, i in enumerate(indices):
+        x = x @ w[f"{prefix}.{i}.weight"].T + w[f"{prefix}.{i}.bias"]
+        if n < len(indices) - 1:
+            x = _leaky(x, 0.01)
+    return x
+
+
+@njit(cache=True)
+def _dense(x, weight, bias, slope, out):
+    """out = x @ weight.T + bias, then LeakyReLU(slope) unless slope is 1 (x (D,), out (H,))."""
+    for j in range(weight.shape[0]):
+        acc = bias[j]
+        for i in range(weight.shape[1]):
+            acc += weight[j, i] * x[i]
+        out[j] = acc if (acc > 0 or slope == 1.0) else slope * acc
+
+
+@njit(cache=True)
+def _hgam_one(obs, nbr, mask, w, role, out):
+    """HGAM actor for one UAV: obs (D,), nbr (2, Dn), mask (2,) -> out (2,). ``w``: the weights in
+    the order of :data:`_HGAM_KEYS`."""
+    (s0w, s0b, s2w, s2b, m0w, m0b, m2w, m2b, c0w, c0b, c2w, c2b, emb, gw, a_src, a_dst,
+     h0w, h0b, h2w, h2b) = w
+    hid = s0w.shape[0]
+    tmp = np.empty(hid, np.float32)
+    nodes = np.empty((3, hid), np.float32)
+    _dense(obs, s0w, s0b, 0.01, tmp)
+    _dense(tmp, s2w, s2b, 1.0, nodes[0])
+    _dense(nbr[0], m0w, m0b, 0.01, tmp)
+    _dense(tmp, m2w, m2b, 1.0, nodes[1])
+    _dense(nbr[1], c0w, c0b, 0.01, tmp)
+    _dense(tmp, c2w, c2b, 1.0, nodes[2])
+    for j in range(hid):
+        nodes[0, j] += emb[role, j]
+        nodes[1, j] += emb[0, j]
+        nodes[2, j] += emb[1, j]
+    wh = np.empty((3, hid), np.float32)
+    zero = np.zeros(hid, np.float32)
+    for n in range(3):
+        _dense(nodes[n], gw, zero, 1.0, wh[n])
+    dst = np.float32(0.0)
+    for j in range(hid):
+        dst += wh[0, j] * a_dst[j]
+    e = np.empty(3, np.float32)
+    top = -np.inf
+    for n in range(3):
+        if n == 0 or mask[n - 1]:
+            src = np.float32(0.0)
+            for j in range(hid):
+                src += wh[n, j] * a_src[j]
+            v = dst + src
+            e[n] = v if v > 0 else np.float32(0.2) * v
+            top = max(top, e[n])
+    total = np.float32(0.0)
+    for n in range(3):
+        if n == 0 or mask[n - 1]:
+            e[n] = np.exp(e[n] - top)
+            total += e[n]
+        else:
+            e[n] = 0.0
+    cat = np.empty(2 * hid, np.float32)
+    for j in range(hid):
+        cat[j] = nodes[0, j]
+        g = np.float32(0.0)
+        for n in range(3):
+            g += e[n] / total * wh[n, j]
+        cat[hid + j] = g
+    _dense(cat, h0w, h0b, 0.01, tmp)
+    _dense(tmp, h2w, h2b, 1.0, out)
+    for j in range(2):
+        out[j] = np.tanh(out[j])
+
+
+_HGAM_KEYS = ("self_enc.0.weight", "self_enc.0.bias", "self_enc.2.weight", "self_enc.2.bias",
+              "muav_enc.0.weight", "muav_enc.0.bias", "muav_enc.2.weight", "muav_enc.2.bias",
+              "cuav_enc.0.weight", "cuav_enc.0.bias", "cuav_enc.2.weight", "cuav_enc.2.bias",
+              "type_emb", "gat.w.weight", "gat.a_src", "gat.a_dst",
+              "head.0.weight", "head.0.bias", "head.2.weight", "head.2.bias")
+
+
+def _hgam_numba(w: dict[str, np.ndarray], role: int) -> Callable:
+    weights = tuple(np.ascontiguousarray(w[k]) for k in _HGAM_KEYS)
+    out = np.empty(2, np.float32)
+
+    def forward(obs: np.ndarray, nbr: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        res = np.empty((len(obs), 2), np.float32)
+        for k in range(len(obs)):
+            _hgam_one(np.ascontiguousarray(obs[k], np.float32), np.ascontiguousarray(nbr[k], np.float32),
+                      np.ascontiguousarray(mask[k]), weights, role, out)
+            res[k] = out
+        return res
+    return forward
+
+
+def _hgam(w: dict[str, np.ndarray], role: int) -> Callable:
+    def forward(obs: np.ndarray, nbr: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        emb = w["type_emb"]
+        h_self = _mlp(w, "self_enc", (0, 2), obs) + emb[role]
+        h_m = _mlp(w, "muav_enc", (0, 2), nbr[:, 0]) + emb[0]
+        h_c = _mlp(w, "cuav_enc", (0, 2), nbr[:, 1]) + emb[1]
+        nodes = np.stack([h_self, h_m, h_c], axis=1)                        # (K, 3, H)
+        wh = nodes @ w["gat.w.weight"].T
+        src = wh @ w["gat.a_src"]                                           # (K, 3)
+        dst = wh[:, 0] @ w["gat.a_dst"]                                     # (K,)
+        e = _leaky(dst[:, None] + src, 0.2)
+        adj = np.concatenate([np.ones((len(mask), 1), bool), mask], axis=1)
+        e = np.where(adj, e, -np.inf)
+        alpha = np.exp(e - e.max(axis=1, keepdims=True))
+        alpha /= alpha.sum(axis=1, keepdims=True)
+        g = np.einsum("kn,knh->kh", alpha, wh)
+        return np.tanh(_mlp(w, "head", (0, 2), np.concatenate([h_self, g], axis=1)))
+    return forward
+
+
+def _mlp_actor(w: dict[str, np.ndarray]) -> Callable:
+    def forward(obs, nbr, mask):
+        return np.tanh(_mlp(w, "net", (0, 2, 4), obs))
+    return forward
+
+
+def _gaussian_mean(w: dict[str, np.ndarray]) -> Callable:
+    def forward(obs, nbr, mask):
+        h = _leaky(_mlp(w, "trunk", (0, 2), obs), 0.01)
+        return np.tanh(h @ w["mean.weight"].T + w["mean.bias"])
+    return forward
+
+
+def numpy_actor(module, obs_dim: int, nbr_dim: int, seed: int = 0) -> Callable | None:
+    """A numpy forward equal to the TorchScript ``module`` (within PARITY_TOLERANCE on random
+    inputs, float32 weights), or None when the architecture is unknown or the check fails."""
+    import torch
+
+    w = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in module.state_dict().items()}
+    if "gat.w.weight" in w:
+        role = int(getattr(module, "role", 0))
+        forward = _hgam_numba(w, role)
+    elif "net.4.weight" in w:
+        forward = _mlp_actor(w)
+    elif "trunk.2.weight" in w and "mean.weight" in w:
+        forward = _gaussian_mean(w)
+    else:
+        return None
+    rng = np.random.default_rng(seed)
+    obs = rng.uniform(0, 1, (64, obs_dim)).astype(np.float32)
+    nbr = rng.uniform(-1, 1, (64, 2, nbr_dim)).astype(np.float32)
+    mask = rng.random((64, 2)) < 0.5
+    with torch.no_grad():
+        ref = module(torch.from_numpy(obs), torch.from_numpy(nbr), torch.from_numpy(mask)).numpy()
+    try:
+        got = forward(obs, nbr, mask)
+    except (KeyError, ValueError):
+        return None
+    if got.shape != ref.shape or not np.all(np.abs(got - ref) <= PARITY_TOLERANCE):
+        return None
+    return forward
