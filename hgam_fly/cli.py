@@ -263,7 +263,7 @@ def cmd_bench_gap(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_relay(args: argparse.Namespace) -> int:
-    from hgam_fly.agent.relay_bench import format_relay_bench, run_relay_bench
+    from hgam_fly.bench.relay_bench import format_relay_bench, run_relay_bench
 
     result = run_relay_bench(range(args.seed, args.seed + args.seeds), policy=args.policy, profile=args.profile,
                              loss=args.loss, latency_s=args.latency,

@@ -8,7 +8,6 @@
 - :mod:`~hgam_fly.agent.fly`: ``hgam-fly fly``, the agent against an external autopilot, mission in shadow mode;
 - :mod:`~hgam_fly.agent.team`: :func:`fly_mission`, the simulator plus one agent process per UAV (and
   failure injection: a killed agent, a degraded team relay);
-- :mod:`~hgam_fly.agent.relay_bench`: C with the nominal and a degraded team relay, same seeds.
 
 Nothing here imports the training code (``hgam_fly.learning``): a companion computer installs none.
 """

@@ -1,6 +1,6 @@
 """The team relay degraded: the same seeds flown with the nominal relay and with a lossy, late one.
 
-    python -m hgam_fly.agent.relay_bench --seeds 5 --loss 0.3 --latency 0.3
+    python -m hgam_fly.bench.relay_bench --seeds 5 --loss 0.3 --latency 0.3
     result = run_relay_bench(seeds=range(5), loss=0.3, latency_s=0.3)
     print(format_relay_bench(result))
 
@@ -64,7 +64,7 @@ def format_relay_bench(result: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m hgam_fly.agent.relay_bench", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m hgam_fly.bench.relay_bench", description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=5, help="episode seeds 0..N-1 (default 5)")
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--policy", default="greedy")
