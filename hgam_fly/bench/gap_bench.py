@@ -3,7 +3,7 @@
     result = run_gap_bench(policy="greedy", episodes=20)     # seeds 0..19
     print(format_gap_bench(result))
 
-    hgam-fly bench gap --episodes 20          (or: python -m hgam_fly.bench.gap_bench --episodes 20)
+    hgam-fly bench gap --episodes 20
 
 ``eval`` is :func:`hgam_fly.evaluation.runner.evaluate` (what ``hgam-fly eval`` runs: the batched
 env, kinematic motion, the policy acting on all UAVs at once); ``sim`` is
@@ -20,7 +20,6 @@ loop itself: perception, tracking, timing).
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import time
@@ -142,29 +141,3 @@ def format_gap_bench(r: dict[str, Any]) -> str:
         f"{e['seed']}: {e['C']:.2f}/{s['C']:.2f}, {e['D']:.2f}/{s['D']:.2f}"
         for e, s in zip(r["eval"], r["sim"], strict=True)))
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--policy", default="greedy")
-    parser.add_argument("--profile", default="paper-2m1c")
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--no-decompose", action="store_true",
-                        help="skip the batched runs with the safety layer (where the gap comes from)")
-    parser.add_argument("--json", default=None, metavar="FILE")
-    args = parser.parse_args(argv)
-    result = run_gap_bench(policy=args.policy, profile=args.profile, episodes=args.episodes, seed=args.seed,
-                           progress=lambda line: print(line, flush=True), decompose=not args.no_decompose)
-    print(format_gap_bench(result))
-    if args.json:
-        import json
-        from pathlib import Path
-
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,6 +1,6 @@
 """The team relay degraded: the same seeds flown with the nominal relay and with a lossy, late one.
 
-    python -m hgam_fly.bench.relay_bench --seeds 5 --loss 0.3 --latency 0.3
+    hgam-fly bench relay --seeds 5 --loss 0.3 --latency 0.3
     result = run_relay_bench(seeds=range(5), loss=0.3, latency_s=0.3)
     print(format_relay_bench(result))
 
@@ -15,9 +15,6 @@ mission payload and lasers do not go through it.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -61,28 +58,3 @@ def format_relay_bench(result: dict[str, Any]) -> str:
     lines.append(f"  mean: C {m['nominal']['C']:.3f} -> {m['degraded']['C']:.3f} (relative drop "
                  f"{result['c_relative_drop']:+.1%}), D {m['nominal']['D']:.3f} -> {m['degraded']['D']:.3f}")
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m hgam_fly.bench.relay_bench", description=__doc__.split("\n")[0])
-    parser.add_argument("--seeds", type=int, default=5, help="episode seeds 0..N-1 (default 5)")
-    parser.add_argument("--first-seed", type=int, default=0)
-    parser.add_argument("--policy", default="greedy")
-    parser.add_argument("--profile", default="paper-2m1c")
-    parser.add_argument("--loss", type=float, default=0.3, help="fraction of relay copies lost (default 0.3)")
-    parser.add_argument("--latency", type=float, default=0.3, help="relay latency in seconds (default 0.3)")
-    parser.add_argument("--tlog-dir", default="runs/bench-relay")
-    parser.add_argument("--json", default=None, metavar="FILE")
-    args = parser.parse_args(argv)
-    result = run_relay_bench(range(args.first_seed, args.first_seed + args.seeds), policy=args.policy,
-                             profile=args.profile, loss=args.loss, latency_s=args.latency, tlog_dir=args.tlog_dir,
-                             progress=lambda line: print(line, file=sys.stderr, flush=True))
-    print(format_relay_bench(result))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -522,9 +522,7 @@ class _LivePolicy:
         pass
 
     def act(self, env, obs) -> np.ndarray:
-        bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
-        with torch.no_grad():
-            a = self.tr.agent.act(bundle).numpy().astype(np.float64)
+        a = self.tr._deterministic(obs)
         return a if self.tr.shield is None else self.tr.shield.team(obs, a)
 
 
