@@ -31,7 +31,11 @@ HGAM_LOCKSTEP announcement with one setpoint, which counts as done; vehicle time
 announcement's ``time_usec``. **Real time**: setpoints stream at ``setpoint_hz`` (>= 20 Hz, as
 MAVSDK) of wall time; vehicle time is the last LOCAL_POSITION_NED's ``time_boot_ms`` plus the wall
 time since it arrived. Decisions happen at ``t0 + k * step_s``, ``t0`` the mission's start as
-the statuses imply (``time - step * step_s``, the smallest seen).
+the statuses imply (``time - step * step_s``, the smallest seen). A step's perception: the
+simulator pushes each new step's OBSTACLE_DISTANCE, HGAM_POIS_IN_VIEW and HGAM_MISSION_STATUS
+together (:meth:`~hgam_fly.sim.endpoint.VehicleEndpoint.push_mission_step`), so the agent decides
+as soon as a status of a new step arrives with lasers and PoIs no older than it; otherwise (a
+vehicle that does not push) it requests the three (MAV_CMD_REQUEST_MESSAGE) at the step's time.
 
 Ctrl-C (or SIGTERM, see ``__main__``), a link silent for ``link_timeout_s`` wall seconds, the end
 of the mission or ``max_wall_s``: the agent commands Hold, then Land (short, bounded tries), and
@@ -64,6 +68,7 @@ from hgam_fly.sim.airframe import load_airframe, load_world_scale
 from hgam_fly.sim.client import FRAME_LOCAL_NED, VehicleLink
 from hgam_fly.sim.errors import LinkError, LinkTimeoutError
 from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN
+from hgam_fly.sim.payload import MISSION_STEP_MESSAGES
 
 # SET_POSITION_TARGET_LOCAL_NED: north/east velocity and down position used; x/y position, vz,
 # accelerations, yaw and yaw rate ignored (bits 1, 2, 32, 64, 128, 256, 1024, 2048)
@@ -163,6 +168,7 @@ class AgentReport:
     bad_actions: int = 0
     mode_losses: int = 0
     steps_answered: int = 0
+    steps_pushed: int = 0                    # decisions on a step the vehicle pushed whole (no requests)
     last_mission_step: int = -1
     offboard_at_s: float = math.nan          # vehicle time OFFBOARD was reported
     layer_reached_at_s: float = math.nan     # vehicle time the altitude layer was reached
@@ -293,7 +299,12 @@ class Agent:
                 # SIGTERM) is the mission's end, not a failure
                 reason = "mission ended"
             self.report.exit_reason = reason
-            self._shutdown()
+            try:
+                self._shutdown()
+            except KeyboardInterrupt:
+                # a second Ctrl-C, or the runner's SIGTERM while Hold and Land wait for their ACKs
+                # (the simulator stops at the mission's end): the report is still written
+                pass
             self.report.wall_s = time.monotonic() - wall0
             self._finish_report()
         return self.report
@@ -482,12 +493,12 @@ class Agent:
         step = self._poll_mission(now_s)
         if step is None:
             return
-        self.report.last_mission_step = step
         if not self.perception.alive or step >= self.profile.world.max_steps:
             self.cmd_ne_m_s[:] = 0.0
             self._enter(_ENDED, now_s)
             raise _Stop("mission ended" if self.perception.alive
                         else "left the mission (collision, empty battery or loss)")
+        self.report.last_mission_step = step      # the last step decided
         self.decide(now_s)
         self._on_decision(now_s, step)
 
@@ -506,10 +517,19 @@ class Agent:
         """The mission step the perception now holds, when it is one not decided yet; else None.
         Here the vehicle carries the mission payload: ask it for the step's status, PoIs and
         lasers (:mod:`hgam_fly.agent.fly` runs the mission world inside the agent instead)."""
-        if now_s < self._next_poll_s or not math.isfinite(self._t0_s):
+        if not math.isfinite(self._t0_s):
             # (no HGAM_MISSION_STATUS yet: the mission clock has not started, e.g. it waits for
             # the whole team to reach its layers; a request now would go unanswered. Hold the
             # layer until the vehicle's status stream says the mission runs.)
+            return None
+        pushed = self.perception.step_ready(self.report.last_mission_step)
+        if pushed is not None:          # the vehicle sent the new step's status, lasers and PoIs
+            if not self.report.steps_pushed and self.config.lockstep and self.sends_commands:
+                self._stop_pushed_streams()
+            self.report.steps_pushed += 1
+            self._next_poll_s = self._t0_s + (pushed + 1) * self.step_s - 1e-6
+            return pushed
+        if now_s < self._next_poll_s:
             return None
         link, timeout = self.link, self.config.command_timeout_s
         status = link.request_message("HGAM_MISSION_STATUS", timeout_s=timeout)
@@ -522,6 +542,17 @@ class Agent:
         link.request_message("OBSTACLE_DISTANCE", timeout_s=timeout)
         self._next_poll_s = self._t0_s + (step + 1) * self.step_s - 1e-6
         return step
+
+    def _stop_pushed_streams(self) -> None:
+        """The vehicle pushes every step's lasers, PoIs and status: their periodic streams
+        (10, 5 and 5 Hz, between steps unchanged copies) only cost both sides time; turn them off
+        on this link (in lockstep only: a real-time link keeps them as a fallback)."""
+        for name in MISSION_STEP_MESSAGES:
+            try:
+                self.link.set_message_interval(name, 0.0, timeout_s=self.config.command_timeout_s)
+            except LinkError as err:
+                if isinstance(err, LinkTimeoutError):
+                    raise
 
     def _on_decision(self, now_s: float, step: int) -> None:
         """Called after each decision (a subclass logs it)."""

@@ -149,6 +149,7 @@ class Perception:
         self.poi_pos = np.zeros((0, 2))
         self.poi_data = np.zeros(0)
         self.poi_ok = np.zeros(0, bool)
+        self.pois_time_s = math.nan             # stamp of the last whole HGAM_POIS_IN_VIEW view
         self._parts: dict[int, list[Any]] = {}
         # coverage map and encoder buffers
         g = profile.observation.coverage_grid
@@ -253,6 +254,7 @@ class Perception:
             ys += list(p.y[:n])
             rem += list(p.remaining[:n])
         del self._parts[int(msg.time_usec)]
+        self.pois_time_s = msg.time_usec / 1e6
         self._set_pois(np.asarray(ids, np.int64),
                        np.stack([np.asarray(xs, np.float64), np.asarray(ys, np.float64)], -1).reshape(-1, 2),
                        np.asarray(rem, np.float64))
@@ -287,6 +289,19 @@ class Perception:
             if msg.alive:
                 mark_visited(self.visited, self.mates_pos[j:j + 1], self._one_ok, self.params.width,
                              self.params.height)
+
+    def step_ready(self, after_step: int) -> int | None:
+        """The mission step of the last HGAM_MISSION_STATUS when it is later than ``after_step``
+        and the lasers (and, for a MUAV, the PoIs) held are stamped no earlier than it: the whole
+        step's perception has arrived (the simulator pushes the three together, the status last).
+        None otherwise: ask for what is missing."""
+        st = self.status
+        if st is None or st.step <= after_step:
+            return None
+        stamp_s = st.time_usec / 1e6
+        if not self.laser_time_s >= stamp_s or (self.role == "muav" and not self.pois_time_s >= stamp_s):
+            return None
+        return int(st.step)
 
     def _on_status(self, msg: Any) -> None:
         self.status = msg

@@ -111,29 +111,50 @@ class GreedyAgentPolicy:
 
 
 class ExportedActorPolicy:
-    """Exported TorchScript actors (one role's actor used), checked against the profile."""
+    """Exported actors (one role's actor used), checked against the profile.
+
+    When the folder has the role's ``.npz`` weights (``hgam-fly export`` writes them; the manifest
+    holds their sha256), the actor runs in numba from them, checked at load against the
+    TorchScript outputs recorded beside the weights, and torch is never imported (~2 s less
+    start-up per agent). Otherwise the TorchScript file is loaded, and the numba forward is used
+    when it reproduces the module within 1e-5: ~50 µs a decision instead of torch's ~120-500 µs.
+    """
 
     def __init__(self, folder: str | Path, profile: Profile, index: int, name: str | None = None):
-        import torch
+        from hgam_fly.baselines.steering import Shield
+        from hgam_fly.runtime.actors import read_manifest, verified_file
+        from hgam_fly.runtime.numpy_actor import load_numpy_actor
 
-        from hgam_fly.runtime.actors import load_actors
-
-        self.bundle = load_actors(folder, profile)
+        folder = Path(folder)
+        manifest = read_manifest(folder, profile)
         self.role = "muav" if index < profile.team.muavs else "cuav"
-        self.name = name or self.bundle.manifest.get("algo", "actor")
-        self._torch = torch
-        self._actor = self.bundle.actors[self.role]
+        self.name = name or manifest.get("algo", "actor")
+        shield = manifest.get("action", {}).get("shield")
+        self.shield = None if shield is None else Shield.from_dict(shield)
         size = observation_specs(profile)[self.role].size
-        # batch-of-one inputs; the tensors share these buffers' memory
         self._obs = np.zeros((1, size), np.float32)
         self._graph = np.zeros((1, 2, N_NBR), np.float32)
         self._mask = np.zeros((1, 2), bool)
-        self._inputs = tuple(torch.from_numpy(x) for x in (self._obs, self._graph, self._mask))
-        # the same layers in numba when the architecture is known and matches the TorchScript
-        # actor within 1e-5 (checked here): ~50 µs a decision instead of torch's ~120-500 µs
+        self._fast = None
+        self.runs_on = "torch"
+        if f"{self.role}.npz" in manifest.get("files", {}):
+            self._fast = load_numpy_actor(verified_file(folder, manifest, f"{self.role}.npz"))
+            self.runs_on = "numba (npz)"
+        if self._fast is None:
+            self._load_torch(folder, profile, size)
+
+    def _load_torch(self, folder: Path, profile: Profile, size: int) -> None:
+        import torch
+
+        from hgam_fly.runtime.actors import load_actors
         from hgam_fly.runtime.numpy_actor import numpy_actor
 
+        self._torch = torch
+        self._actor = load_actors(folder, profile).actors[self.role]
+        # batch-of-one inputs; the tensors share these buffers' memory
+        self._inputs = tuple(torch.from_numpy(x) for x in (self._obs, self._graph, self._mask))
         self._fast = numpy_actor(self._actor, size, N_NBR)
+        self.runs_on = "torch" if self._fast is None else "numba (pt)"
 
     def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
         self._obs[0] = obs
@@ -144,8 +165,8 @@ class ExportedActorPolicy:
         else:
             with self._torch.inference_mode():
                 out = self._actor(*self._inputs).numpy().astype(np.float64)
-        shield = self.bundle.shield    # the action shield the manifest names, as ExportedActors.act_role applies it
-        return (out if shield is None else shield(self._obs.astype(np.float64), out))[0]
+        # the action shield the manifest names, as ExportedActors.act_role applies it
+        return (out if self.shield is None else self.shield(self._obs.astype(np.float64), out))[0]
 
 
 def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0) -> AgentPolicy:

@@ -146,44 +146,45 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     ``relay_*``: the team relay (None: :class:`SimConfig`'s nominal values). ``kill_at_step``:
     ``{agent index: mission step}``, SIGKILL that agent once the mission reaches that step.
     """
+    from hgam_fly.profile import load_profile
     from hgam_fly.sim.airframe import load_airframe, load_world_scale
+    from hgam_fly.sim.endpoint import PortPlan
     from hgam_fly.sim.mission import MissionWorld
     from hgam_fly.sim.tlog import new_run_dir
 
     wall0 = time.perf_counter()
-    # The mission clock starts once every vehicle is on its altitude layer (the agents' own
-    # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
-    mission = MissionWorld(profile, seed, world=world,
-                           on_station_m=float(load_airframe(airframe).autopilot.NAV_MC_ALT_RAD))
-    n = mission.n_uav
-    origin = load_world_scale(world).origin
+    team = load_profile(profile).team
+    n = team.size
+    kills = dict(kill_at_step or {})
+    for i in kills:
+        if not 0 <= i < n:
+            raise TeamError(f"kill_at_step names agent {i}, but the team {team} has agents 0..{n - 1}.")
     run_dir = new_run_dir(tlog_dir)
     if period_s is None and lockstep:
         period_s = FLY_PERIOD_S
     relay = {k: v for k, v in (("relay_latency_s", relay_latency_s), ("relay_jitter_s", relay_jitter_s),
                                ("relay_loss", relay_loss)) if v is not None}
+    origin = load_world_scale(world).origin
     cfg = SimConfig(realtime=not lockstep, period_s=period_s, seed=seed, base_port=base_port,
                     bind_base_port=bind_base_port, tlog_dir=run_dir, lockstep_timeout_s=lockstep_timeout_s,
                     geo_origin_deg=(origin.lat_deg, origin.lon_deg), **relay)
-    kills = dict(kill_at_step or {})
-    for i in kills:
-        if not 0 <= i < n:
-            raise TeamError(f"kill_at_step names agent {i}, but the team {mission.profile.team} has agents 0..{n - 1}.")
-    fleet = make_fleet(str(mission.profile.team), airframe=airframe, world=world, starts_ned_m=mission.start_ned_m(),
-                       geofence_ned_m=mission.geofence_ned_m)
+    # The agents start first (their start-up is the longest part before the flight), on the
+    # ports the simulator will send to, and the world is built while they start.
+    ports = PortPlan.for_team(n, cfg.base_port, cfg.bind_base_port, cfg.port_stride,
+                              remote_host=cfg.remote_host, bind_host=cfg.bind_host)
     procs: list[subprocess.Popen] = []
     logs = [run_dir / f"agent-{i}.log" for i in range(n)]
     reports = [run_dir / f"agent-{i}.json" for i in range(n)]
     env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
-    sim = Simulator(fleet, cfg, mission=mission)
+    sim = None
     thread = None
     flight_wall = 0.0
     exit_codes: list[int | None] = []
     killed: dict[int, dict] = {}
     released: set[int] = set()
     try:
-        for i, ep in enumerate(sim.endpoints):
-            host, port = ep.remote
+        for i in range(n):
+            host, port = ports.remote(i)
             cmd = [python, "-m", "hgam_fly.agent", "--connect", f"udpin://{host}:{port}", "--index", str(i),
                    "--profile", str(profile), "--policy", policy, "--world", str(world), "--airframe", str(airframe),
                    "--seed", str(seed), "--report", str(reports[i]), "--max-wall", str(max_wall_s),
@@ -191,6 +192,13 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             with open(logs[i], "wb") as log:
                 procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
                                               env=env))
+        # The mission clock starts once every vehicle is on its altitude layer (the agents' own
+        # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
+        mission = MissionWorld(profile, seed, world=world,
+                               on_station_m=float(load_airframe(airframe).autopilot.NAV_MC_ALT_RAD))
+        fleet = make_fleet(str(team), airframe=airframe, world=world, starts_ned_m=mission.start_ned_m(),
+                           geofence_ned_m=mission.geofence_ned_m)
+        sim = Simulator(fleet, cfg, mission=mission)
         _wait_ready(procs, logs, agent_start_timeout_s)
         t_fly = time.perf_counter()
         thread = sim.start_background(max_wall_s=max_wall_s)
@@ -214,11 +222,13 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 next_progress = time.perf_counter() + progress_every_s
         flight_wall = time.perf_counter() - t_fly
     finally:
-        sim.stop()
+        if sim is not None:
+            sim.stop()
         if thread is not None:
             thread.join(10.0)
         exit_codes = _stop_children(procs, stop_timeout_s)
-        sim.close()
+        if sim is not None:
+            sim.close()
     report: SimReport | None = getattr(sim, "result", None)
     if report is None:
         raise TeamError(f"the simulator thread did not finish; see the logs in {run_dir}.")

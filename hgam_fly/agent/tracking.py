@@ -76,6 +76,8 @@ class NeighbourTracker:
         self._vel = np.zeros((self.n_uav, 2))
         self._std = np.zeros(self.n_uav)
         self._dt = np.full(self.n_uav, math.nan)   # extrapolation of the last predict() (nan: unknown)
+        self._fq_dt = math.nan                     # the gap the cached F and Q are for
+        self._f = self._q = np.eye(4)
 
     def _new_filter(self, z: np.ndarray) -> KalmanFilter:
         kf = KalmanFilter(dim_x=4, dim_z=4)
@@ -100,7 +102,9 @@ class NeighbourTracker:
             return False
         else:
             dt = float(t_s - self.time_s[j])
-            kf.predict(F=cv_transition(dt), Q=cv_process_noise(dt, self.accel_std))
+            if not abs(dt - self._fq_dt) <= 1e-9:   # reports come at the relay's fixed rate: one dt, built once
+                self._fq_dt, self._f, self._q = dt, cv_transition(dt), cv_process_noise(dt, self.accel_std)
+            kf.predict(F=self._f, Q=self._q)
             kf.update(z.reshape(4, 1))
         self.time_s[j] = t_s
         self.known[j] = True

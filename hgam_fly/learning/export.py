@@ -2,7 +2,8 @@
 
     report = export_actors("runs/hgam-paper-2m1c-s0", "policies/paper-2m1c-hgam")
 
-Writes ``muav.pt``, ``cuav.pt`` and ``manifest.json`` (see :mod:`hgam_fly.runtime.actors`),
+Writes ``muav.pt``, ``cuav.pt``, their weights for the agent's torch-free forward (``muav.npz``,
+``cuav.npz``, see :mod:`hgam_fly.runtime.numpy_actor`) and ``manifest.json`` (see :mod:`hgam_fly.runtime.actors`),
 then checks parity: the scripted actors reproduce the eager ones on ``parity_samples``
 observations recorded from the batched env (max |eager - scripted| <= 1e-5), and the files load
 back with ``torch.jit.load``. Files are written to a temporary name and moved into place.
@@ -22,8 +23,9 @@ from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.errors import PolicyError
 from hgam_fly.learning.policy import CheckpointPolicy
 from hgam_fly.profile import load_profile
-from hgam_fly.runtime.actors import MANIFEST_FORMAT, load_actors, profile_fingerprint, sha256_file
-from hgam_fly.world.observation import observation_specs
+from hgam_fly.runtime.actors import MANIFEST_FORMAT, load_actors, profile_fingerprint, read_manifest, sha256_file
+from hgam_fly.runtime.numpy_actor import write_numpy_actor
+from hgam_fly.world.observation import N_NBR, observation_specs
 
 PARITY_TOLERANCE = 1e-5
 
@@ -74,6 +76,8 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
         os.replace(tmp, out / f"{role}.pt")
         files[f"{role}.pt"] = {"sha256": sha256_file(out / f"{role}.pt")}
         scripted[role] = torch.jit.load(str(out / f"{role}.pt"))
+    specs = observation_specs(profile)
+    files.update(write_numpy_weights(out, scripted, specs))
 
     recorded = record_observations(profile, policy, parity_samples)
     worst = 0.0
@@ -86,7 +90,6 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
     if worst > PARITY_TOLERANCE:
         raise PolicyError(f"{out}: scripted actors differ from the eager ones by {worst:.2e} "
                           f"(> {PARITY_TOLERANCE:.0e}); not exporting a policy that would fly differently.")
-    specs = observation_specs(profile)
     manifest = {
         "format": MANIFEST_FORMAT,
         "algo": cfg["algo"],
@@ -114,4 +117,30 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
     tmp.write_text(json.dumps(manifest, indent=2) + "\n")
     os.replace(tmp, out / "manifest.json")
     load_actors(out, profile)   # everything written loads back and verifies
+    return manifest
+
+
+def write_numpy_weights(out: Path, scripted: dict, specs: dict) -> dict:
+    """``<role>.npz`` beside each scripted actor (when the numpy forward reproduces it); returns
+    their manifest ``files`` entries."""
+    files = {}
+    for role, module in scripted.items():
+        name = f"{role}.npz"
+        if write_numpy_actor(module, out / name, specs[role].size, N_NBR):
+            files[name] = {"sha256": sha256_file(out / name), "of": f"{role}.pt"}
+    return files
+
+
+def add_numpy_weights(folder: str | Path, profile_name: str | None = None) -> dict:
+    """Give a folder exported before ``.npz`` weights existed its ``<role>.npz`` files (the
+    ``.pt`` files and the rest of the manifest unchanged); returns the new manifest."""
+    folder = Path(folder)
+    raw = json.loads((folder / "manifest.json").read_text())
+    profile = load_profile(profile_name or raw["profile"], team=raw.get("team"), view=raw.get("view"))
+    manifest = read_manifest(folder, profile)
+    actors = load_actors(folder, profile).actors
+    manifest["files"].update(write_numpy_weights(folder, actors, observation_specs(profile)))
+    tmp = folder / ".manifest.json.tmp"
+    tmp.write_text(json.dumps(manifest, indent=2) + "\n")
+    os.replace(tmp, folder / "manifest.json")
     return manifest

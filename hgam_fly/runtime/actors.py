@@ -6,11 +6,13 @@ An exported policy folder holds one TorchScript actor per role and a manifest:
      "profile_sha256": ..., "team": "2m1c", "view": "local",
      "observation": {"muav": ObservationSpec.to_dict(), "cuav": ...},
      "action": {"step_length": 0.13, "hover_below_norm": 0.05, "meaning": ...},
-     "files": {"muav.pt": {"sha256": ...}, "cuav.pt": {...}},
+     "files": {"muav.pt": {"sha256": ...}, "cuav.pt": {...}, "muav.npz": {...}, "cuav.npz": {...}},
      "training": {...}, "torch": "2.13.0", "parity_max_abs_diff": ...}
 
 Each actor is called as ``actor(obs (K, D) float32, nbr (K, 2, Dn) float32, mask (K, 2) bool)``
-and returns headings (K, 2) in [-1, 1]. :func:`load_actors` refuses a folder whose files do not
+and returns headings (K, 2) in [-1, 1]. ``<role>.npz`` (optional) holds the same actor's weights
+with reference outputs of the TorchScript file, for the flying agent's torch-free forward
+(:mod:`hgam_fly.runtime.numpy_actor`). :func:`load_actors` refuses a folder whose files do not
 match their hashes or whose observation layout, team or view differ from the profile's, naming
 which.
 """
@@ -110,10 +112,8 @@ class ExportedActors:
         return out if self.shield is None else self.shield(np.asarray(obs, np.float64), out)
 
 
-def load_actors(folder: str | Path, profile) -> ExportedActors:
-    """Load and verify an exported policy folder for ``profile``."""
-    import torch
-
+def read_manifest(folder: str | Path, profile) -> dict:
+    """The manifest of an exported policy folder, checked against ``profile`` (no torch needed)."""
     folder = Path(folder)
     manifest_path = folder / "manifest.json"
     if not manifest_path.is_file():
@@ -123,18 +123,33 @@ def load_actors(folder: str | Path, profile) -> ExportedActors:
     except json.JSONDecodeError as err:
         raise PolicyError(f"{manifest_path}: is not valid JSON ({err}).") from None
     check_manifest(manifest, profile, manifest_path)
+    return manifest
+
+
+def verified_file(folder: Path, manifest: dict, name: str) -> Path:
+    """``folder/name`` after checking it against the manifest's sha256; PolicyError says which
+    file is missing or changed."""
+    path = folder / name
+    entry = manifest.get("files", {}).get(name)
+    if entry is None or not path.is_file():
+        raise PolicyError(f"{folder}: the manifest or the folder lacks {name}.")
+    digest = sha256_file(path)
+    if digest != entry.get("sha256"):
+        raise PolicyError(f"{path}: sha256 {digest[:12]}... does not match the manifest's "
+                          f"{str(entry.get('sha256'))[:12]}...; the file was changed or damaged.")
+    return path
+
+
+def load_actors(folder: str | Path, profile) -> ExportedActors:
+    """Load and verify an exported policy folder for ``profile``."""
+    import torch
+
+    folder = Path(folder)
+    manifest = read_manifest(folder, profile)
     actors = {}
     roles = ROLES if profile.team.cuavs else ("muav",)
     for role in roles:
-        name = f"{role}.pt"
-        path = folder / name
-        entry = manifest.get("files", {}).get(name)
-        if entry is None or not path.is_file():
-            raise PolicyError(f"{folder}: the manifest or the folder lacks {name}.")
-        digest = sha256_file(path)
-        if digest != entry.get("sha256"):
-            raise PolicyError(f"{path}: sha256 {digest[:12]}... does not match the manifest's "
-                              f"{str(entry.get('sha256'))[:12]}...; the file was changed or damaged.")
+        path = verified_file(folder, manifest, f"{role}.pt")
         actors[role] = torch.jit.load(str(path), map_location="cpu").eval()
     return ExportedActors(folder, manifest, actors)
 

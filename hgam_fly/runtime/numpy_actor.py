@@ -13,13 +13,18 @@ file's ``state_dict``) with a few small matrix products:
 
 :func:`numpy_actor` recognises the architecture from the weight names and checks itself against
 the TorchScript module on random inputs; it returns None (use torch) when it does not know the
-architecture or the check fails. Inputs and outputs as the TorchScript actor: obs (K, D),
-nbr (K, 2, Dn), mask (K, 2) bool -> (K, 2).
+architecture or the check fails. :func:`write_numpy_actor` stores the weights with those inputs
+and the TorchScript outputs in an ``.npz`` beside the ``.pt`` (``hgam-fly export`` does), and
+:func:`load_numpy_actor` reads them back and checks itself against the recorded outputs without
+importing torch: the agent's start-up then skips torch's ~2 s import. Inputs and outputs as the
+TorchScript actor: obs (K, D), nbr (K, 2, Dn), mask (K, 2) bool -> (K, 2).
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -42,11 +47,12 @@ def _mlp(w: dict[str, np.ndarray], prefix: str, indices: tuple[int, ...], x: np.
 
 @njit(cache=True)
 def _dense(x, weight, bias, slope, out):
-    """out = x @ weight.T + bias, then LeakyReLU(slope) unless slope is 1 (x (D,), out (H,))."""
+    """out = x @ weight.T + bias, then LeakyReLU(slope) unless slope is 1 (x (D,), out (H,));
+    summed in float64, so the float32 result is as close to torch's as torch's rounding allows."""
     for j in range(weight.shape[0]):
-        acc = bias[j]
+        acc = np.float64(bias[j])
         for i in range(weight.shape[1]):
-            acc += weight[j, i] * x[i]
+            acc += np.float64(weight[j, i]) * np.float64(x[i])
         out[j] = acc if (acc > 0 or slope == 1.0) else slope * acc
 
 
@@ -160,27 +166,39 @@ def _gaussian_mean(w: dict[str, np.ndarray]) -> Callable:
     return forward
 
 
-def numpy_actor(module, obs_dim: int, nbr_dim: int, seed: int = 0) -> Callable | None:
-    """A numpy forward equal to the TorchScript ``module`` (within PARITY_TOLERANCE on random
-    inputs, float32 weights), or None when the architecture is unknown or the check fails."""
+def _forward_for(w: dict[str, np.ndarray], role: int) -> Callable | None:
+    """The numpy/numba forward for weights ``w`` (state_dict names), None for an unknown architecture."""
+    if "gat.w.weight" in w:
+        return _hgam_numba(w, role)
+    if "net.4.weight" in w:
+        return _mlp_actor(w)
+    if "trunk.2.weight" in w and "mean.weight" in w:
+        return _gaussian_mean(w)
+    return None
+
+
+def _reference(module, obs_dim: int, nbr_dim: int, seed: int) -> tuple[np.ndarray, ...]:
+    """64 random inputs and the TorchScript module's outputs for them, computed in float64 (a
+    copy of the module): the function both float32 forwards approximate. (Torch's own float32
+    result lies up to ~2e-5 from it on these inputs; the numba forward, summing in float64,
+    within ~5e-6.)"""
+    import copy
+
     import torch
 
-    w = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in module.state_dict().items()}
-    if "gat.w.weight" in w:
-        role = int(getattr(module, "role", 0))
-        forward = _hgam_numba(w, role)
-    elif "net.4.weight" in w:
-        forward = _mlp_actor(w)
-    elif "trunk.2.weight" in w and "mean.weight" in w:
-        forward = _gaussian_mean(w)
-    else:
-        return None
     rng = np.random.default_rng(seed)
     obs = rng.uniform(0, 1, (64, obs_dim)).astype(np.float32)
     nbr = rng.uniform(-1, 1, (64, 2, nbr_dim)).astype(np.float32)
     mask = rng.random((64, 2)) < 0.5
+    exact = copy.deepcopy(module).double()
     with torch.no_grad():
-        ref = module(torch.from_numpy(obs), torch.from_numpy(nbr), torch.from_numpy(mask)).numpy()
+        ref = exact(torch.from_numpy(obs).double(), torch.from_numpy(nbr).double(), torch.from_numpy(mask)).numpy()
+    return obs, nbr, mask, ref
+
+
+def _checked(forward: Callable | None, obs, nbr, mask, ref) -> Callable | None:
+    if forward is None:
+        return None
     try:
         got = forward(obs, nbr, mask)
     except (KeyError, ValueError):
@@ -188,3 +206,46 @@ def numpy_actor(module, obs_dim: int, nbr_dim: int, seed: int = 0) -> Callable |
     if got.shape != ref.shape or not np.all(np.abs(got - ref) <= PARITY_TOLERANCE):
         return None
     return forward
+
+
+def _weights(module) -> tuple[dict[str, np.ndarray], int]:
+    w = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in module.state_dict().items()}
+    return w, int(getattr(module, "role", 0))
+
+
+def numpy_actor(module, obs_dim: int, nbr_dim: int, seed: int = 0) -> Callable | None:
+    """A numpy forward equal to the TorchScript ``module`` (within PARITY_TOLERANCE of its float64
+    outputs on random inputs, float32 weights), or None when the architecture is unknown or the
+    check fails."""
+    w, role = _weights(module)
+    return _checked(_forward_for(w, role), *_reference(module, obs_dim, nbr_dim, seed))
+
+
+_WEIGHT = "weight:"   # npz key prefix of a state_dict entry
+
+
+def write_numpy_actor(module, path: str | Path, obs_dim: int, nbr_dim: int, seed: int = 0) -> bool:
+    """Write the TorchScript ``module``'s weights and 64 reference inputs with its outputs to
+    ``path`` (an .npz, written to a temporary name and moved into place), for
+    :func:`load_numpy_actor`; False (nothing written) when the numpy forward does not know the
+    architecture or does not reproduce the module within PARITY_TOLERANCE."""
+    w, role = _weights(module)
+    obs, nbr, mask, ref = _reference(module, obs_dim, nbr_dim, seed)
+    if _checked(_forward_for(w, role), obs, nbr, mask, ref) is None:
+        return False
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp.npz")
+    np.savez(tmp, role=np.int64(role), check_obs=obs, check_nbr=nbr, check_mask=mask, check_out=ref,
+             **{_WEIGHT + k: v for k, v in w.items()})
+    os.replace(tmp, path)
+    return True
+
+
+def load_numpy_actor(path: str | Path) -> Callable | None:
+    """The forward written by :func:`write_numpy_actor`, without torch: it must reproduce the
+    TorchScript outputs recorded beside the weights within PARITY_TOLERANCE, else None."""
+    with np.load(path) as data:
+        w = {k[len(_WEIGHT):]: np.ascontiguousarray(data[k]) for k in data.files if k.startswith(_WEIGHT)}
+        role = int(data["role"])
+        check = (data["check_obs"], data["check_nbr"], data["check_mask"], data["check_out"])
+    return _checked(_forward_for(w, role), *check)

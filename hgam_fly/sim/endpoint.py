@@ -58,7 +58,7 @@ from hgam_fly.sim.dialect import load_dialect
 from hgam_fly.sim.errors import SimConfigError
 from hgam_fly.sim.fleet_api import FleetApi, VehicleSnapshot, encode_custom_mode
 from hgam_fly.sim.framing import IFLAG_SIGNED, MAGIC_V2, FrameDecoder, FramePacker, split_frames
-from hgam_fly.sim.payload import LaserProvider, PayloadProvider, SharedState
+from hgam_fly.sim.payload import MISSION_STEP_MESSAGES, LaserProvider, PayloadProvider, SharedState
 from hgam_fly.sim.signing import ALLOW_UNSIGNED, setup_signing
 from hgam_fly.sim.tlog import TlogWriter
 
@@ -501,6 +501,17 @@ class VehicleEndpoint:
         for frame in frames:
             self.send(frame, to)
         return bool(frames)
+
+    def push_mission_step(self) -> None:
+        """A new mission step: send its OBSTACLE_DISTANCE, HGAM_POIS_IN_VIEW and, last,
+        HGAM_MISSION_STATUS now (one stamp, the same datagram as the step's telemetry). A client
+        that sees a status of a new step holds that step's lasers and PoIs already, so it can
+        decide without requesting them (three round trips per decision fewer)."""
+        snap = self.fleet.snapshot(self.index)
+        now = self.now_s()
+        for name in MISSION_STEP_MESSAGES:
+            for frame in self._builders[name](snap, now):
+                self.send(frame)
 
     def send_team_state(self, state: SharedState) -> None:
         """Deliver a team mate's shared state (from the relay) as HGAM_TEAM_STATE."""

@@ -27,6 +27,10 @@ from typing import Protocol
 
 import numpy as np
 
+# Sent together at every new mission step (VehicleEndpoint.push_mission_step), the status last:
+# a client that holds a status of a new step holds that step's lasers and PoIs too.
+MISSION_STEP_MESSAGES = ("OBSTACLE_DISTANCE", "HGAM_POIS_IN_VIEW", "HGAM_MISSION_STATUS")
+
 ROLE_MUAV = 0
 ROLE_CUAV = 1
 CHARGING_IDLE = 0

@@ -95,6 +95,8 @@ class SimConfig:
     lockstep_on_setpoint: bool = True
     geo_origin_deg: tuple[float, float] | None = None   # (lat, lon) of the local NED origin; None: PX4 SITL's
     stop_at_mission_end: bool = True        # with a mission world: the run ends when its episode does
+    push_mission_step: bool = True          # with a mission world: each new step's lasers, PoIs and status
+                                            # go out at once (VehicleEndpoint.push_mission_step)
 
     def period(self) -> float:
         if self.period_s is not None:
@@ -190,6 +192,7 @@ class Simulator:
         self._socks = [ep.sock for ep in self.endpoints]
         self._by_fd = {ep.sock.fileno(): ep for ep in self.endpoints}
         self._waited = list(self.endpoints)     # lockstep waits for these vehicles' clients
+        self._mission_mark: tuple[bool, int] = (False, -1)   # (started, step) last pushed
 
     # ---------------------------------------------------------------- ClockHost
 
@@ -237,12 +240,23 @@ class Simulator:
                         self.relay.publish(state, t)
             for j, state in self.relay.deliver(t):
                 self.endpoints[j].send_team_state(state)
+        push = False
+        if self.mission is not None and self.config.push_mission_step:
+            mark = (self.mission.started_s is not None, self.mission.step)
+            push = mark[0] and mark != self._mission_mark
+            self._mission_mark = mark
         lockstep = not self.clock.realtime
         for ep in self.endpoints:
+            if push:
+                ep.push_mission_step()
             ep.send_streams()
             if lockstep:
                 ep.announce_lockstep(step, self.clock.period_s)
-            ep.flush()  # the step's frames leave together, one datagram per destination
+        # The step's frames leave together, one datagram per destination, and every vehicle's
+        # only once all are built: the first client woken may take this core, and the others'
+        # datagrams must not wait behind it for their telemetry to be built.
+        for ep in self.endpoints:
+            ep.flush()
 
     def start(self) -> None:
         """Start the clock and send the first telemetry (step 0). :meth:`run` calls it; a test

@@ -54,7 +54,9 @@ def test_start_up_reaches_offboard_on_the_altitude_layer(tmp_path):
             thread.join(10.0)
     at = report.phase_at_s
     order = [p for p in PHASES if p in at]
-    assert order == list(PHASES[: PHASES.index("mission") + 1])        # every step, once, in order
+    start_up = list(PHASES[: PHASES.index("mission") + 1])
+    assert order[:len(start_up)] == start_up                            # every step, once, in order
+    assert order[len(start_up):] in ([], ["ended"])                     # "ended": it saw the last status
     assert [at[p] for p in order] == sorted(at[p] for p in order)
     assert math.isfinite(report.offboard_at_s)
     assert report.layer_alt_m == pytest.approx(20.0)                    # 1.0 unit at 20 m per unit
@@ -109,6 +111,8 @@ def test_a_short_mission_flown_by_greedy_agents_ends_with_metrics_and_no_process
     for i, rep in enumerate(result.agents):
         assert rep is not None and rep["index"] == i and rep["decisions"] > 0, rep
         assert rep["exit_reason"] == "mission ended" and rep["fallbacks"] == 0
+        # every step decided on the lasers, PoIs and status the vehicle pushed, none requested
+        assert rep["steps_pushed"] >= rep["decisions"] == 60
     assert (result.run_dir / "metrics.json").is_file()
 
 

@@ -31,7 +31,8 @@ def exported(tmp_path_factory):
 
 def test_export_writes_scripted_actors_that_match_the_eager_ones(exported):
     _, manifest = exported
-    assert set(manifest["files"]) == {"muav.pt", "cuav.pt"}
+    # (.npz: the same actors' weights for the agent's torch-free forward)
+    assert set(manifest["files"]) == {"muav.pt", "cuav.pt", "muav.npz", "cuav.npz"}
     assert manifest["parity_max_abs_diff"] <= 1e-5
     assert manifest["parity_samples"] >= 4000          # 2000 per role
     assert manifest["team"] == "2m1c" and manifest["view"] == "local"

@@ -42,3 +42,72 @@ def test_an_unknown_architecture_falls_back_to_torch():
             return torch.tanh(self.layer(obs))
 
     assert numpy_actor(torch.jit.script(Other()), 4, N_NBR) is None
+
+
+def test_npz_weights_round_trip_and_check_themselves(tmp_path):
+    from hgam_fly.runtime.numpy_actor import load_numpy_actor, write_numpy_actor
+
+    folder = resource_dir("policies") / "paper-2m1c-hgam"
+    module = torch.jit.load(str(folder / "muav.pt")).eval()
+    size = json.loads((folder / "manifest.json").read_text())["observation"]["muav"]["size"]
+    path = tmp_path / "muav.npz"
+    assert write_numpy_actor(module, path, size, N_NBR)
+    fast = load_numpy_actor(path)
+    rng = np.random.default_rng(3)
+    obs = rng.uniform(0, 1, (50, size)).astype(np.float32)
+    nbr = rng.uniform(-1, 1, (50, 2, N_NBR)).astype(np.float32)
+    mask = rng.random((50, 2)) < 0.5
+    with torch.no_grad():
+        ref = module(torch.from_numpy(obs), torch.from_numpy(nbr), torch.from_numpy(mask)).numpy()
+    np.testing.assert_allclose(fast(obs, nbr, mask), ref, atol=5e-5)
+    # weights that no longer give the recorded TorchScript outputs are not used
+    with np.load(path) as data:
+        items = {k: data[k] for k in data.files}
+    items["weight:head.2.bias"] = items["weight:head.2.bias"] + 1e-3
+    np.savez(tmp_path / "bad.npz", **items)
+    assert load_numpy_actor(tmp_path / "bad.npz") is None
+
+
+def test_the_agent_flies_shipped_npz_weights_without_importing_torch():
+    """The agent's policy loads from the .npz (hash-checked, self-checked) in a process where
+    importing torch fails."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "class Block:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'torch' or name.startswith('torch.'):\n"
+        "            raise ImportError('torch is blocked in this test')\n"
+        "sys.meta_path.insert(0, Block())\n"
+        "import numpy as np\n"
+        "from hgam_fly.agent.policy import load_agent_policy\n"
+        "from hgam_fly.profile import load_profile\n"
+        "p = load_profile('paper-2m1c')\n"
+        "for i in range(3):\n"
+        "    pol = load_agent_policy('hgam', p, i)\n"
+        "    size = pol._obs.shape[1]\n"
+        "    a = pol.act(np.zeros(size, np.float32), np.zeros((2, 9), np.float32), np.zeros(2, bool))\n"
+        "    assert a.shape == (2,) and np.isfinite(a).all(), a\n"
+        "    print(pol.runs_on)\n"
+        "assert 'torch' not in sys.modules\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["numba", "(npz)"] * 3
+
+
+def test_a_changed_npz_is_refused_by_its_hash(tmp_path):
+    import shutil
+
+    from hgam_fly.agent.policy import ExportedActorPolicy
+    from hgam_fly.errors import PolicyError
+    from hgam_fly.profile import load_profile
+
+    folder = tmp_path / "hgam"
+    shutil.copytree(resource_dir("policies") / "paper-2m1c-hgam", folder)
+    with open(folder / "cuav.npz", "ab") as fh:
+        fh.write(b"\0")
+    with pytest.raises(PolicyError, match=r"cuav\.npz: sha256"):
+        ExportedActorPolicy(folder, load_profile("paper-2m1c"), index=2)

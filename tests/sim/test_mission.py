@@ -245,3 +245,32 @@ def test_with_on_station_the_mission_starts_at_the_deadline_anyway(profile):
     assert mission.started_s is None
     mission.update(35.0, ground, np.zeros_like(ground))     # 30 s after the first sync: a vehicle never climbed
     assert mission.started_s == 35.0
+
+
+@pytest.mark.parametrize("push", [True, False])
+def test_each_new_step_is_pushed_whole_lasers_and_pois_before_its_status(profile, tmp_path, push):
+    """With push_mission_step, every mission step's OBSTACLE_DISTANCE and HGAM_POIS_IN_VIEW go out
+    with its HGAM_MISSION_STATUS, one stamp, the status last; without it, only the streams."""
+    mission = MissionWorld(profile, episode_seed=0)
+    fleet = Fleet(mission.n_uav, start_ned_m=mission.start_ned_m(), geofence_ned_m=mission.geofence_ned_m)
+    base = free_base_port(3)
+    cfg = SimConfig(realtime=False, period_s=PERIOD_S, base_port=base, bind_base_port=base + 2000,
+                    tlog_dir=tmp_path, push_mission_step=push)
+    with Simulator(fleet, cfg, mission=mission) as sim:
+        sim.start()
+        for _ in range(round(2.0 / PERIOD_S)):          # 2 s: mission steps 0..4 (0.5 s each)
+            sim.tick()
+        paths = [t.path for t in sim.tlogs]
+    assert mission.step == 4
+    msgs = [m for _, m in read_tlog(paths[0]) if m.get_type() in
+            ("OBSTACLE_DISTANCE", "HGAM_POIS_IN_VIEW", "HGAM_MISSION_STATUS")]
+    first = {}
+    for k, m in enumerate(msgs):
+        if m.get_type() == "HGAM_MISSION_STATUS":
+            first.setdefault(m.step, k)
+    assert sorted(first) == [0, 1, 2, 3, 4]
+    for step, k in first.items():
+        stamp = msgs[k].time_usec
+        before = [m.get_type() for m in msgs[max(k - 2, 0):k] if m.time_usec == stamp]
+        # (the periodic streams go in DEFAULT_STREAM_HZ order, status before PoIs: never this sequence)
+        assert (before == ["OBSTACLE_DISTANCE", "HGAM_POIS_IN_VIEW"]) == push, (step, before)

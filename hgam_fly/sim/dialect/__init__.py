@@ -23,6 +23,7 @@ import contextlib
 import hashlib
 import importlib.util
 import io
+import marshal
 import os
 import sys
 import tempfile
@@ -128,6 +129,30 @@ def module_path(xml: Path = DIALECT_XML) -> Path:
     return path
 
 
+def _code(path: Path):
+    """The module's compiled code, kept beside it (``<name>.<cache tag>.code``, marshal) and
+    reused while the source's size and mtime match. Python's own ``__pycache__`` is skipped
+    when PYTHONDONTWRITEBYTECODE is set, and compiling this ~1.8 MB module costs ~0.5 s in every
+    process that loads it (each agent, the simulator)."""
+    st = path.stat()
+    stamp = f"{st.st_size}:{st.st_mtime_ns}\n".encode()
+    cached = path.with_name(f"{path.stem}.{sys.implementation.cache_tag}.code")
+    try:
+        blob = cached.read_bytes()
+        if blob.startswith(stamp):
+            return marshal.loads(blob[len(stamp):])
+    except (OSError, ValueError, EOFError, TypeError):
+        pass
+    code = compile(path.read_bytes(), str(path), "exec", dont_inherit=True)
+    try:
+        partial = cached.with_suffix(f".tmp{os.getpid()}")
+        partial.write_bytes(stamp + marshal.dumps(code))
+        os.replace(partial, cached)   # atomic: a concurrent reader sees the old file or the new one
+    except OSError:
+        pass                          # an unwritable cache costs the compile, nothing else
+    return code
+
+
 @lru_cache(maxsize=1)
 def load_dialect() -> ModuleType:
     """The generated common + hgam dialect module (pymavlink's ``MAVLink`` class and messages)."""
@@ -138,7 +163,7 @@ def load_dialect() -> ModuleType:
     module = importlib.util.module_from_spec(spec)
     sys.modules[MODULE_NAME] = module
     try:
-        spec.loader.exec_module(module)
+        exec(_code(path), module.__dict__)
     except Exception as err:
         sys.modules.pop(MODULE_NAME, None)
         raise DialectError(f"{path}: the generated dialect does not import ({err}); delete it to regenerate.") from err
