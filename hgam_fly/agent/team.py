@@ -4,11 +4,13 @@
     print(result.summary())            # steps, end, C, omega, upsilon, D, F, wall time
     result.tlogs                       # one .tlog per vehicle
 
-The runner builds the :class:`~hgam_fly.sim.mission.MissionWorld` (episode ``seed``; its clock
-starts once every vehicle is within NAV_MC_ALT_RAD of its altitude layer, so take-off and climb
-are not counted against ``max_steps``, as in the batched env's episodes) and the fleet
-at its start positions on the ground inside its walls, binds every vehicle's endpoint, spawns ``python -m
-hgam_fly.agent`` for each UAV (vehicle ``i`` sends to the agent's port ``base_port + i``), waits
+The runner starts one agent process for each UAV (``python -m hgam_fly.agent``'s ``main``,
+forked from a fork server that has imported the agent once, see
+:mod:`hgam_fly.agent.launcher`; vehicle ``i`` sends to the agent's port ``base_port + i``),
+builds, while they start, the :class:`~hgam_fly.sim.mission.MissionWorld` (episode ``seed``;
+its clock starts once every vehicle is within NAV_MC_ALT_RAD of its altitude layer, so take-off
+and climb are not counted against ``max_steps``, as in the batched env's episodes) and the fleet
+at its start positions on the ground inside its walls, binds every vehicle's endpoint, waits
 until every agent has bound its port and warmed up (the ``ready:`` line of its log), and only
 then starts the simulator's clock in a thread. It returns when the episode ends (or
 ``max_wall_s``). An agent process that exits while the mission runs (it crashed, or
@@ -31,16 +33,15 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from hgam_fly.agent.cli import READY
+from hgam_fly.agent.launcher import AgentLauncher, ForkedAgent
 from hgam_fly.sim.errors import SimError
 from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet, mode_name
 
@@ -87,7 +88,7 @@ class TeamResult:
                 f"{self.lockstep_timeouts} lockstep timeouts")
 
 
-def _stop_children(procs: list[subprocess.Popen], timeout_s: float) -> list[int | None]:
+def _stop_children(procs: list[subprocess.Popen | ForkedAgent], timeout_s: float) -> list[int | None]:
     """SIGTERM every child still running, wait up to ``timeout_s`` in all, kill the rest, reap all."""
     for proc in procs:
         if proc.poll() is None:
@@ -109,7 +110,7 @@ def _stop_children(procs: list[subprocess.Popen], timeout_s: float) -> list[int 
     return [proc.returncode for proc in procs]
 
 
-def _wait_ready(procs: list[subprocess.Popen], logs: list[Path], timeout_s: float) -> None:
+def _wait_ready(procs: list[subprocess.Popen | ForkedAgent], logs: list[Path], timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     pending = set(range(len(procs)))
     while pending:
@@ -134,7 +135,7 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 max_wall_s: float = 900.0, agent_start_timeout_s: float = 90.0, stop_timeout_s: float = 5.0,
                 lockstep_timeout_s: float = 5.0, agent_args: tuple[str, ...] = (),
                 progress: Callable[[Simulator], None] | None = None, progress_every_s: float = 1.0,
-                python: str = sys.executable, relay_latency_s: float | None = None,
+                python: str | None = None, launch: str | None = None, relay_latency_s: float | None = None,
                 relay_jitter_s: float | None = None, relay_loss: float | None = None,
                 kill_at_step: dict[int, int] | None = None) -> TeamResult:
     """Fly one mission of ``profile`` (a shipped name or a YAML path; episode ``seed``) with one
@@ -145,6 +146,9 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     agent. ``progress(sim)`` is called every ``progress_every_s`` wall seconds while it flies.
     ``relay_*``: the team relay (None: :class:`SimConfig`'s nominal values). ``kill_at_step``:
     ``{agent index: mission step}``, SIGKILL that agent once the mission reaches that step.
+    ``launch``: how agent processes start, "fork" (from a fork server that has imported the
+    agent once) or "spawn" (a fresh ``python -m hgam_fly.agent`` each); None: fork unless
+    ``python`` names another interpreter (see :mod:`hgam_fly.agent.launcher`).
     """
     from hgam_fly.profile import load_profile
     from hgam_fly.sim.airframe import load_airframe, load_world_scale
@@ -172,10 +176,10 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     # ports the simulator will send to, and the world is built while they start.
     ports = PortPlan.for_team(n, cfg.base_port, cfg.bind_base_port, cfg.port_stride,
                               remote_host=cfg.remote_host, bind_host=cfg.bind_host)
-    procs: list[subprocess.Popen] = []
+    procs: list[subprocess.Popen | ForkedAgent] = []
     logs = [run_dir / f"agent-{i}.log" for i in range(n)]
     reports = [run_dir / f"agent-{i}.json" for i in range(n)]
-    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    launcher = AgentLauncher(launch, python)
     sim = None
     thread = None
     flight_wall = 0.0
@@ -185,13 +189,11 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     try:
         for i in range(n):
             host, port = ports.remote(i)
-            cmd = [python, "-m", "hgam_fly.agent", "--connect", f"udpin://{host}:{port}", "--index", str(i),
-                   "--profile", str(profile), "--policy", policy, "--world", str(world), "--airframe", str(airframe),
-                   "--seed", str(seed), "--report", str(reports[i]), "--max-wall", str(max_wall_s),
-                   *(["--lockstep"] if lockstep else []), *agent_args]
-            with open(logs[i], "wb") as log:
-                procs.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
-                                              env=env))
+            argv = ["--connect", f"udpin://{host}:{port}", "--index", str(i),
+                    "--profile", str(profile), "--policy", policy, "--world", str(world), "--airframe", str(airframe),
+                    "--seed", str(seed), "--report", str(reports[i]), "--max-wall", str(max_wall_s),
+                    *(["--lockstep"] if lockstep else []), *agent_args]
+            procs.append(launcher.start(argv, logs[i]))
         # The mission clock starts once every vehicle is on its altitude layer (the agents' own
         # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
         mission = MissionWorld(profile, seed, world=world,

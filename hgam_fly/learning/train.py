@@ -72,6 +72,7 @@ class TrainConfig:
     validate_every: int = 100_000      # env steps between validations of the deterministic actors...
     validate_episodes: int = 32        # ...on this many validation episodes (seeds 10000..); the best
                                        # C so far is kept as checkpoint-best.pt
+    keep_validated: bool = False       # also keep each validated checkpoint as checkpoint-<env steps>.pt
     checkpoint_every_s: float = 300.0
     log_every_s: float = 20.0
     ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
@@ -441,6 +442,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
         tr.save()
         if better:
             shutil.copyfile(tr.out / "checkpoint.pt", tr.out / "checkpoint-best.pt")
+        if cfg.keep_validated:   # candidates to choose from on more validation episodes afterwards
+            shutil.copyfile(tr.out / "checkpoint.pt", tr.out / f"checkpoint-{tr.env_steps}.pt")
 
     if cfg.demo_policy and tr.env_steps == 0:
         tr.collect_demonstrations()

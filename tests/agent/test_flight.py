@@ -67,14 +67,23 @@ def test_start_up_reaches_offboard_on_the_altitude_layer(tmp_path):
 
 
 def _children() -> list[int]:
-    """Processes whose parent is this one (Linux /proc)."""
-    me, out = os.getpid(), []
+    """Processes whose parent is this one (Linux /proc), but for the agents' fork server, which
+    lives as long as this process (hgam_fly.agent.launcher); its agents are its children."""
+    from hgam_fly.agent.launcher import AgentLauncher
+
+    server = AgentLauncher.server_pid()
+    out = _children_of(server) if server is not None else []
+    return out + [pid for pid in _children_of(os.getpid()) if pid != server]
+
+
+def _children_of(parent: int) -> list[int]:
+    out = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
         except OSError:
             continue
-        if int(fields[1]) == me:
+        if int(fields[1]) == parent:
             out.append(int(stat.parent.name))
     return out
 
