@@ -292,6 +292,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
         from hgam_fly.sim.runner import cmd_sim as run
 
         return run(args)
+    from hgam_fly.agent.launcher import AgentLauncher
+
+    AgentLauncher().prepare()   # the agents' fork server loads their modules while this process loads its own
     from hgam_fly.agent.team import fly_mission
     from hgam_fly.profile import load_profile
 

@@ -12,7 +12,18 @@
 Nothing here imports the training code (``hgam_fly.learning``): a companion computer installs none.
 """
 
-from hgam_fly.agent.agent import Agent, AgentConfig, AgentError, AgentReport
-from hgam_fly.agent.perception import Perception
-
 __all__ = ["Agent", "AgentConfig", "AgentError", "AgentReport", "Perception"]
+
+
+def __getattr__(name: str):
+    # Loaded on first use: ``hgam-fly``'s parser and the team runner import this package for a
+    # few names, and the agent itself (filterpy with scipy.stats, CasADi) costs ~1.5 s to import.
+    if name in ("Agent", "AgentConfig", "AgentError", "AgentReport"):
+        from hgam_fly.agent import agent
+
+        return getattr(agent, name)
+    if name == "Perception":
+        from hgam_fly.agent.perception import Perception
+
+        return Perception
+    raise AttributeError(f"module 'hgam_fly.agent' has no attribute {name!r}")

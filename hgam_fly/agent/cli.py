@@ -17,8 +17,10 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from hgam_fly.agent.agent import Agent, AgentConfig
+if TYPE_CHECKING:   # the agent (filterpy, CasADi, numba kernels) is imported when one runs, not to parse
+    from hgam_fly.agent.agent import AgentConfig
 
 READY = "ready:"
 
@@ -62,6 +64,8 @@ def _agent_fields(args: argparse.Namespace) -> dict:
 
 
 def config_from_args(args: argparse.Namespace) -> AgentConfig:
+    from hgam_fly.agent.agent import AgentConfig
+
     return AgentConfig(**_agent_fields(args))
 
 
@@ -117,6 +121,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
 def cmd_agent(args: argparse.Namespace) -> int:
     """Run one agent until its mission ends; prints the report as JSON. 0 when the mission ended
     normally, 1 otherwise (link lost, interrupted, left the mission)."""
+    from hgam_fly.agent.agent import Agent
+
     agent = Agent(config_from_args(args))
     agent.open()
     # the team runner waits for this line before it starts the simulator's clock

@@ -45,6 +45,9 @@ class ForkServer:
         self._ready = False
         self._lock = threading.Lock()        # one request at a time
         threading.Thread(target=self._read, name="hgam-forkserver", daemon=True).start()
+
+    def _wait_ready(self) -> None:
+        """Until the server has loaded the preload (it starts in the background meanwhile)."""
         with self._cond:
             if not self._cond.wait_for(lambda: self._ready or self.proc.poll() is not None, SERVER_START_TIMEOUT_S):
                 raise OSError(f"the agents' fork server did not start within {SERVER_START_TIMEOUT_S} s")
@@ -72,6 +75,7 @@ class ForkServer:
         return self.proc.poll() is None
 
     def fork(self, argv: list[str], log_path: Path) -> int:
+        self._wait_ready()
         with self._lock, self._cond:
             before = len(self._pids)
             self.proc.stdin.write((json.dumps({"argv": list(argv), "log": str(log_path)}) + "\n").encode())
@@ -144,6 +148,11 @@ class AgentLauncher:
             raise ValueError(f"agent launch mode must be 'fork' or 'spawn', got {mode!r}.")
         self.mode = mode
         self.python = python
+
+    def prepare(self) -> None:
+        """Start the fork server now, without waiting for it (fork mode; :meth:`start` waits)."""
+        if self.mode == "fork":
+            _fork_server(self.python)
 
     def start(self, argv: list[str], log_path: Path) -> subprocess.Popen | ForkedAgent:
         """One agent process running ``python -m hgam_fly.agent *argv``, its stderr in

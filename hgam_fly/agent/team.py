@@ -152,11 +152,12 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     """
     from hgam_fly.profile import load_profile
     from hgam_fly.sim.airframe import load_airframe, load_world_scale
-    from hgam_fly.sim.endpoint import PortPlan
     from hgam_fly.sim.mission import MissionWorld
     from hgam_fly.sim.tlog import new_run_dir
 
     wall0 = time.perf_counter()
+    launcher = AgentLauncher(launch, python)
+    launcher.prepare()           # the fork server loads the agent's modules while the world is built
     team = load_profile(profile).team
     n = team.size
     kills = dict(kill_at_step or {})
@@ -172,14 +173,9 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     cfg = SimConfig(realtime=not lockstep, period_s=period_s, seed=seed, base_port=base_port,
                     bind_base_port=bind_base_port, tlog_dir=run_dir, lockstep_timeout_s=lockstep_timeout_s,
                     geo_origin_deg=(origin.lat_deg, origin.lon_deg), **relay)
-    # The agents start first (their start-up is the longest part before the flight), on the
-    # ports the simulator will send to, and the world is built while they start.
-    ports = PortPlan.for_team(n, cfg.base_port, cfg.bind_base_port, cfg.port_stride,
-                              remote_host=cfg.remote_host, bind_host=cfg.bind_host)
     procs: list[subprocess.Popen | ForkedAgent] = []
     logs = [run_dir / f"agent-{i}.log" for i in range(n)]
     reports = [run_dir / f"agent-{i}.json" for i in range(n)]
-    launcher = AgentLauncher(launch, python)
     sim = None
     thread = None
     flight_wall = 0.0
@@ -187,13 +183,6 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     killed: dict[int, dict] = {}
     released: set[int] = set()
     try:
-        for i in range(n):
-            host, port = ports.remote(i)
-            argv = ["--connect", f"udpin://{host}:{port}", "--index", str(i),
-                    "--profile", str(profile), "--policy", policy, "--world", str(world), "--airframe", str(airframe),
-                    "--seed", str(seed), "--report", str(reports[i]), "--max-wall", str(max_wall_s),
-                    *(["--lockstep"] if lockstep else []), *agent_args]
-            procs.append(launcher.start(argv, logs[i]))
         # The mission clock starts once every vehicle is on its altitude layer (the agents' own
         # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
         mission = MissionWorld(profile, seed, world=world,
@@ -201,6 +190,13 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         fleet = make_fleet(str(team), airframe=airframe, world=world, starts_ned_m=mission.start_ned_m(),
                            geofence_ned_m=mission.geofence_ned_m)
         sim = Simulator(fleet, cfg, mission=mission)
+        for i, ep in enumerate(sim.endpoints):      # each agent binds the port its vehicle sends to
+            host, port = ep.remote
+            argv = ["--connect", f"udpin://{host}:{port}", "--index", str(i),
+                    "--profile", str(profile), "--policy", policy, "--world", str(world), "--airframe", str(airframe),
+                    "--seed", str(seed), "--report", str(reports[i]), "--max-wall", str(max_wall_s),
+                    *(["--lockstep"] if lockstep else []), *agent_args]
+            procs.append(launcher.start(argv, logs[i]))
         _wait_ready(procs, logs, agent_start_timeout_s)
         t_fly = time.perf_counter()
         thread = sim.start_background(max_wall_s=max_wall_s)
