@@ -96,4 +96,7 @@ def serve() -> None:
 
 
 if __name__ == "__main__":
-    serve()
+    try:
+        serve()
+    except BrokenPipeError:
+        os._exit(0)     # the process that started it is gone (it failed or ended while we started)
