@@ -632,9 +632,11 @@ class Agent:
         if link is None:
             return
         if link.vehicle_addr is not None and self.phase not in (_CONNECT, _HEALTHY):
+            # bounded (at most 2 s for both), but not a single short try: on a loaded machine the
+            # vehicle's ACK can take longer than 0.3 s, and a Hold left unsent keeps it in OFFBOARD
             for command in (link.set_hold, link.land):
                 try:
-                    command(timeout_s=0.3, retries=1)
+                    command(timeout_s=0.5, retries=2)
                 except (LinkError, OSError):
                     pass
         link.close()
