@@ -515,8 +515,9 @@ class Agent:
 
     def _poll_mission(self, now_s: float) -> int | None:
         """The mission step the perception now holds, when it is one not decided yet; else None.
-        Here the vehicle carries the mission payload: ask it for the step's status, PoIs and
-        lasers (:mod:`hgam_fly.agent.fly` runs the mission world inside the agent instead)."""
+        Here the vehicle carries the mission payload: the step it pushed whole, or else ask it
+        for the step's status, PoIs and lasers at the step's time (:mod:`hgam_fly.agent.fly`
+        runs the mission world inside the agent instead)."""
         if not math.isfinite(self._t0_s):
             # (no HGAM_MISSION_STATUS yet: the mission clock has not started, e.g. it waits for
             # the whole team to reach its layers; a request now would go unanswered. Hold the
