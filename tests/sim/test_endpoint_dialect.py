@@ -74,20 +74,7 @@ def test_frame_packer_writes_the_bytes_pymavlink_writes(signed):
         setup_signing(fast, b"k" * 32, initial_timestamp=1000)
     packer = FramePacker(fast)
     for cls in m.mavlink_map.values():
-        args = []
-        for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True):
-            alen = cls.array_lengths[cls.ordered_fieldnames.index(name)]
-            if ftype == "char":
-                args.append(bytes(rng.choice(b"AB\0") for _ in range(max(alen, 1))))
-                continue
-
-            def one(ftype=ftype):
-                if ftype in ("float", "double"):
-                    return rng.choice([0.0, 1.5, -2.25, math.inf])
-                bits = int(re.sub(r"\D", "", ftype))
-                return rng.randrange(2**bits) if ftype.startswith("u") else rng.randrange(-(2 ** (bits - 1)),
-                                                                                          2 ** (bits - 1))
-            args.append([one() for _ in range(alen)] if alen else one())
+        args = _random_args(cls, rng)
         expected = getattr(ref, f"{cls.msgname.lower()}_encode")(*args).pack(ref)
         ref.seq = (ref.seq + 1) & 0xFF
         assert packer.pack(cls.msgname, *args) == expected, cls.msgname
