@@ -52,6 +52,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -150,6 +151,9 @@ class AgentConfig:
     command_timeout_s: float = 0.5
     max_wall_s: float | None = None
     report_path: Path | None = None
+    # every decision's input and output (mission step, observation, local graph and mask, action,
+    # velocity before and after the safety filter) saved here as .npz at the end; None: not kept
+    decision_log: Path | None = None
 
 
 @dataclass
@@ -191,6 +195,21 @@ class AgentReport:
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
 
 
+def write_decision_log(path: Path, decisions: list[tuple]) -> None:
+    """The decisions ``(step, obs, graph, mask, action, policy_ne, cmd_ne)`` as one .npz at
+    ``path`` (written whole, then renamed): ``step`` (K,) mission step, ``obs`` (K, D),
+    ``graph`` (K, 2, Dn), ``mask`` (K, 2), ``action`` (K, 2) the actor's output, ``policy_ne_m_s``
+    and ``cmd_ne_m_s`` (K, 2) north, east m/s before and after the safety filter."""
+    cols = list(zip(*decisions))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "wb") as f:
+        np.savez(f, step=np.asarray(cols[0], np.int64), obs=np.stack(cols[1]), graph=np.stack(cols[2]),
+                 mask=np.stack(cols[3]), action=np.asarray(cols[4], np.float64),
+                 policy_ne_m_s=np.stack(cols[5]), cmd_ne_m_s=np.stack(cols[6]))
+    os.replace(tmp, path)
+
+
 class Agent:
     """One UAV's agent (see the module docstring)."""
 
@@ -228,6 +247,7 @@ class Agent:
         self._latency: list[float] = []
         self._latency_parts: list[tuple[float, float, float]] = []   # perception, policy, safety (s)
         self._fallback_log: list[dict] = []
+        self._decisions: list[tuple] | None = [] if cfg.decision_log is not None else None
         self.cmd_ne_m_s = np.zeros(2)             # the certified horizontal velocity: north, east
         self.policy_ne_m_s = np.zeros(2)          # the policy's velocity before the safety filter
         self.last_info: dict[str, Any] = {}       # the safety filter's report on the last decision
@@ -612,6 +632,9 @@ class Agent:
                                                "status": key})
         self.cmd_ne_m_s[0], self.cmd_ne_m_s[1] = vn, ve
         t3 = time.perf_counter()
+        if self._decisions is not None:
+            self._decisions.append((self.report.last_mission_step, obs.copy(), graph.copy(), mask.copy(),
+                                    (ax, ay), self.policy_ne_m_s.copy(), self.cmd_ne_m_s.copy()))
         self._latency.append(t3 - t0)
         self._latency_parts.append((t1 - t0, t2 - t1, t3 - t2))
         self.report.decisions += 1
@@ -655,6 +678,8 @@ class Agent:
         if self._fallback_log:
             log.warning("system %d: the safety filter fell back to braking %d times; the first: %s",
                         self.sysid, r.fallbacks, self._fallback_log)
+        if self._decisions:
+            write_decision_log(Path(self.config.decision_log), self._decisions)
         if self.config.report_path is not None:
             path = Path(self.config.report_path)
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -53,6 +53,8 @@ def add_agent_arguments(parser: argparse.ArgumentParser, connect: str = "udpin:/
     parser.add_argument("--link-timeout", type=float, default=3.0, help="wall seconds of silence that mean a lost link")
     parser.add_argument("--max-wall", type=float, default=None, help="stop after this many wall seconds")
     parser.add_argument("--report", type=Path, default=None, metavar="FILE", help="also write the report here (JSON)")
+    parser.add_argument("--decision-log", type=Path, default=None, metavar="FILE",
+                        help="save every decision's observation, action and velocities here (.npz) at the end")
 
 
 def _agent_fields(args: argparse.Namespace) -> dict:
@@ -60,7 +62,8 @@ def _agent_fields(args: argparse.Namespace) -> dict:
                 policy=args.policy, lockstep=args.lockstep, world=args.world, airframe=args.airframe,
                 seed=args.seed, setpoint_hz=args.setpoint_hz, safety_margin_m=args.safety_margin_m,
                 safety=not args.no_safety, startup_timeout_s=args.startup_timeout,
-                link_timeout_s=args.link_timeout, max_wall_s=args.max_wall, report_path=args.report)
+                link_timeout_s=args.link_timeout, max_wall_s=args.max_wall, report_path=args.report,
+                decision_log=args.decision_log)
 
 
 def config_from_args(args: argparse.Namespace) -> AgentConfig:

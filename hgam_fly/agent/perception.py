@@ -8,8 +8,7 @@ What each message gives (frames and units as :mod:`hgam_fly.sim.payload` and the
 define them; mission frame: x east, y north, mission units):
 
 - ``LOCAL_POSITION_NED``: own position (NED metres -> mission units via
-  :class:`~hgam_fly.sim.airframe.WorldScale`) and velocity (m/s -> units per step, the batched
-  env's ``vel``: displacement per step);
+  :class:`~hgam_fly.sim.airframe.WorldScale`) and velocity (m/s -> units per step, ``vel``);
 - ``OBSTACLE_DISTANCE``: laser ranges (cm, clockwise from north) -> ``laser`` (N,) in units,
   in the world's beam order (beam k at world angle ``2 pi k / N``), clipped at the view range;
   a distance above ``max_distance`` is free (the view range). The wire carries whole
@@ -30,8 +29,14 @@ it hands its payload and laser scan straight to :meth:`Perception.take_payload` 
 :meth:`Perception.take_laser_scan`, the same fields the messages above carry, and
 ``ned_offset_m`` shifts the vehicle's local NED frame onto the mission's.
 
-The coverage map (G, G) is kept on board, as a real team would: :func:`mark_visited` with the
-own position (a MUAV) at every observation and every MUAV mate's position as it arrives.
+The coverage map (G, G) is kept on board, as a real team would: :func:`mark_visited` once per
+mission step, at the step's first observation, with the own position (a MUAV) and every known
+MUAV mate's position predicted to that time, as the world marks it with the positions of each step.
+
+Velocities in the observation are the world's (``state.vel``): the displacement over the last
+mission step, units per step, from the positions at the last two steps observed (a mate's: its
+filter's predictions), not the velocity measured at the instant; a multirotor's velocity lags
+its setpoint, so the two differ while it turns or ramps.
 
 :meth:`Perception.observe` calls :func:`hgam_fly.world.observation.encode_muav` /
 ``encode_cuav`` unchanged, on arrays of the same dtypes and shapes as the batched env passes, so
@@ -143,7 +148,12 @@ class Perception:
                                         vel_std=noise.vel_std_m_s / self.unit_m, max_predict_s=max_predict_s)
         self.pred_pos = np.zeros((u, 2))        # mates predicted to the last observation, units
         self.pred_vel_unit_s = np.zeros((u, 2))  # and their velocity, units per second
-        self._pred_vel = np.zeros((u, 2))       # the same in units per step, for the encoder
+        self._pred_vel = np.zeros((u, 2))       # the encoder's velocities: displacement per step (own row too)
+        # positions at the last two mission steps observed (own row: own position), for the
+        # world's velocity, the displacement over the last step; ``_step_ok``: the row was known then
+        self._step_t = np.full(2, -math.inf)    # [previous, last] mission steps observed
+        self._step_pos = np.zeros((2, u, 2))
+        self._step_ok = np.zeros((2, u), bool)
         # PoIs in view (sorted by world id: the env scans PoIs in id order, ties keep that order)
         self.poi_ids = np.zeros(0, np.int64)
         self.poi_pos = np.zeros((0, 2))
@@ -160,7 +170,6 @@ class Perception:
         size = scratch_size(profile)
         self._scratch_f = np.zeros(size)
         self._scratch_i = np.zeros(size, np.int64)
-        self._one_ok = np.ones(1, bool)
         self._beam_of_entry: dict[tuple[float, float, int], np.ndarray] = {}
         self.counts: dict[str, int] = {}
         self._handlers = {
@@ -194,7 +203,7 @@ class Perception:
         xy, alt = self.scale.from_ned_m(ned + self.ned_offset_m)
         self.pos[:] = xy
         self.alt = float(alt)
-        # (east, north) m/s -> units per step, the batched env's velocity
+        # (east, north) m/s -> units per step (the observation uses the displacement per step)
         self.vel[0] = vel[1] * self.step_s / self.unit_m
         self.vel[1] = vel[0] * self.step_s / self.unit_m
         self.position_time_s = msg.time_boot_ms / 1000.0
@@ -286,9 +295,6 @@ class Perception:
         if j < self.n_muav:
             self.team_energy[j] = (msg.energy_remaining, msg.energy_charged)
             self.team_ok[j] = bool(msg.alive)
-            if msg.alive:
-                mark_visited(self.visited, self.mates_pos[j:j + 1], self._one_ok, self.params.width,
-                             self.params.height)
 
     def step_ready(self, after_step: int) -> int | None:
         """The mission step of the last HGAM_MISSION_STATUS when it is later than ``after_step``
@@ -337,8 +343,6 @@ class Perception:
         if self.role == "muav":
             self.team_energy[self.index] = self.energy[:2]
             self.team_ok[self.index] = self.alive
-            if self.alive:
-                mark_visited(self.visited, self.pos[None], self._one_ok, p.width, p.height)
         pred, pred_vel = self.pred_pos, self.pred_vel_unit_s
         t_pos, t_vel = self.tracker.predict(now_s if now_s is not None else -math.inf)
         known = self.tracker.known[:, None]
@@ -346,18 +350,45 @@ class Perception:
         pred_vel[:] = np.where(known, t_vel, self.mates_vel_unit_s)
         pred[self.index] = self.pos
         pred_vel[self.index] = self.vel / self.step_s
-        np.multiply(pred_vel, self.step_s, out=self._pred_vel)
+        self._step_velocities()
         team_pos = pred[: self.n_muav]
         if self.role == "muav":
-            encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self.vel, self.t, self.energy,
+            encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
+                        self.t, self.energy,
                         pred, self._pred_vel, self.mates_batt, self.mates_role, self.mates_ok,
                         self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f, self._scratch_i)
         else:
-            encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self.vel, self.t,
+            encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
+                        self.t,
                         pred, self._pred_vel, self.mates_batt, self.mates_role, self.mates_ok,
                         np.ascontiguousarray(team_pos), self.team_energy, self.team_ok, self.visited,
                         self._scratch_f, self._scratch_i)
         return self.obs, self.graph, self.graph_mask
+
+    def _step_velocities(self) -> None:
+        """Each UAV's velocity as the world defines it (``state.vel``: the displacement over the
+        last world step, units per step) into ``_pred_vel``, from the positions at the last two
+        mission steps observed (own: measured; mates: their filters' predictions at the
+        observation times); a row without both (the first step, a mate just heard of) takes the
+        velocity reported now. On the first observation of a new step the MUAVs' positions then
+        also mark the coverage map, as the world marks it once a step with the positions of
+        that step (not every cell a mate's reports pass through between steps)."""
+        ok = self.mates_ok & self.tracker.known
+        ok[self.index] = True
+        if self.t > self._step_t[1] and self.has_position:   # (not the warm-up's observation)
+            self._step_t[0], self._step_t[1] = self._step_t[1], self.t
+            self._step_pos[0], self._step_ok[0] = self._step_pos[1], self._step_ok[1]
+            self._step_pos[1], self._step_ok[1] = self.pred_pos, ok
+            m = self.n_muav
+            marks = ok[:m].copy()
+            if self.role == "muav":
+                marks[self.index] = self.alive
+            mark_visited(self.visited, self.pred_pos[:m], marks, self.params.width, self.params.height)
+        np.multiply(self.pred_vel_unit_s, self.step_s, out=self._pred_vel)
+        first, last = self._step_t
+        if self.t == last and first > -math.inf:
+            both = self._step_ok[0] & ok
+            self._pred_vel[both] = (self.pred_pos[both] - self._step_pos[0, both]) / (last - first)
 
     def same_layer_mates(self, tolerance: float) -> np.ndarray:
         """Indices of known, alive mates whose altitude is within ``tolerance`` units of ours."""

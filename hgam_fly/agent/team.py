@@ -26,7 +26,8 @@ clock, asks each agent to stop (SIGTERM: Hold, Land, exit), kills any that do no
 
 Everything a run leaves goes to ``tlog_dir/<stamp>/``: ``vehicle-<sysid>.tlog``,
 ``agent-<i>.log`` (its stderr), ``agent-<i>.json`` (its report: decisions, safety
-interventions, fallbacks, decision latency p50/p99).
+interventions, fallbacks, decision latency p50/p99) and, with ``log_decisions``,
+``decisions-<i>.npz`` (every decision's observation and action).
 """
 
 from __future__ import annotations
@@ -137,7 +138,7 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 progress: Callable[[Simulator], None] | None = None, progress_every_s: float = 1.0,
                 python: str | None = None, launch: str | None = None, relay_latency_s: float | None = None,
                 relay_jitter_s: float | None = None, relay_loss: float | None = None,
-                kill_at_step: dict[int, int] | None = None) -> TeamResult:
+                kill_at_step: dict[int, int] | None = None, log_decisions: bool = False) -> TeamResult:
     """Fly one mission of ``profile`` (a shipped name or a YAML path; episode ``seed``) with one
     ``policy`` agent process per UAV; returns its metrics and logs (see the module docstring).
 
@@ -148,7 +149,9 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     ``{agent index: mission step}``, SIGKILL that agent once the mission reaches that step.
     ``launch``: how agent processes start, "fork" (from a fork server that has imported the
     agent once) or "spawn" (a fresh ``python -m hgam_fly.agent`` each); None: fork unless
-    ``python`` names another interpreter (see :mod:`hgam_fly.agent.launcher`).
+    ``python`` names another interpreter (see :mod:`hgam_fly.agent.launcher`). ``log_decisions``:
+    each agent saves its decisions to ``decisions-<i>.npz`` in the run folder
+    (:func:`hgam_fly.agent.agent.write_decision_log`).
     """
     from hgam_fly.profile import load_profile
     from hgam_fly.sim.airframe import load_airframe, load_world_scale
@@ -195,7 +198,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             argv = ["--connect", f"udpin://{host}:{port}", "--index", str(i),
                     "--profile", str(profile), "--policy", policy, "--world", str(world), "--airframe", str(airframe),
                     "--seed", str(seed), "--report", str(reports[i]), "--max-wall", str(max_wall_s),
-                    *(["--lockstep"] if lockstep else []), *agent_args]
+                    *(["--lockstep"] if lockstep else []),
+                    *(["--decision-log", str(run_dir / f"decisions-{i}.npz")] if log_decisions else []), *agent_args]
             procs.append(launcher.start(argv, logs[i]))
         _wait_ready(procs, logs, agent_start_timeout_s)
         t_fly = time.perf_counter()

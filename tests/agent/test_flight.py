@@ -12,14 +12,17 @@ import os
 import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
 from hgam_fly.agent.agent import PHASES, Agent, AgentConfig
 from hgam_fly.agent.team import TeamError, fly_mission
+from hgam_fly.profile import load_profile
 from hgam_fly.resources import resource_dir
 from hgam_fly.sim.mission import MissionWorld
 from hgam_fly.sim.runner import SimConfig, Simulator, make_fleet
+from hgam_fly.world.observation import observation_specs
 from tests.sim.fakes import free_base_port
 
 
@@ -109,7 +112,7 @@ def test_a_short_mission_flown_by_greedy_agents_ends_with_metrics_and_no_process
     profile = _profile_copy(tmp_path, max_steps=60)
     base = free_base_port(3)
     result = fly_mission(profile, policy="greedy", seed=0, lockstep=True, base_port=base, bind_base_port=base + 2000,
-                         tlog_dir=tmp_path / "runs", max_wall_s=120.0)
+                         tlog_dir=tmp_path / "runs", max_wall_s=120.0, log_decisions=True)
     assert result.ended and result.steps == 60 and result.cause == "time limit"
     assert set(result.metrics) == {"C", "omega", "upsilon", "D", "F"}
     assert result.metrics["C"] > 0                                      # the MUAVs collected on their layers
@@ -122,6 +125,13 @@ def test_a_short_mission_flown_by_greedy_agents_ends_with_metrics_and_no_process
         assert rep["exit_reason"] == "mission ended" and rep["fallbacks"] == 0
         # every step decided on the lasers, PoIs and status the vehicle pushed, none requested
         assert rep["steps_pushed"] >= rep["decisions"] == 60
+        log = np.load(result.run_dir / f"decisions-{i}.npz")       # every decision, one per step
+        np.testing.assert_array_equal(log["step"], np.arange(60))
+        size = observation_specs(load_profile(profile))["muav" if i < 2 else "cuav"].size
+        assert log["obs"].shape == (60, size) and log["graph"].shape[:2] == (60, 2) and log["mask"].shape == (60, 2)
+        assert np.isfinite(log["obs"]).all() and (np.abs(log["action"]) <= 1.0).all()
+        speed = np.hypot(log["cmd_ne_m_s"][:, 0], log["cmd_ne_m_s"][:, 1])
+        assert 0 < speed.max() <= np.hypot(*log["policy_ne_m_s"].T).max() + 1e-9   # never above the mission speed
     assert (result.run_dir / "metrics.json").is_file()
 
 

@@ -54,7 +54,9 @@ def _fly_and_perceive(profile, seed: int = 1, steps: int = 4):
             t = k * mission.step_s
             xy = mission.start_xy + heading * (profile.uav.step_length * k)
             ned = scale.to_ned_m(xy, mission.altitudes)
-            vel = np.zeros_like(ned) if prev is None else (ned - prev) / mission.step_s
+            # the measured velocity lags the step's mean velocity, as a multirotor's does while it
+            # ramps up: the observation must carry the world's velocity, the displacement per step
+            vel = np.zeros_like(ned) if prev is None else 0.6 * (ned - prev) / mission.step_s
             prev = ned
             fleet.pos[:], fleet.vel[:], fleet.time_s = ned, vel, t
             clock[0] = t
@@ -107,21 +109,45 @@ def test_perception_from_mavlink_equals_the_worlds_observation(profile):
         np.testing.assert_array_equal(per.visited, mission.env.state.visited[0])
 
 
-def test_the_coverage_map_marks_team_mates_only_from_what_arrives(profile):
+def test_the_coverage_map_marks_team_mates_once_a_step_from_what_arrives(profile):
     per = Perception(profile, 0, MissionWorld(profile, 0).scale)
     assert not per.visited.any()
 
-    class Mate:   # an HGAM_TEAM_STATE as pymavlink decodes it
-        time_usec, z, vx, vy, battery, energy_remaining, energy_charged, role, alive = 0, 1.0, 0, 0, 0.5, 50, 0, 0, 1
-        mate_system, x, y = 2, 15.9, 0.1
+    class Msg:   # messages as pymavlink decodes them
+        def __init__(self, kind, **fields):
+            self.kind = kind
+            self.__dict__.update(fields)
 
         def get_type(self):
-            return "HGAM_TEAM_STATE"
+            return self.kind
 
-    per.handle(Mate())
-    g = profile.observation.coverage_grid
-    assert per.visited[g - 1, 0] and per.visited.sum() == 1     # x = 15.9 -> last column, y = 0.1 -> first row
+    def status(step):
+        return Msg("HGAM_MISSION_STATUS", step=step, alive=1, energy_remaining=50.0, energy_charged=0.0,
+                   energy_consumed=0.0, time_usec=step * 500_000)
+
+    def mate_at(time_s, y):   # UAV 1 (a MUAV) flying north at 4.4 units/s along x = 15.9
+        return Msg("HGAM_TEAM_STATE", time_usec=round(time_s * 1e6), x=15.9, y=y, z=1.0, vx=0.0, vy=4.4,
+                   battery=0.5, energy_remaining=50.0, energy_charged=0.0, role=0, alive=1, mate_system=2)
+
+    per.handle(status(0))
+    per.handle(mate_at(0.0, 1.9))
+    assert not per.visited.any()               # the map is marked at a step's observation, not per report
     assert per.mates_ok[1] and per.mates_batt[1] == 0.5 and not per.mates_ok[2]
+    per.observe(now_s=0.0)                     # no own position yet: nothing is marked
+    assert not per.visited.any()
+    # own position: north 30 m, east 50 m -> x 2.5, y 1.5 units (20 m per unit)
+    per.handle(Msg("LOCAL_POSITION_NED", time_boot_ms=0, x=30.0, y=50.0, z=-20.0, vx=0.0, vy=0.0, vz=0.0))
+    per.observe(now_s=0.0)
+    g = profile.observation.coverage_grid             # 8 cells of 2 units
+    assert per.visited[7, 0] and per.visited[1, 0] and per.visited.sum() == 2   # the mate's and own cell
+    per.handle(mate_at(0.25, 3.0))                    # between steps, in cell (7, 1)
+    per.handle(mate_at(0.5, 4.1))
+    per.observe(now_s=0.5)                            # still step 0: nothing new
+    assert per.visited.sum() == 2
+    per.handle(status(1))
+    per.observe(now_s=0.5)                            # step 1: the mate at y = 4.1, cell (7, 2)
+    assert per.visited[7, 2] and per.visited.sum() == 3 and g == 8
+    assert not per.visited[7, 1]                      # a cell only a report between steps was in
 
 
 def test_layers_are_the_worlds_and_policies_resolve(profile):
