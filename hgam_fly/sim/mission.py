@@ -397,7 +397,11 @@ class MissionWorld:
 class MissionPayloadProvider:
     """:class:`hgam_fly.sim.payload.PayloadProvider` backed by a :class:`MissionWorld`.
 
-    Before the mission's first sync there is nothing to report (None: nothing is sent)."""
+    The mission payload exists once the mission clock has started (None before: nothing is
+    sent). The team radio carries each vehicle's shared state from the first sync on (position
+    and velocity as the vehicles climb, the start energies), as a real team's link runs from
+    power-on: every agent knows its mates when the mission's first step is observed, as every
+    UAV of the batched env does at its first observation."""
 
     def __init__(self, mission: MissionWorld):
         self.mission = mission
@@ -408,7 +412,7 @@ class MissionPayloadProvider:
         return self.mission.payload(i)
 
     def shared_state(self, i: int, time_s: float) -> SharedState | None:
-        if self.mission.started_s is None:
+        if self.mission.first_sync_s is None:
             return None
         return self.mission.shared_state(i, time_s)
 

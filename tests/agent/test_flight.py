@@ -18,6 +18,7 @@ import yaml
 
 from hgam_fly.agent.agent import PHASES, Agent, AgentConfig
 from hgam_fly.agent.team import TeamError, fly_mission
+from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.profile import load_profile
 from hgam_fly.resources import resource_dir
 from hgam_fly.sim.mission import MissionWorld
@@ -120,6 +121,15 @@ def test_a_short_mission_flown_by_greedy_agents_ends_with_metrics_and_no_process
     assert len(result.tlogs) == 3 and all(p.stat().st_size > 0 for p in result.tlogs)
     assert all(code is not None for code in result.exit_codes) and all(_gone(pid) for pid in result.pids)
     assert _children() == []
+    # the first decision saw what the batched env's first observation holds: every mate known
+    # (the team radio runs during the climb), the same lasers, neighbours, team block and map
+    prof = load_profile(profile)
+    first = BatchedEnv(prof, num_envs=1, seed=0, auto_reset=False).reset(seeds=np.array([0]))
+    for i, rep in enumerate(result.agents):
+        log = np.load(result.run_dir / f"decisions-{i}.npz")
+        world = first.muav[0, i] if i < 2 else first.cuav[0, i - 2]
+        np.testing.assert_allclose(log["obs"][0], world, atol=2e-3, err_msg=f"UAV {i}'s first observation")
+        np.testing.assert_array_equal(log["mask"][0], first.graph_mask[0, i])
     for i, rep in enumerate(result.agents):
         assert rep is not None and rep["index"] == i and rep["decisions"] > 0, rep
         assert rep["exit_reason"] == "mission ended" and rep["fallbacks"] == 0
@@ -127,11 +137,12 @@ def test_a_short_mission_flown_by_greedy_agents_ends_with_metrics_and_no_process
         assert rep["steps_pushed"] >= rep["decisions"] == 60
         log = np.load(result.run_dir / f"decisions-{i}.npz")       # every decision, one per step
         np.testing.assert_array_equal(log["step"], np.arange(60))
-        size = observation_specs(load_profile(profile))["muav" if i < 2 else "cuav"].size
+        size = observation_specs(prof)["muav" if i < 2 else "cuav"].size
         assert log["obs"].shape == (60, size) and log["graph"].shape[:2] == (60, 2) and log["mask"].shape == (60, 2)
         assert np.isfinite(log["obs"]).all() and (np.abs(log["action"]) <= 1.0).all()
         speed = np.hypot(log["cmd_ne_m_s"][:, 0], log["cmd_ne_m_s"][:, 1])
-        assert 0 < speed.max() <= np.hypot(*log["policy_ne_m_s"].T).max() + 1e-9   # never above the mission speed
+        # never above the mission speed, but for the QP solver's tolerance
+        assert 0 < speed.max() <= 1.001 * np.hypot(*log["policy_ne_m_s"].T).max()
     assert (result.run_dir / "metrics.json").is_file()
 
 

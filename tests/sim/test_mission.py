@@ -226,11 +226,16 @@ def test_with_on_station_the_mission_clock_waits_for_the_whole_team_on_its_layer
     mission = MissionWorld(profile, episode_seed=0, on_station_m=0.8)
     ground, layers = mission.start_ned_m(), mission.start_ned_m(airborne=True)   # layers 20, 35, 50 m
     still = np.zeros_like(ground)
+    assert mission.payload_provider().shared_state(0, 0.0) is None   # before the first sync: nothing known
     assert mission.update(0.0, ground, still) == 0 and mission.started_s is None
     climbing = layers.copy()
     climbing[2, 2] = -(50.0 - 0.9)                 # the CUAV 0.9 m below its layer: not yet
     assert mission.update(10.0, climbing, still) == 0 and mission.started_s is None
-    assert mission.payload_provider().payload(0, 10.0) is None     # nothing to report before the start
+    provider = mission.payload_provider()
+    assert provider.payload(0, 10.0) is None                        # no mission payload before the start
+    mate = provider.shared_state(2, 10.0)                           # but the team radio runs: mates are known
+    assert mate.pos[2] == pytest.approx(2.5 - 0.9 / 20.0) and mate.alive and mate.battery == 1.0
+    assert provider.shared_state(0, 10.0).energy_remaining == profile.energy.battery_max
     climbing[2, 2] = -(50.0 - 0.7)                 # within 0.8 m: the mission starts here, at 12 s
     assert mission.update(12.0, climbing, still) == 0 and mission.started_s == 12.0
     assert mission.update(12.0 + 2.5 * mission.step_s, climbing, still) == 2   # steps count from 12 s
