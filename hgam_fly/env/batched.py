@@ -155,7 +155,9 @@ class BatchedEnv:
             terms=np.where(running[:, None, None], out.terms, 0.0),
             info={"collected": out.collected.copy(), "stored": out.stored.copy(),
                   "wasted": out.wasted.copy(), "charge_target": out.target.copy(),
-                  "dilemma": out.dilemma.copy(), "moved": moved},
+                  "dilemma": out.dilemma.copy(), "moved": moved,
+                  # (B, M) the MUAVs that ran dry this step (their world's episode ends)
+                  "depleted": out.depleted & alive[:, : self.n_muav] & running[:, None]},
         )
         if len(ended):
             result.final = self._observation(ended)

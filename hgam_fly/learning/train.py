@@ -73,6 +73,12 @@ class TrainConfig:
     validate_episodes: int = 32        # ...on this many validation episodes (seeds 10000..); the best
                                        # C so far is kept as checkpoint-best.pt
     keep_validated: bool = False       # also keep each validated checkpoint as checkpoint-<env steps>.pt
+    # Learning signal only (the env's reward and every metric are unchanged): subtracted from the
+    # reward of a MUAV on the step it runs dry. The paper's MUAV reward is mostly idle penalties,
+    # so an episode ended early costs a MUAV nothing, or even saves it penalties: with p_idle
+    # 0.05 and gamma 0.98, idling forever is worth -0.05 / 0.02 = -2.5, and any penalty above
+    # that makes running dry worse than hovering on. 0: off.
+    p_depleted: float = 0.0
     checkpoint_every_s: float = 300.0
     log_every_s: float = 20.0
     ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
@@ -86,6 +92,15 @@ RECIPE = {"teacher": "greedy-cover", "budget": 450_000, "dagger_rounds": 6, "dag
           "dagger_updates": 3000, "critic_warmup": 3000, "noise_start": 0.2, "noise_decay_steps": 150_000,
           "bc_weight": 1.0, "bc_floor": 0.1, "bc_decay_steps": 150_000}
 SCRATCH_BUDGET = 2_000_000
+
+
+def shaped_reward(reward: np.ndarray, depleted: np.ndarray, p_depleted: float) -> np.ndarray:
+    """The reward (B, U) the learner stores: the env's, less ``p_depleted`` for each MUAV that
+    ran dry this step (``depleted`` (B, M) bool, MUAVs first); a new array."""
+    out = reward.copy()
+    m = depleted.shape[1]
+    out[:, :m] -= p_depleted * depleted
+    return out
 
 
 def apply_setting(cfg: TrainConfig, item: str) -> None:
@@ -209,7 +224,10 @@ class Trainer:
             for a, f in zip(after, obs_bundle(res.final), strict=True):
                 a[res.final_envs] = f
         lab = None if label is None else label.astype(np.float32)
-        ready = self.nstep.push(before, action.astype(np.float32), res.reward, res.terminated, res.truncated, after,
+        reward = res.reward
+        if self.cfg.p_depleted:
+            reward = shaped_reward(reward, res.info["depleted"], self.cfg.p_depleted)
+        ready = self.nstep.push(before, action.astype(np.float32), reward, res.terminated, res.truncated, after,
                                 label=lab)
         if ready:
             self.replay.add(_flatten(ready, demo=demo))

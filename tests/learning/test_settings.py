@@ -6,7 +6,9 @@ import pytest
 
 pytest.importorskip("torch")
 
-from hgam_fly.learning.train import TrainConfig, apply_setting
+import numpy as np
+
+from hgam_fly.learning.train import TrainConfig, apply_setting, shaped_reward
 
 
 def test_settings_are_converted_to_the_fields_type():
@@ -27,3 +29,12 @@ def test_settings_are_converted_to_the_fields_type():
 def test_bad_settings_name_the_problem(item, words):
     with pytest.raises(ValueError, match=words):
         apply_setting(TrainConfig(), item)
+
+
+def test_the_depletion_penalty_lands_on_the_muav_that_ran_dry_only():
+    reward = np.array([[0.5, -0.05, 1.6], [0.0, 0.1, 0.8]])     # 2 worlds, 2 MUAVs + 1 CUAV
+    depleted = np.array([[False, True], [False, False]])
+    out = shaped_reward(reward, depleted, 5.0)
+    np.testing.assert_allclose(out, [[0.5, -5.05, 1.6], [0.0, 0.1, 0.8]])
+    assert reward[0, 1] == -0.05                                  # the env's reward is left as it was
+    assert TrainConfig().p_depleted == 0.0                         # off unless asked for

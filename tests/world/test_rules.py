@@ -340,6 +340,7 @@ def test_an_empty_battery_ends_the_episode(open_env):
     assert [e.cause for e in result.episodes] == ["depleted"]
     assert s.e_rem[0, 0] == 0.0
     assert s.e_con[0, 0] == pytest.approx(0.1)   # only what was there
+    assert result.info["depleted"].tolist() == [[True, False]]   # which MUAV ran dry (the learner's signal)
 
 
 def test_the_step_limit_truncates_the_episode(open_env):
