@@ -50,6 +50,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from hgam_fly.agent.tracking import NeighbourTracker
 from hgam_fly.profile import Profile
@@ -67,6 +68,35 @@ from hgam_fly.world.observation import (
 
 UINT16_MAX = 0xFFFF
 ROLE_MUAV, ROLE_CUAV = 0, 1
+
+
+@njit(cache=True)
+def _step_velocities(pred, pred_vel_unit_s, step_s, mates_ok, known, own, new_step, gap, step_pos, step_ok, n_muav,
+                     own_mark, visited, width, height, out):
+    """:meth:`Perception._step_velocities`' arithmetic (numba: ~1 us instead of ~15 us of numpy
+    calls on three rows). pred (U, 2) positions now; on a ``new_step`` they replace the older of
+    ``step_pos`` (2, U, 2) / ``step_ok`` (2, U) and mark ``visited`` (MUAVs known now, own row
+    by ``own_mark``); ``gap`` > 0: steps between the two kept, and rows known at both get their
+    displacement over it; ``out`` (U, 2) units per step, else the velocity reported now."""
+    u = pred.shape[0]
+    for j in range(u):
+        ok = (mates_ok[j] and known[j]) or j == own
+        if new_step:
+            step_pos[0, j, 0], step_pos[0, j, 1] = step_pos[1, j, 0], step_pos[1, j, 1]
+            step_ok[0, j] = step_ok[1, j]
+            step_pos[1, j, 0], step_pos[1, j, 1] = pred[j, 0], pred[j, 1]
+            step_ok[1, j] = ok
+        if gap > 0.0 and step_ok[0, j] and ok:
+            out[j, 0] = (pred[j, 0] - step_pos[0, j, 0]) / gap
+            out[j, 1] = (pred[j, 1] - step_pos[0, j, 1]) / gap
+        else:
+            out[j, 0] = pred_vel_unit_s[j, 0] * step_s
+            out[j, 1] = pred_vel_unit_s[j, 1] * step_s
+    if new_step:
+        marks = np.zeros(n_muav, np.bool_)
+        for j in range(n_muav):
+            marks[j] = own_mark if j == own else (mates_ok[j] and known[j])
+        mark_visited(visited, pred[:n_muav], marks, width, height)
 
 
 @dataclass(frozen=True)
@@ -151,7 +181,7 @@ class Perception:
         self._pred_vel = np.zeros((u, 2))       # the encoder's velocities: displacement per step (own row too)
         # positions at the last two mission steps observed (own row: own position), for the
         # world's velocity, the displacement over the last step; ``_step_ok``: the row was known then
-        self._step_t = np.full(2, -math.inf)    # [previous, last] mission steps observed
+        self._step_t = [-math.inf, -math.inf]  # [previous, last] mission steps observed
         self._step_pos = np.zeros((2, u, 2))
         self._step_ok = np.zeros((2, u), bool)
         # PoIs in view (sorted by world id: the env scans PoIs in id order, ties keep that order)
@@ -373,22 +403,15 @@ class Perception:
         velocity reported now. On the first observation of a new step the MUAVs' positions then
         also mark the coverage map, as the world marks it once a step with the positions of
         that step (not every cell a mate's reports pass through between steps)."""
-        ok = self.mates_ok & self.tracker.known
-        ok[self.index] = True
-        if self.t > self._step_t[1] and self.has_position:   # (not the warm-up's observation)
+        new_step = self.t > self._step_t[1] and self.has_position   # (not the warm-up's observation)
+        if new_step:
             self._step_t[0], self._step_t[1] = self._step_t[1], self.t
-            self._step_pos[0], self._step_ok[0] = self._step_pos[1], self._step_ok[1]
-            self._step_pos[1], self._step_ok[1] = self.pred_pos, ok
-            m = self.n_muav
-            marks = ok[:m].copy()
-            if self.role == "muav":
-                marks[self.index] = self.alive
-            mark_visited(self.visited, self.pred_pos[:m], marks, self.params.width, self.params.height)
-        np.multiply(self.pred_vel_unit_s, self.step_s, out=self._pred_vel)
         first, last = self._step_t
-        if self.t == last and first > -math.inf:
-            both = self._step_ok[0] & ok
-            self._pred_vel[both] = (self.pred_pos[both] - self._step_pos[0, both]) / (last - first)
+        gap = last - first if self.t == last and first > -math.inf else 0.0
+        own_mark = self.alive if self.role == "muav" else True
+        _step_velocities(self.pred_pos, self.pred_vel_unit_s, self.step_s, self.mates_ok, self.tracker.known,
+                         self.index, new_step, gap, self._step_pos, self._step_ok, self.n_muav, own_mark,
+                         self.visited, self.params.width, self.params.height, self._pred_vel)
 
     def same_layer_mates(self, tolerance: float) -> np.ndarray:
         """Indices of known, alive mates whose altitude is within ``tolerance`` units of ours."""

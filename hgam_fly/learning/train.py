@@ -79,6 +79,10 @@ class TrainConfig:
     # 0.05 and gamma 0.98, idling forever is worth -0.05 / 0.02 = -2.5, and any penalty above
     # that makes running dry worse than hovering on. 0: off.
     p_depleted: float = 0.0
+    # ...and from every CUAV of a world in which a MUAV ran dry: a CUAV earns ~1.4 a step charging
+    # whoever is near, so with gamma 0.98 staying by one MUAV while the other runs dry 60 steps
+    # later beats a 27-step flight to rescue it unless the end costs more than ~30 (docs/learning.md).
+    p_depleted_cuav: float = 0.0
     checkpoint_every_s: float = 300.0
     log_every_s: float = 20.0
     ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
@@ -94,12 +98,15 @@ RECIPE = {"teacher": "greedy-cover", "budget": 450_000, "dagger_rounds": 6, "dag
 SCRATCH_BUDGET = 2_000_000
 
 
-def shaped_reward(reward: np.ndarray, depleted: np.ndarray, p_depleted: float) -> np.ndarray:
+def shaped_reward(reward: np.ndarray, depleted: np.ndarray, p_depleted: float,
+                  p_depleted_cuav: float = 0.0) -> np.ndarray:
     """The reward (B, U) the learner stores: the env's, less ``p_depleted`` for each MUAV that
-    ran dry this step (``depleted`` (B, M) bool, MUAVs first); a new array."""
+    ran dry this step (``depleted`` (B, M) bool, MUAVs first) and less ``p_depleted_cuav`` for
+    every CUAV of a world where one did; a new array."""
     out = reward.copy()
     m = depleted.shape[1]
     out[:, :m] -= p_depleted * depleted
+    out[:, m:] -= p_depleted_cuav * depleted.any(1)[:, None]
     return out
 
 
@@ -225,8 +232,8 @@ class Trainer:
                 a[res.final_envs] = f
         lab = None if label is None else label.astype(np.float32)
         reward = res.reward
-        if self.cfg.p_depleted:
-            reward = shaped_reward(reward, res.info["depleted"], self.cfg.p_depleted)
+        if self.cfg.p_depleted or self.cfg.p_depleted_cuav:
+            reward = shaped_reward(reward, res.info["depleted"], self.cfg.p_depleted, self.cfg.p_depleted_cuav)
         ready = self.nstep.push(before, action.astype(np.float32), reward, res.terminated, res.truncated, after,
                                 label=lab)
         if ready:

@@ -37,4 +37,6 @@ def test_the_depletion_penalty_lands_on_the_muav_that_ran_dry_only():
     out = shaped_reward(reward, depleted, 5.0)
     np.testing.assert_allclose(out, [[0.5, -5.05, 1.6], [0.0, 0.1, 0.8]])
     assert reward[0, 1] == -0.05                                  # the env's reward is left as it was
-    assert TrainConfig().p_depleted == 0.0                         # off unless asked for
+    assert TrainConfig().p_depleted == 0.0 == TrainConfig().p_depleted_cuav   # off unless asked for
+    both = shaped_reward(reward, depleted, 5.0, 100.0)            # the CUAV of the world where it happened
+    np.testing.assert_allclose(both, [[0.5, -5.05, -98.4], [0.0, 0.1, 0.8]])
