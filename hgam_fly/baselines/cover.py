@@ -32,10 +32,10 @@ class CoverPolicy(GreedyPolicy):
     name = "greedy-cover"
 
     def __init__(self, profile, seed: int = 0, low_battery: float = 0.2, full_battery: float = 0.6,
-                 pull: float = 3.0, **kw):
+                 pull: float = 3.0, rescue_battery: float = 0.0, **kw):
         super().__init__(profile, seed=seed, **kw)
         self.pull = pull
-        self.low, self.full = low_battery, full_battery
+        self.low, self.full, self.rescue = low_battery, full_battery, rescue_battery
         w, h, _ = profile.world.size
         self.size = np.array([w, h])
         g = profile.observation.coverage_grid
@@ -97,7 +97,9 @@ class CoverPolicy(GreedyPolicy):
         dist = np.linalg.norm(offset, axis=-1)
         # Keep charging a MUAV in range until it is nearly full; else the lowest battery.
         charging = alive & (dist <= self.charge_r) & (team[..., 0] < self.full)
-        key = np.where(alive, team[..., 0], np.inf) - 10.0 * charging
+        # ...unless another MUAV, out of range, is below rescue_battery: that one first
+        stranded = (alive & ~charging & (team[..., 0] < self.rescue)).any(-1, keepdims=True)
+        key = np.where(alive, team[..., 0], np.inf) - 10.0 * (charging & ~stranded)
         pick = key.argmin(-1)
         goal = np.take_along_axis(offset, pick[..., None, None], axis=-2)[..., 0, :]
         gdist = np.take_along_axis(dist, pick[..., None], axis=-1)[..., 0]

@@ -63,6 +63,9 @@ class TrainConfig:
     bc_decay_steps: int = 1_000_000    # ...decaying linearly to bc_floor over these env steps
     bc_floor: float = 0.0
     teacher: str | None = None         # a stateless policy queried at every observation ("greedy-cover"):
+    # greedy-cover's CUAV leaves the MUAV it charges for one out of range below this battery
+    # fraction (0: never, the rule of the greedy-cover rows in the tables)
+    teacher_rescue_battery: float = 0.0
     dagger_rounds: int = 4             # DAgger rounds (round r acts with the learner in a share 1 - 2^-r)...
     dagger_episodes: int = 64          # ...of this many episodes each...
     dagger_updates: int = 2000         # ...then this many cloning updates on every label so far
@@ -198,7 +201,15 @@ class Trainer:
         if cfg.teacher:
             from hgam_fly.baselines import make_policy
 
-            self.teacher = make_policy(cfg.teacher, self.profile)
+            if cfg.teacher_rescue_battery:
+                from hgam_fly.baselines.cover import CoverPolicy
+
+                if cfg.teacher != CoverPolicy.name:
+                    raise ValueError(f"teacher_rescue_battery is a setting of the {CoverPolicy.name} teacher, "
+                                     f"not of {cfg.teacher!r}; drop it or use --set teacher={CoverPolicy.name}.")
+                self.teacher = CoverPolicy(self.profile, rescue_battery=cfg.teacher_rescue_battery)
+            else:
+                self.teacher = make_policy(cfg.teacher, self.profile)
             self.teacher.reset(self.env, np.arange(self.env.num_envs))
 
     # --- acting ------------------------------------------------------------------------
