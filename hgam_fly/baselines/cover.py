@@ -11,7 +11,9 @@ memoryless actor can represent it exactly):
 - a MUAV below ``low_battery`` with the CUAV in view flies to it and hovers within half the
   charging radius until it is above ``full_battery``;
 - the CUAV keeps charging a MUAV within its charging radius until that MUAV is above
-  ``full_battery``, and otherwise heads for the MUAV with the lowest battery.
+  ``full_battery``, and otherwise heads for the MUAV with the lowest battery; with
+  ``rescue_battery`` > 0 (off by default, and in the tables) it leaves the MUAV it charges when
+  another one, out of its range, is below that fraction (a teacher setting, docs/learning.md).
 
 Thresholds are fractions of the battery; they were chosen on validation seeds 10000..10099,
 never on the evaluation seeds.
