@@ -200,7 +200,7 @@ def write_decision_log(path: Path, decisions: list[tuple]) -> None:
     ``path`` (written whole, then renamed): ``step`` (K,) mission step, ``obs`` (K, D),
     ``graph`` (K, 2, Dn), ``mask`` (K, 2), ``action`` (K, 2) the actor's output, ``policy_ne_m_s``
     and ``cmd_ne_m_s`` (K, 2) north, east m/s before and after the safety filter."""
-    cols = list(zip(*decisions))
+    cols = list(zip(*decisions, strict=True))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     with open(tmp, "wb") as f:

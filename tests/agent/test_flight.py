@@ -125,7 +125,7 @@ def test_a_short_mission_flown_by_greedy_agents_ends_with_metrics_and_no_process
     # (the team radio runs during the climb), the same lasers, neighbours, team block and map
     prof = load_profile(profile)
     first = BatchedEnv(prof, num_envs=1, seed=0, auto_reset=False).reset(seeds=np.array([0]))
-    for i, rep in enumerate(result.agents):
+    for i in range(len(result.agents)):
         log = np.load(result.run_dir / f"decisions-{i}.npz")
         world = first.muav[0, i] if i < 2 else first.cuav[0, i - 2]
         np.testing.assert_allclose(log["obs"][0], world, atol=2e-3, err_msg=f"UAV {i}'s first observation")

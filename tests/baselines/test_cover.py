@@ -56,7 +56,7 @@ def test_the_cuav_leaves_a_half_full_muav_for_a_stranded_one_only_with_a_rescue_
     from hgam_fly.baselines.cover import CoverPolicy
     from hgam_fly.world.observation import N_TEAM
 
-    profile, env, obs = _env()
+    profile, _, obs = _env()
     spec = observation_specs(profile)["cuav"]
     diag = np.hypot(*profile.world.size[:2])
     o = obs.cuav.copy()
