@@ -73,8 +73,8 @@ ROLE_MUAV, ROLE_CUAV = 0, 1
 @njit(cache=True)
 def _step_velocities(pred, pred_vel_unit_s, step_s, mates_ok, known, own, new_step, gap, step_pos, step_ok, n_muav,
                      own_mark, visited, width, height, out):
-    """:meth:`Perception._step_velocities`' arithmetic (numba: ~1 us instead of ~15 us of numpy
-    calls on three rows). pred (U, 2) positions now; on a ``new_step`` they replace the older of
+    """:meth:`Perception._step_velocities`' arithmetic (numba: the method takes ~7 us, ~16 us
+    with numpy calls on three rows). pred (U, 2) positions now; on a ``new_step`` they replace the older of
     ``step_pos`` (2, U, 2) / ``step_ok`` (2, U) and mark ``visited`` (MUAVs known now, own row
     by ``own_mark``); ``gap`` > 0: steps between the two kept, and rows known at both get their
     displacement over it; ``out`` (U, 2) units per step, else the velocity reported now."""
