@@ -235,7 +235,11 @@ class Agent:
         noise = TrackingNoise(accel_std_m_s2=float(self.airframe.autopilot.MPC_ACC_HOR) if accel is None else accel,
                               pos_std_m=cfg.track_pos_std_m, vel_std_m_s=cfg.track_vel_std_m_s)
         self.perception = Perception(p, cfg.index, self.scale, max_predict_s=cfg.track_max_predict_s, tracking=noise)
-        self.policy = load_agent_policy(cfg.policy, p, cfg.index, seed=cfg.seed + cfg.index)
+        # (``hgam-fly fly`` names its shadow mission's layout episode_seed; the simulator's agents, seed)
+        self.policy = load_agent_policy(cfg.policy, p, cfg.index, seed=cfg.seed + cfg.index,
+                                        episode_seed=getattr(cfg, "episode_seed", cfg.seed))
+        if hasattr(self.policy, "bind"):
+            self.policy.bind(self.perception)
         self.unit_m, self.step_s = float(self.scale.unit_m), float(self.scale.step_s)
         self.speed_m_s = self.scale.speed_m_s(p.uav.step_length)
         self.layer_m = float(layer_altitudes(p)[cfg.index] * self.unit_m)

@@ -7,8 +7,8 @@ A batch policy (:mod:`hgam_fly.baselines`) acts on ``(B, U, ...)`` observations;
 own. :class:`OneWorldPolicy` places the UAV's observation in its row of a batch of one world
 (the other rows of its role hold copies of it, rows of the other role zeros: a decentralized
 policy computes each row from that row alone) and returns that row's action. Only policies that
-read nothing but ``obs`` can fly this way (``greedy``, ``random``); ``planner`` plans from the
-whole world's layout and is refused.
+read nothing but ``obs`` can fly this way (``greedy``, ``random``); ``planner`` plans the
+episode's layout before take-off and flies the plan (:class:`PlannerAgentPolicy`).
 
 ``greedy`` flies through :class:`GreedyAgentPolicy` instead: the baseline's per-role step
 (``GreedyPolicy._muav`` / ``_cuav``, the code its batch ``act`` runs for each role) on this UAV's
@@ -169,9 +169,49 @@ class ExportedActorPolicy:
         return (out if self.shield is None else self.shield(self._obs.astype(np.float64), out))[0]
 
 
-def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0) -> AgentPolicy:
-    """The policy one UAV flies: ``greedy`` / ``random`` (seeded with ``seed``), a shipped learned
-    policy's name (``policies/<profile>-<name>/``) or the path of an exported folder."""
+class PlannerAgentPolicy:
+    """The pre-planned ``planner`` flown by one UAV: the mission planned before take-off from the
+    layout the profile and the episode seed define (the known map, PoIs and start positions: a
+    pre-planned mission is planned from what is known beforehand), then each decision executes
+    the plan for this UAV from what the agent perceives. The planner reads the world's state, so
+    it gets a shadow world of one, filled at every decision from the perception it is bound to
+    (:meth:`bind`): every UAV's position (own, mates predicted to now), alive, the mission step
+    and this UAV's lasers. The other UAVs' rows are computed too and dropped."""
+
+    name = "planner"
+
+    def __init__(self, profile: Profile, index: int, episode_seed: int):
+        from hgam_fly.baselines.planner import PlannerPolicy
+        from hgam_fly.env.batched import BatchedEnv
+
+        self.index = int(index)
+        self.env = BatchedEnv(profile, num_envs=1, seed=episode_seed, motion="external", auto_reset=False)
+        self.env.reset(seeds=np.array([episode_seed]))
+        self.planner = PlannerPolicy(profile)
+        self.planner.reset(self.env, np.arange(1))       # the plan, from the episode's initial layout
+        self.perception = None
+
+    def bind(self, perception) -> None:
+        """The :class:`~hgam_fly.agent.perception.Perception` each decision reads."""
+        self.perception = perception
+
+    def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        per, s, i = self.perception, self.env.state, self.index
+        if per is None or not per.has_position:           # (the agent's warm-up: no step to execute)
+            return np.zeros(2)
+        s.pos[0] = per.pred_pos
+        s.alive[0] = per.mates_ok
+        s.alive[0, i] = per.alive
+        s.t[0] = int(per.t)
+        s.lasers[0, i] = per.laser
+        return self.planner.act(self.env, None)[0, i].astype(np.float64)
+
+
+def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0,
+                      episode_seed: int | None = None) -> AgentPolicy:
+    """The policy one UAV flies: ``greedy`` / ``random`` (seeded with ``seed``), ``planner``
+    (planned from episode ``episode_seed``'s layout; a policy with ``bind(perception)``), a
+    shipped learned policy's name (``policies/<profile>-<name>/``) or the path of an exported folder."""
     if spec in OBS_ONLY_POLICIES:
         if spec in ("greedy", "greedy-cover"):
             return GreedyAgentPolicy(profile, index, seed=seed, cover=spec == "greedy-cover")
@@ -179,8 +219,10 @@ def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0) ->
 
         return OneWorldPolicy(RandomPolicy(profile, seed=seed), profile, index)
     if spec == "planner":
-        raise PolicyError("the planner plans from the whole world's layout, which a flying agent does not have; "
-                          f"fly one of {', '.join(OBS_ONLY_POLICIES)} or an exported actor folder.")
+        if episode_seed is None:
+            raise PolicyError("the planner plans from the episode's layout: give the episode seed "
+                              f"(or fly one of {', '.join(OBS_ONLY_POLICIES)} or an exported actor folder).")
+        return PlannerAgentPolicy(profile, index, episode_seed)
     from hgam_fly.runtime.actors import shipped_policy_dir
 
     shipped = shipped_policy_dir(spec, profile)

@@ -147,6 +147,19 @@ def test_a_short_mission_flown_by_greedy_agents_ends_with_metrics_and_no_process
 
 
 @pytest.mark.slow
+def test_the_pre_planned_mission_flies_over_mavlink_too(tmp_path):
+    """``--policy planner``: each agent plans the episode's layout before take-off and flies its part."""
+    profile = _profile_copy(tmp_path, max_steps=60)
+    base = free_base_port(3)
+    result = fly_mission(profile, policy="planner", seed=0, lockstep=True, base_port=base, bind_base_port=base + 2000,
+                         tlog_dir=tmp_path / "runs", max_wall_s=120.0)
+    assert result.ended and result.steps == 60 and result.cause == "time limit"
+    assert result.metrics["C"] > 0.1                       # both MUAVs flew their routes and collected
+    for rep in result.agents:
+        assert rep["policy"] == "planner" and rep["exit_reason"] == "mission ended" and rep["decisions"] == 60
+
+
+@pytest.mark.slow
 def test_hgam_fly_sim_front_door_flies_a_short_mission(tmp_path, capsys):
     """``hgam-fly sim --uavs 2m1c`` end to end (short horizon): metrics printed, run folder written."""
     from hgam_fly.cli import main

@@ -156,8 +156,9 @@ def test_layers_are_the_worlds_and_policies_resolve(profile):
         np.zeros(observation_specs(profile)["cuav"].size, np.float32), np.zeros((2, 9), np.float32),
         np.zeros(2, bool))
     assert action.shape == (2,) and np.isfinite(action).all()
-    with pytest.raises(PolicyError, match="planner"):
+    with pytest.raises(PolicyError, match="episode seed"):     # the planner plans an episode's layout
         load_agent_policy("planner", profile, index=0)
+    assert load_agent_policy("planner", profile, index=0, episode_seed=3).name == "planner"
     with pytest.raises(PolicyError, match="exported folder"):
         load_agent_policy("no-such-policy", profile, index=0)
 
