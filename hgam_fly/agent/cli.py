@@ -36,8 +36,9 @@ def add_agent_arguments(parser: argparse.ArgumentParser, connect: str = "udpin:/
     parser.add_argument("--profile", default="paper-2m1c", metavar="NAME|FILE",
                         help="mission profile (default %(default)s)")
     parser.add_argument("--policy", "--actor", dest="policy", default="greedy", metavar="greedy|planner|NAME|PATH",
-                        help="greedy, greedy-cover, random, planner (plans the episode's layout: --seed; with fly, --episode-seed), a shipped "
-                             "learned policy's name or an exported actor folder (--actor is the same option)")
+                        help="greedy, greedy-cover, random, planner (plans the episode's layout: --seed; with "
+                             "fly, --episode-seed), a shipped learned policy's name or an exported actor folder "
+                             "(--actor is the same option)")
     parser.add_argument("--lockstep", action="store_true",
                         help="answer the simulator's lockstep clock (HGAM_LOCKSTEP) instead of streaming in real time")
     parser.add_argument("--world", default="paper",
