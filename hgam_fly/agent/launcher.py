@@ -30,6 +30,18 @@ import threading
 from pathlib import Path
 
 _ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
+
+
+def module_command(python: str, module: str) -> list[str]:
+    """``python -m module``, importing the same ``hgam_fly`` as this process when ``python`` is
+    this interpreter: ``-m`` puts the working directory first on the path, so from inside a
+    checkout a child would import the checkout's copy while this process runs the installed one
+    (two sources: numba's disk cache, keyed by the source file, would not be shared)."""
+    if Path(python) != Path(sys.executable):
+        return [python, "-m", module]
+    root = str(Path(__file__).resolve().parents[2])
+    code = f"import runpy, sys; sys.path.insert(0, {root!r}); runpy.run_module({module!r}, run_name='__main__')"
+    return [python, "-c", code]
 SERVER_START_TIMEOUT_S = 120.0
 
 
@@ -37,7 +49,7 @@ class ForkServer:
     """The running ``python -m hgam_fly.agent.forkserver`` and what it reported (thread-safe)."""
 
     def __init__(self, python: str):
-        self.proc = subprocess.Popen([python, "-m", "hgam_fly.agent.forkserver"], stdin=subprocess.PIPE,
+        self.proc = subprocess.Popen(module_command(python, "hgam_fly.agent.forkserver"), stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, env=dict(os.environ, **_ENV), bufsize=0)
         self._cond = threading.Condition()
         self._pids: list[int] = []           # answers to fork requests, in order
@@ -159,7 +171,8 @@ class AgentLauncher:
         ``log_path``."""
         if self.mode == "spawn":
             with open(log_path, "wb") as log:
-                return subprocess.Popen([self.python, "-m", "hgam_fly.agent", *argv], stdin=subprocess.DEVNULL,
+                return subprocess.Popen([*module_command(self.python, "hgam_fly.agent"), *argv],
+                                        stdin=subprocess.DEVNULL,
                                         stdout=subprocess.DEVNULL, stderr=log, env=dict(os.environ, **_ENV))
         server = _fork_server(self.python)
         return ForkedAgent(server, server.fork(argv, log_path))

@@ -189,6 +189,11 @@ class PlannerAgentPolicy:
         self.env.reset(seeds=np.array([episode_seed]))
         self.planner = PlannerPolicy(profile)
         self.planner.reset(self.env, np.arange(1))       # the plan, from the episode's initial layout
+        # Compile the executing kernels now, on a throwaway copy (acting moves a plan along): on a
+        # fresh install the first call takes seconds, which mid-flight would read as a lost link.
+        warm = PlannerPolicy(profile)
+        warm.reset(self.env, np.arange(1))
+        warm.act(self.env, None)
         self.perception = None
 
     def bind(self, perception) -> None:

@@ -190,6 +190,13 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
         mission = MissionWorld(profile, seed, world=world,
                                on_station_m=float(load_airframe(airframe).autopilot.NAV_MC_ALT_RAD))
+        if policy == "planner":
+            # Plan once here first: that compiles the planner's kernels into numba's disk cache
+            # (tens of seconds on a fresh install), which the agents then load instead of all
+            # compiling them at once while the start-up clock runs.
+            from hgam_fly.agent.policy import PlannerAgentPolicy
+
+            PlannerAgentPolicy(mission.profile, 0, seed)
         fleet = make_fleet(str(team), airframe=airframe, world=world, starts_ned_m=mission.start_ned_m(),
                            geofence_ned_m=mission.geofence_ned_m)
         sim = Simulator(fleet, cfg, mission=mission)
