@@ -189,11 +189,10 @@ class PlannerAgentPolicy:
         self.env.reset(seeds=np.array([episode_seed]))
         self.planner = PlannerPolicy(profile)
         self.planner.reset(self.env, np.arange(1))       # the plan, from the episode's initial layout
-        # Compile the executing kernels now, on a throwaway copy (acting moves a plan along): on a
-        # fresh install the first call takes seconds, which mid-flight would read as a lost link.
-        warm = PlannerPolicy(profile)
-        warm.reset(self.env, np.arange(1))
-        warm.act(self.env, None)
+        # Compile the executing kernels now (on a fresh install the first call takes seconds,
+        # which mid-flight would read as a lost link), then start the plan over: acting moved it.
+        self.planner.act(self.env, None)
+        self.planner.rewind(self.env, np.arange(1))
         self.perception = None
 
     def bind(self, perception) -> None:

@@ -1157,6 +1157,12 @@ class PlannerPolicy:
             self.plans[b] = plan
             self._load(b, plan, s)
 
+    def rewind(self, env, envs: np.ndarray) -> None:
+        """Start the plans of worlds ``envs`` over from their first waypoint (no new plan: the
+        ones made at :meth:`reset`), e.g. after a warm-up call of :meth:`act`."""
+        for b in np.asarray(envs, dtype=np.int64):
+            self._load(b, self.plans[b], env.state)
+
     def _allocate(self, env) -> None:
         s = env.state
         b, m = env.num_envs, self.m
