@@ -59,6 +59,12 @@ def build_networks(algo: str, sizes: dict[str, int], n_muav: int, n_cuav: int, s
 _ROLE_NAMES = ("muav", "cuav")
 
 
+def role_bc_weight(bc_weight: float | tuple[float, ...], role: int) -> float:
+    """The imitation weight of ``role`` (0 MUAV, 1 CUAV): ``bc_weight`` itself, or its entry
+    ``role`` when given one weight per role."""
+    return float(bc_weight[role]) if isinstance(bc_weight, tuple) else float(bc_weight)
+
+
 def _bc_loss(pi: torch.Tensor, act: torch.Tensor, alive: torch.Tensor, demo: torch.Tensor) -> torch.Tensor:
     """Mean |pi - a|^2 over the alive UAVs (K, n) of demonstration transitions (K,); ``act`` is
     the demonstrator's (or teacher's) action."""
@@ -131,15 +137,16 @@ class MultiAgentDdpg(nn.Module):
             out.append(actors[role](obs.reshape(k * n, d), graph, mask).reshape(k, n, 2))
         return torch.cat(out, dim=1)
 
-    def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor, bc_weight: float = 0.0,
-               train_actor: bool = True, train_critic: bool = True) -> dict[str, float | torch.Tensor]:
+    def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor,
+               bc_weight: float | tuple[float, ...] = 0.0, train_actor: bool = True, train_critic: bool = True) -> dict[str, float | torch.Tensor]:
         """One critic step and one actor step for every role on one batch (Algorithm 1 samples one
         batch per step for all UAVs). Returns losses and, per role, |TD| per sample (K,).
 
         ``bc_weight > 0`` adds a behaviour-cloning term on the batch's demonstration transitions
         (``batch["demo"]`` (K,) bool): ``bc_weight * mean|Q| * |mu(o) - label|^2`` (``label``: the
         demonstrator's action, or a queried teacher's at ``o``), scaled by
-        the critic's own magnitude as in TD3+BC so the weight means the same at any reward scale.
+        the critic's own magnitude as in TD3+BC so the weight means the same at any reward scale;
+        a tuple gives each role its own weight (MUAV, CUAV).
         ``train_actor=False`` / ``train_critic=False`` skip that half (warm-up phases)."""
         obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
         nxt = {k[5:]: v for k, v in batch.items() if k.startswith("next_")}
@@ -184,10 +191,11 @@ class MultiAgentDdpg(nn.Module):
             q_pi = self.critics[role](obs["muav"], obs["cuav"], act, obs["alive"])
             denom = alive[role].sum().clamp_min(1.0)
             loss = -(q_pi * alive[role]).sum() / denom + self.s.action_l2 * pi_all[:, sl].pow(2).mean()
-            if bc_weight > 0.0 and demo is not None and bool(demo.any()):
+            w_bc = role_bc_weight(bc_weight, role)
+            if w_bc > 0.0 and demo is not None and bool(demo.any()):
                 bc = _bc_loss(pi_all[:, sl], batch["label"][:, sl], alive[role], demo)
                 scale = (q_pi.detach().abs() * alive[role]).sum() / denom
-                loss = loss + bc_weight * scale.clamp_min(1.0) * bc
+                loss = loss + w_bc * scale.clamp_min(1.0) * bc
                 logs[f"{_ROLE_NAMES[role]}_bc_loss"] = float(bc.detach())
             actor_loss = actor_loss + loss
             logs[f"{_ROLE_NAMES[role]}_actor_loss"] = float(loss.detach())

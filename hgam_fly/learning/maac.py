@@ -59,7 +59,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from hgam_fly.learning.ddpg import _bc_loss, clone_actors
+from hgam_fly.learning.ddpg import _bc_loss, clone_actors, role_bc_weight
 from hgam_fly.learning.networks import mlp
 
 _ROLE_NAMES = ("muav", "cuav")
@@ -257,12 +257,12 @@ class Maac(nn.Module):
         """Exploratory actions (K, U, 2) sampled from the policies (use instead of added noise)."""
         return self.sample(bundle)[0]
 
-    def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor, bc_weight: float = 0.0,
-               train_actor: bool = True, train_critic: bool = True) -> dict[str, float | torch.Tensor]:
+    def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor,
+               bc_weight: float | tuple[float, ...] = 0.0, train_actor: bool = True, train_critic: bool = True) -> dict[str, float | torch.Tensor]:
         """One critic step and one actor (and temperature) step for every role on one batch.
         Returns losses, Q means, temperatures, entropies and, per role, |TD| per sample (K,).
 
-        ``bc_weight`` adds the same imitation term as the DDPG learners
+        ``bc_weight`` (one weight, or one per role) adds the same imitation term as the DDPG learners
         (:meth:`hgam_fly.learning.ddpg.MultiAgentDdpg.update`) on the deterministic action
         ``tanh(mean)``; ``train_actor`` / ``train_critic`` skip a half (warm-up phases)."""
         obs = {k[4:]: v for k, v in batch.items() if k.startswith("obs_")}
@@ -298,7 +298,8 @@ class Maac(nn.Module):
         if not train_actor:
             return logs
         demo = batch.get("demo")
-        use_bc = bc_weight > 0.0 and demo is not None and bool(demo.any())
+        use_bc = max(role_bc_weight(bc_weight, r) for r in self.roles) > 0.0 and demo is not None \
+            and bool(demo.any())
         mean_act = self.act(obs) if use_bc else None
 
         a_pi, logp = self.sample(obs)
@@ -320,7 +321,7 @@ class Maac(nn.Module):
             if use_bc:
                 bc = _bc_loss(mean_act[:, sl], batch["label"][:, sl], alive_r, demo)
                 scale = (q_pi[:, sl].detach().abs() * alive_r).sum() / denom
-                total = total + bc_weight * scale.clamp_min(1.0) * bc
+                total = total + role_bc_weight(bc_weight, role) * scale.clamp_min(1.0) * bc
                 logs[f"{name}_bc_loss"] = float(bc.detach())
             if self.s.auto_alpha:
                 gap = (logp_r.detach() + self.s.target_entropy) * alive_r

@@ -62,6 +62,10 @@ class TrainConfig:
     bc_weight: float = 0.5             # weight of the BC term in the actor loss once RL starts...
     bc_decay_steps: int = 1_000_000    # ...decaying linearly to bc_floor over these env steps
     bc_floor: float = 0.0
+    # the CUAVs' own floor (None: bc_floor): the CUAV's critic, with gamma 0.98, values charging
+    # the MUAV beside it over flying to one about to run dry (docs/learning.md, "Where F falls
+    # short"); a higher floor keeps it nearer a teacher that does fly there
+    bc_floor_cuav: float | None = None
     teacher: str | None = None         # a stateless policy queried at every observation ("greedy-cover"):
     # greedy-cover's CUAV leaves the MUAV it charges for one out of range below this battery
     # fraction (0: never, the rule of the greedy-cover rows in the tables)
@@ -101,6 +105,17 @@ RECIPE = {"teacher": "greedy-cover", "budget": 450_000, "dagger_rounds": 6, "dag
 SCRATCH_BUDGET = 2_000_000
 
 
+def imitation_weight(cfg: TrainConfig, steps: int) -> float | tuple[float, float]:
+    """The imitation term's weight ``steps`` env steps after the demonstrations (or DAgger):
+    ``bc_weight`` decaying linearly to ``bc_floor`` over ``bc_decay_steps``, then held; with
+    ``bc_floor_cuav`` set, one weight per role (MUAV, CUAV), the CUAVs' decaying to theirs."""
+    left = max(0.0, 1.0 - steps / max(cfg.bc_decay_steps, 1))
+    muav = cfg.bc_floor + (cfg.bc_weight - cfg.bc_floor) * left
+    if cfg.bc_floor_cuav is None:
+        return muav
+    return muav, cfg.bc_floor_cuav + (cfg.bc_weight - cfg.bc_floor_cuav) * left
+
+
 def shaped_reward(reward: np.ndarray, depleted: np.ndarray, p_depleted: float,
                   p_depleted_cuav: float = 0.0) -> np.ndarray:
     """The reward (B, U) the learner stores: the env's, less ``p_depleted`` for each MUAV that
@@ -131,8 +146,11 @@ def apply_setting(cfg: TrainConfig, item: str) -> None:
     if name not in fields:
         raise ValueError(f"unknown setting {key!r}; known: {', '.join(sorted(fields))}")
     current = getattr(target, name)
-    kind = type(current) if current is not None else str
-    if kind is bool:
+    annotation = str(fields[name].type)           # "float | None": an optional number
+    kind = type(current) if current is not None else (float if "float" in annotation else str)
+    if "None" in annotation and text.lower() == "none":
+        value = None
+    elif kind is bool:
         value = text.lower() in ("1", "true", "yes", "on")
     elif kind in (int, float):
         try:
@@ -280,8 +298,7 @@ class Trainer:
         c = self.cfg
         if not (c.demo_policy or c.teacher) or not hasattr(self.agent, "clone_step"):
             return {}
-        left = max(0.0, 1.0 - (self.env_steps - self.demo_steps) / max(c.bc_decay_steps, 1))
-        return {"bc_weight": c.bc_floor + (c.bc_weight - c.bc_floor) * left}
+        return {"bc_weight": imitation_weight(c, self.env_steps - self.demo_steps)}
 
     # --- a queryable teacher: DAgger ------------------------------------------------------
     def dagger(self, log=None) -> None:

@@ -86,3 +86,30 @@ def test_dagger_labels_every_transition_and_validation_keeps_the_best(tmp_path):
     scores = [float(r["validation/C"]) for r in rows if r["validation/C"]]
     assert len(scores) >= 2 and all(0.0 <= c <= 1.0 for c in scores)
     assert tr.best_validation == pytest.approx(max(scores))
+
+
+def test_a_per_role_imitation_weight_moves_that_roles_actor_only(tmp_path):
+    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=6, budget=8 * 20, out=str(tmp_path / "run"),
+                      num_envs=4, batch=32, buffer=5000, demo_policy="greedy", demo_episodes=1, bc_updates=0,
+                      start_episodes=0, checkpoint_every_s=1e9, log_every_s=1e9)
+    tr = Trainer(cfg)
+    tr.collect_demonstrations()
+    batch = {k: torch.from_numpy(v) for k, v in tr.replay.gather(np.arange(0, len(tr.replay), 5)).items()}
+    w = torch.ones(len(batch["act"]))
+    start = {k: v.clone() for k, v in tr.agent.state_dict().items()}
+
+    def actors_after(bc_weight):
+        tr.agent.load_state_dict(start)
+        for opt in [*tr.agent.actor_opt, *tr.agent.critic_opt]:
+            opt.state.clear()
+        logs = tr.agent.update(batch, w, bc_weight=bc_weight)
+        return logs, {r: [p.detach().clone() for p in tr.agent.actors[r].parameters()] for r in tr.agent.roles}
+
+    logs0, plain = actors_after(0.0)
+    logs1, cuav_only = actors_after((0.0, 5.0))
+    assert "cuav_bc_loss" in logs1 and "muav_bc_loss" not in logs1 and "cuav_bc_loss" not in logs0
+    assert all(torch.equal(a, b) for a, b in zip(plain[0], cuav_only[0], strict=True))       # MUAV: as without
+    assert any(not torch.allclose(a, b) for a, b in zip(plain[1], cuav_only[1], strict=True))  # CUAV: moved
+    _, same = actors_after((2.0, 2.0))
+    _, scalar = actors_after(2.0)
+    assert all(torch.equal(a, b) for r in tr.agent.roles for a, b in zip(same[r], scalar[r], strict=True))

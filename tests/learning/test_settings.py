@@ -8,7 +8,7 @@ pytest.importorskip("torch")
 
 import numpy as np
 
-from hgam_fly.learning.train import TrainConfig, apply_setting, shaped_reward
+from hgam_fly.learning.train import TrainConfig, apply_setting, imitation_weight, shaped_reward
 
 
 def test_settings_are_converted_to_the_fields_type():
@@ -21,6 +21,20 @@ def test_settings_are_converted_to_the_fields_type():
     assert cfg.ddpg.lr_actor == 5e-5 and cfg.teacher == "greedy-cover"
     apply_setting(cfg, "teacher=none")
     assert cfg.teacher is None
+    apply_setting(cfg, "bc_floor_cuav=0.5")                      # an optional number, unset by default
+    assert cfg.bc_floor_cuav == 0.5 and isinstance(cfg.bc_floor_cuav, float)
+    apply_setting(cfg, "bc_floor_cuav=none")
+    assert cfg.bc_floor_cuav is None
+
+
+def test_the_imitation_weight_decays_to_each_roles_floor():
+    cfg = TrainConfig(bc_weight=1.0, bc_floor=0.1, bc_decay_steps=150_000)
+    assert imitation_weight(cfg, 0) == pytest.approx(1.0)
+    assert imitation_weight(cfg, 75_000) == pytest.approx(0.1 + 0.9 * 0.5)     # 0.55
+    assert imitation_weight(cfg, 600_000) == pytest.approx(0.1)               # held at the floor
+    cfg.bc_floor_cuav = 0.5
+    assert imitation_weight(cfg, 75_000) == pytest.approx((0.55, 0.5 + 0.5 * 0.5))
+    assert imitation_weight(cfg, 600_000) == pytest.approx((0.1, 0.5))
 
 
 @pytest.mark.parametrize("item, words", [("nonsense", "FIELD=VALUE"), ("bc_flor=1", "unknown setting"),
