@@ -126,7 +126,8 @@ def _fill(replay, shapes: dict, n: int, rng: np.random.Generator) -> None:
         elif key == "act":
             data[key] = rng.uniform(-1, 1, (block, *shape)).astype(dt)
         elif key == "disc":
-            data[key] = np.where(rng.random(block) < 0.05, 0.0, 0.98**3).astype(dt)
+            ended = rng.random((block, 1)) < 0.05
+            data[key] = np.broadcast_to(np.where(ended, 0.0, 0.98**3), (block, *shape)).astype(dt)
         else:
             data[key] = rng.standard_normal((block, *shape)).astype(dt)
     for at in range(0, n, block):

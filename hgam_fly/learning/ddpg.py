@@ -14,7 +14,7 @@ episodes as in the paper's Algorithm 1) and new priorities
 ``|y - Q|`` averaged over the role's UAVs.
 
 Batches are dicts of tensors: ``obs_*``/``next_*`` bundles (muav (K, M, Dm), cuav (K, C, Dc),
-graph (K, U, 2, Dn), graph_mask (K, U, 2), alive (K, U)), act (K, U, 2), ret (K, U), disc (K,).
+graph (K, U, 2, Dn), graph_mask (K, U, 2), alive (K, U)), act (K, U, 2), ret (K, U), disc (K, U).
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ class DdpgSettings:
     lr_actor: float = 1e-4
     lr_critic: float = 1e-3
     gamma: float = 0.98
+    gamma_cuav: float | None = None     # the CUAVs' own discount (None: gamma), every algo
     tau: float = 0.01
     hidden_actor: int = 64
     hidden_critic: int = 128
@@ -138,7 +139,8 @@ class MultiAgentDdpg(nn.Module):
         return torch.cat(out, dim=1)
 
     def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor,
-               bc_weight: float | tuple[float, ...] = 0.0, train_actor: bool = True, train_critic: bool = True) -> dict[str, float | torch.Tensor]:
+               bc_weight: float | tuple[float, ...] = 0.0, train_actor: bool = True,
+               train_critic: bool = True) -> dict[str, float | torch.Tensor]:
         """One critic step and one actor step for every role on one batch (Algorithm 1 samples one
         batch per step for all UAVs). Returns losses and, per role, |TD| per sample (K,).
 
@@ -161,7 +163,7 @@ class MultiAgentDdpg(nn.Module):
             alive[role] = alive_r
             with torch.no_grad():
                 q_next = self.target_critics[role](nxt["muav"], nxt["cuav"], a_next, nxt["alive"])
-                y = batch["ret"][:, sl] + batch["disc"].unsqueeze(-1) * q_next
+                y = batch["ret"][:, sl] + batch["disc"][:, sl] * q_next
             q = self.critics[role](obs["muav"], obs["cuav"], batch["act"], obs["alive"])
             td = (y - q) * alive_r
             denom = alive_r.sum().clamp_min(1.0)

@@ -47,7 +47,7 @@ samples would fly, so a high-entropy policy can look worse evaluated than it tra
 with ``explore`` too before calling MAAC beaten.
 
 Batches are dicts of tensors: ``obs_*``/``next_*`` bundles (muav (K, M, Dm), cuav (K, C, Dc),
-graph (K, U, 2, Dn), graph_mask (K, U, 2), alive (K, U)), act (K, U, 2), ret (K, U), disc (K,).
+graph (K, U, 2, Dn), graph_mask (K, U, 2), alive (K, U)), act (K, U, 2), ret (K, U), disc (K, U).
 """
 
 from __future__ import annotations
@@ -258,7 +258,8 @@ class Maac(nn.Module):
         return self.sample(bundle)[0]
 
     def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor,
-               bc_weight: float | tuple[float, ...] = 0.0, train_actor: bool = True, train_critic: bool = True) -> dict[str, float | torch.Tensor]:
+               bc_weight: float | tuple[float, ...] = 0.0, train_actor: bool = True,
+               train_critic: bool = True) -> dict[str, float | torch.Tensor]:
         """One critic step and one actor (and temperature) step for every role on one batch.
         Returns losses, Q means, temperatures, entropies and, per role, |TD| per sample (K,).
 
@@ -272,7 +273,7 @@ class Maac(nn.Module):
         with torch.no_grad():
             a_next, logp_next = self.sample(nxt)
             q_next, _ = target(nxt["muav"], nxt["cuav"], a_next, nxt["alive"])
-            y = batch["ret"] + batch["disc"].unsqueeze(-1) * (q_next - alpha * logp_next)   # (K, U)
+            y = batch["ret"] + batch["disc"] * (q_next - alpha * logp_next)   # (K, U)
         q, reg = critic(obs["muav"], obs["cuav"], batch["act"], obs["alive"])
         alive = obs["alive"].float()
         td = (y - q) * alive

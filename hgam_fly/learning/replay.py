@@ -2,7 +2,8 @@
 
 - :class:`NStepAssembler` turns the env's per-step results into N-step transitions
   ``(o_t, a_t, R_t = sum_k gamma^k r_{t+k}, o_{t+h}, gamma^h or 0)`` with ``h = N`` or fewer when
-  the episode ends first. A terminated episode does not bootstrap; a truncated one (step limit)
+  the episode ends first; ``gamma`` may differ per UAV (one discount per role), so ``R`` and the
+  discount are per UAV (B, U). A terminated episode does not bootstrap; a truncated one (step limit)
   bootstraps from its last observation.
 - :class:`SumTree` is a vectorized sum tree: priority updates and stratified sampling of a
   whole batch cost one numpy pass per tree level.
@@ -118,9 +119,10 @@ class PrioritizedReplay:
 class NStepAssembler:
     """Builds N-step transitions from a batched env's steps, one env at a time in effect."""
 
-    def __init__(self, n: int, gamma: float):
+    def __init__(self, n: int, gamma: float | np.ndarray):
+        """``gamma``: one discount, or one per UAV (U,)."""
         self.n = int(n)
-        self.gamma = float(gamma)
+        self.gamma = np.asarray(gamma, dtype=np.float64)
         self.ring: list[dict] = []   # oldest first, at most n entries
 
     def push(self, obs, act, reward, terminated, truncated, next_obs, label=None) -> list[dict]:
@@ -129,7 +131,8 @@ class NStepAssembler:
         obs / next_obs: bundles (tuples in OBS_KEYS order) of arrays (B, ...); next_obs is the
         observation after the step (the ended episode's last one where an episode ended).
         act (B, U, 2), reward (B, U), terminated / truncated (B,); label (B, U, 2) a teacher's
-        action at ``obs`` (the executed action when None), carried with the transition.
+        action at ``obs`` (the executed action when None), carried with the transition. Each
+        transition's ``ret`` and ``disc`` are (B', U).
         """
         done = terminated | truncated
         self.ring.append({"obs": obs, "act": act, "rew": reward, "done": done,
@@ -155,7 +158,7 @@ class NStepAssembler:
             ret = np.zeros_like(reward, dtype=np.float64)
             for k in range(horizon):
                 ret += (self.gamma**k) * self.ring[i + k]["rew"]
-            disc = np.where(terminated, 0.0, self.gamma**horizon)
+            disc = np.where(terminated[:, None], 0.0, np.broadcast_to(self.gamma**horizon, reward.shape))
             sel = np.flatnonzero(emit)
             entry = self.ring[i]
             out.append({

@@ -172,7 +172,7 @@ def _bundle_shapes(env: BatchedEnv) -> dict:
     shapes = {f"obs_{k}": v for k, v in obs.items()}
     shapes.update({f"next_{k}": v for k, v in obs.items()})
     shapes.update({"act": ((u, 2), np.float32), "label": ((u, 2), np.float32), "ret": ((u,), np.float32),
-                   "disc": ((), np.float32), "demo": ((), np.bool_)})
+                   "disc": ((u,), np.float32), "demo": ((), np.bool_)})
     return shapes
 
 
@@ -205,7 +205,7 @@ class Trainer:
         self.agent = make_learner(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg, cfg.maac)
         self.replay = PrioritizedReplay(cfg.buffer, _bundle_shapes(self.env), roles=len(self.agent.roles),
                                         alpha=cfg.alpha, seed=cfg.seed)
-        self.nstep = NStepAssembler(cfg.n_step, cfg.ddpg.gamma)
+        self.nstep = self._nstep()
         self.rng = np.random.default_rng(cfg.seed + 1)
         self.env_steps = 0
         self.updates = 0
@@ -271,6 +271,15 @@ class Trainer:
         if self.teacher is not None and res.final is not None:
             self.teacher.reset(self.env, res.final_envs)
         return res
+
+    def discounts(self) -> np.ndarray:
+        """Each UAV's discount (U,): ``ddpg.gamma``, the CUAVs' ``ddpg.gamma_cuav`` when set."""
+        d = self.cfg.ddpg
+        cuav = d.gamma if d.gamma_cuav is None else d.gamma_cuav
+        return np.array([d.gamma] * self.env.n_muav + [cuav] * self.env.n_cuav)
+
+    def _nstep(self) -> NStepAssembler:
+        return NStepAssembler(self.cfg.n_step, self.discounts())
 
     def teacher_label(self, obs) -> np.ndarray | None:
         """The teacher's actions (B, U, 2) at ``obs``, or None without a teacher."""
@@ -346,7 +355,7 @@ class Trainer:
                 self.replay.update_priorities(idx, res.pop(f"{name}_td_abs").numpy(), role)
             self.agent.soft_update()
         self.demo_steps = self.env_steps
-        self.nstep = NStepAssembler(c.n_step, c.ddpg.gamma)   # the RL phase starts fresh episodes
+        self.nstep = self._nstep()   # the RL phase starts fresh episodes
         self.wall = wall0 + time.perf_counter() - t0
 
     def validate(self) -> dict[str, float]:
@@ -387,7 +396,7 @@ class Trainer:
                 self.episodes += 1
                 self.recent.append(_episode_row(ep, self.env.n_muav, self.env.n_cuav))
         self.demo_steps = self.env_steps
-        self.nstep = NStepAssembler(c.n_step, c.ddpg.gamma)   # the RL phase starts fresh episodes
+        self.nstep = self._nstep()   # the RL phase starts fresh episodes
         for i in range(c.bc_updates):
             idx, w = self.replay.sample(c.batch, i % len(self.agent.roles), c.beta0)
             batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
@@ -441,7 +450,10 @@ class Trainer:
         if replay_file.exists():
             with np.load(replay_file) as data:
                 for k in self.replay.data:
-                    self.replay.data[k][...] = data[k]
+                    saved = data[k]
+                    if k == "disc" and saved.ndim == 1:     # replays before per-UAV discounts
+                        saved = saved[:, None]
+                    self.replay.data[k][...] = saved
                 for r, t in enumerate(self.replay.trees):
                     t.tree[...] = data[f"tree{r}"]
         else:

@@ -113,3 +113,17 @@ def test_a_per_role_imitation_weight_moves_that_roles_actor_only(tmp_path):
     _, same = actors_after((2.0, 2.0))
     _, scalar = actors_after(2.0)
     assert all(torch.equal(a, b) for r in tr.agent.roles for a, b in zip(same[r], scalar[r], strict=True))
+
+
+def test_the_cuavs_can_discount_with_their_own_gamma(tmp_path):
+    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=7, budget=8 * 20, out=str(tmp_path / "run"),
+                      num_envs=2, buffer=3000, demo_policy="greedy", demo_episodes=1, bc_updates=0,
+                      checkpoint_every_s=1e9, log_every_s=1e9, ddpg=DdpgSettings(gamma_cuav=0.99))
+    tr = Trainer(cfg)
+    np.testing.assert_allclose(tr.discounts(), [0.98, 0.98, 0.99])
+    tr.collect_demonstrations()
+    disc = tr.replay.data["disc"][: len(tr.replay)]                # (N, U): 2 MUAVs, then the CUAV
+    full = disc[:, 0] > 0.0
+    assert full.mean() > 0.9                                       # most transitions bootstrap N = 3 steps on
+    np.testing.assert_allclose(disc[full], np.broadcast_to([0.98**3, 0.98**3, 0.99**3], disc[full].shape),
+                               rtol=1e-6)

@@ -32,7 +32,7 @@ def _batch(k: int, m: int = 2, c: int = 1, seed: int = 0) -> dict[str, torch.Ten
     batch = {**{f"obs_{n}": v for n, v in obs.items()}, **{f"next_{n}": v for n, v in nxt.items()}}
     batch["act"] = torch.rand(k, m + c, 2, generator=g) * 2 - 1
     batch["ret"] = torch.randn(k, m + c, generator=g)
-    batch["disc"] = torch.full((k,), 0.98**3)
+    batch["disc"] = torch.full((k, batch["ret"].shape[1]), 0.98**3)
     batch["disc"][::4] = 0.0   # some terminations
     return batch
 

@@ -26,7 +26,7 @@ def test_nstep_returns_and_bootstrap_by_hand():
     # R_0 = 1 + 0.5*2 + 0.25*4 = 3, bootstrap from o_3 with gamma^3 = 0.125
     assert len(out) == 1
     assert out[0]["ret"][0, 0] == pytest.approx(3.0)
-    assert out[0]["disc"][0] == pytest.approx(0.125)
+    assert out[0]["disc"][0, 0] == pytest.approx(0.125)
     assert out[0]["obs"][0][0, 0] == 0 and out[0]["next_obs"][0][0, 0] == 3
     out = _push(asm, 3, 8.0)
     assert out[0]["ret"][0, 0] == pytest.approx(2 + 0.5 * 4 + 0.25 * 8)   # R_1 = 6
@@ -39,7 +39,7 @@ def test_nstep_flushes_on_termination_without_bootstrap():
     # both pending steps end with the episode: R_0 = 1 + 0.5*2 = 2, R_1 = 2; no bootstrap
     rets = sorted(float(o["ret"][0, 0]) for o in out)
     assert rets == [2.0, 2.0]
-    assert all(float(o["disc"][0]) == 0.0 for o in out)
+    assert all(float(o["disc"][0, 0]) == 0.0 for o in out)
     # the next episode starts clean: nothing from before leaks into it
     assert _push(asm, 10, 1.0) == [] and _push(asm, 11, 1.0) == []
     out = _push(asm, 12, 1.0)
@@ -51,8 +51,8 @@ def test_nstep_truncation_bootstraps_with_the_shorter_horizon():
     _push(asm, 0, 1.0)
     out = _push(asm, 1, 1.0, trunc=True)
     by_start = {float(o["obs"][0][0, 0]): o for o in out}
-    assert float(by_start[0.0]["disc"][0]) == pytest.approx(0.25)   # two steps
-    assert float(by_start[1.0]["disc"][0]) == pytest.approx(0.5)    # one step
+    assert float(by_start[0.0]["disc"][0, 0]) == pytest.approx(0.25)   # two steps
+    assert float(by_start[1.0]["disc"][0, 0]) == pytest.approx(0.5)    # one step
 
 
 def test_sum_tree_total_and_find():
@@ -105,3 +105,16 @@ def test_nstep_carries_the_label_of_the_transitions_first_step():
     out = plain.push(_obs(0), np.full((1, 1, 2), 3.0, np.float32), np.ones((1, 1)), np.array([False]),
                      np.array([False]), _obs(1))
     assert out[0]["label"][0, 0, 0] == 3.0
+
+
+def test_each_uav_discounts_with_its_own_gamma():
+    asm = NStepAssembler(2, np.array([0.5, 0.9]))     # a MUAV at 0.5, a CUAV at 0.9
+    act = np.zeros((1, 2, 2), np.float32)
+    no = np.array([False])
+    asm.push(_obs(0), act, np.array([[1.0, 1.0]]), no, no, _obs(1))
+    out = asm.push(_obs(1), act, np.array([[2.0, 2.0]]), no, no, _obs(2))
+    # R_0 = 1 + g * 2 per UAV; bootstrap gamma^2 per UAV
+    np.testing.assert_allclose(out[0]["ret"][0], [1 + 0.5 * 2, 1 + 0.9 * 2], rtol=1e-6)
+    np.testing.assert_allclose(out[0]["disc"][0], [0.25, 0.81], rtol=1e-6)
+    end = asm.push(_obs(2), act, np.array([[4.0, 4.0]]), np.array([True]), no, _obs(3))
+    assert all(np.all(t["disc"] == 0.0) for t in end)   # a termination bootstraps for nobody
