@@ -47,11 +47,7 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
 
 @pytest.mark.slow
 def test_demonstrations_fill_the_replay_and_clone_the_teacher(tmp_path):
-    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=4, budget=8 * 20, out=str(tmp_path / "run"),
-                      num_envs=8, batch=32, buffer=20_000, demo_policy="greedy", demo_episodes=8, bc_updates=60,
-                      start_episodes=0, checkpoint_every_s=1e9, log_every_s=1e9)
-    tr = Trainer(cfg)
-    tr.collect_demonstrations()
+    tr, cfg = _demonstrated(tmp_path, seed=4, num_envs=8, buffer=20_000, demo_episodes=8, bc_updates=60)
     demo = tr.replay.data["demo"][: len(tr.replay)]
     assert demo.all() and len(tr.replay) > 1000
     assert tr.demo_steps == tr.env_steps >= 8 * 8
@@ -89,11 +85,7 @@ def test_dagger_labels_every_transition_and_validation_keeps_the_best(tmp_path):
 
 
 def test_a_per_role_imitation_weight_moves_that_roles_actor_only(tmp_path):
-    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=6, budget=8 * 20, out=str(tmp_path / "run"),
-                      num_envs=4, batch=32, buffer=5000, demo_policy="greedy", demo_episodes=1, bc_updates=0,
-                      start_episodes=0, checkpoint_every_s=1e9, log_every_s=1e9)
-    tr = Trainer(cfg)
-    tr.collect_demonstrations()
+    tr, _ = _demonstrated(tmp_path, seed=6, num_envs=4)
     batch = {k: torch.from_numpy(v) for k, v in tr.replay.gather(np.arange(0, len(tr.replay), 5)).items()}
     w = torch.ones(len(batch["act"]))
     start = {k: v.clone() for k, v in tr.agent.state_dict().items()}
@@ -116,14 +108,21 @@ def test_a_per_role_imitation_weight_moves_that_roles_actor_only(tmp_path):
 
 
 def test_the_cuavs_can_discount_with_their_own_gamma(tmp_path):
-    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=7, budget=8 * 20, out=str(tmp_path / "run"),
-                      num_envs=2, buffer=3000, demo_policy="greedy", demo_episodes=1, bc_updates=0,
-                      checkpoint_every_s=1e9, log_every_s=1e9, ddpg=DdpgSettings(gamma_cuav=0.99))
-    tr = Trainer(cfg)
+    tr, _ = _demonstrated(tmp_path, seed=7, num_envs=2, ddpg=DdpgSettings(gamma_cuav=0.99))
     np.testing.assert_allclose(tr.discounts(), [0.98, 0.98, 0.99])
-    tr.collect_demonstrations()
     disc = tr.replay.data["disc"][: len(tr.replay)]                # (N, U): 2 MUAVs, then the CUAV
     full = disc[:, 0] > 0.0
     assert full.mean() > 0.9                                       # most transitions bootstrap N = 3 steps on
     np.testing.assert_allclose(disc[full], np.broadcast_to([0.98**3, 0.98**3, 0.99**3], disc[full].shape),
                                rtol=1e-6)
+
+
+def _demonstrated(tmp_path, seed: int, **kw) -> tuple[Trainer, TrainConfig]:
+    """A small trainer whose replay holds greedy's demonstrations (one episode per world unless
+    ``demo_episodes`` says otherwise); no cloning updates unless ``bc_updates``."""
+    settings = {"num_envs": 4, "batch": 32, "buffer": 5000, "demo_episodes": 1, "bc_updates": 0, **kw}
+    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=seed, budget=8 * 20, out=str(tmp_path / "run"),
+                      demo_policy="greedy", start_episodes=0, checkpoint_every_s=1e9, log_every_s=1e9, **settings)
+    tr = Trainer(cfg)
+    tr.collect_demonstrations()
+    return tr, cfg
