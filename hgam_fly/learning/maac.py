@@ -319,10 +319,11 @@ class Maac(nn.Module):
             logs[f"{name}_actor_loss"] = float(loss.detach())
             logs[f"{name}_alpha"] = float(alpha[sl][0])
             logs[f"{name}_entropy"] = float(-(logp_r.detach() * alive_r).sum() / denom)
-            if use_bc:
+            w_bc = role_bc_weight(bc_weight, role)
+            if use_bc and w_bc > 0.0:
                 bc = _bc_loss(mean_act[:, sl], batch["label"][:, sl], alive_r, demo)
                 scale = (q_pi[:, sl].detach().abs() * alive_r).sum() / denom
-                total = total + role_bc_weight(bc_weight, role) * scale.clamp_min(1.0) * bc
+                total = total + w_bc * scale.clamp_min(1.0) * bc
                 logs[f"{name}_bc_loss"] = float(bc.detach())
             if self.s.auto_alpha:
                 gap = (logp_r.detach() + self.s.target_entropy) * alive_r
