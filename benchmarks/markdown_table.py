@@ -13,7 +13,8 @@ import argparse
 import json
 import statistics
 
-from hgam_fly.cli import METRIC_LABELS, PAPER_TABLES
+from hgam_fly.cli.common import METRIC_LABELS
+from hgam_fly.cli.evaluate import PAPER_TABLES
 
 
 def table(path: str, names: list[str], paper: str | None, seeds: dict[str, list[str]]) -> str:

@@ -14,9 +14,9 @@ import argparse
 
 import numpy as np
 
-from hgam_fly.baselines import make_policy
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.profile import load_profile
+from hgam_fly.registry import make_policy
 
 
 def fly(profile, muav_policy: str, cuav_policy: str, episodes: int, seed: int) -> tuple[float, float, int]:

@@ -6,9 +6,18 @@
     ├── TeamSpecError            a team string such as "2m1c" cannot be read
     ├── ResourceNotFoundError    a shipped default (profile, policy, airframe) cannot be found
     ├── PolicyError              a policy name or file cannot be resolved or does not fit the env
-    └── EnvUsageError            the environment is used out of order (step before reset, ...)
+    ├── EnvUsageError            the environment is used out of order (step before reset, ...)
+    ├── MissionError             a mission world or team relay is set up or fed out of range
+    ├── MavlinkError             the MAVLink side that vehicles and agents share (hgam_fly.link)
+    │   ├── LinkConfigError      a signing key file or link option is unusable
+    │   ├── DialectError         the hgam MAVLink dialect cannot be generated or loaded
+    │   └── LinkError            a MAVLink client exchange failed
+    │       └── LinkTimeoutError a wait (message, COMMAND_ACK, lockstep) ran past its timeout
+    └── SimError                 the controller-in-the-loop simulator (hgam_fly.sim)
+        └── SimConfigError       a port plan, stream rate, clock or run option is unusable
 
-Every message is a full sentence naming what was wrong, where, and what would be accepted.
+Every message is a full sentence naming what was wrong, where, and what would be accepted. Bad
+input arriving over the network is never raised: the endpoint drops it and counts it.
 """
 
 from __future__ import annotations
@@ -40,3 +49,35 @@ class PolicyError(HgamFlyError, ValueError):
 
 class EnvUsageError(HgamFlyError, RuntimeError):
     """The environment was called out of order or with arrays of the wrong shape."""
+
+
+class MissionError(HgamFlyError, ValueError):
+    """A mission world or team relay was given an option or a position out of range."""
+
+
+class MavlinkError(HgamFlyError):
+    """Base class of the errors of the MAVLink side that vehicles and agents share."""
+
+
+class LinkConfigError(MavlinkError, ValueError):
+    """A signing key file or another link option is missing, malformed or out of range."""
+
+
+class DialectError(MavlinkError, RuntimeError):
+    """The hgam MAVLink dialect XML cannot be turned into a Python module."""
+
+
+class LinkError(MavlinkError, RuntimeError):
+    """A MAVLink exchange with a vehicle did not give the expected answer."""
+
+
+class LinkTimeoutError(LinkError, TimeoutError):
+    """A wait for a message, an acknowledgement or a lockstep step ran past its timeout."""
+
+
+class SimError(HgamFlyError):
+    """Base class of the errors the controller-in-the-loop simulator raises on purpose."""
+
+
+class SimConfigError(SimError, ValueError):
+    """A simulator option (ports, rates, clock, run option) is missing, malformed or out of range."""

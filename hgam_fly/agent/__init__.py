@@ -1,4 +1,4 @@
-"""Flying agents: one per UAV, over MAVLink (issue 5).
+"""Flying agents: one per UAV, over MAVLink; the code of a companion computer.
 
 - :mod:`~hgam_fly.agent.perception`: a UAV's perception from MAVLink messages -> the world's encoder;
 - :mod:`~hgam_fly.agent.tracking`: team mates' constant-velocity Kalman filters (late or lost relay messages);
@@ -6,10 +6,10 @@
 - :mod:`~hgam_fly.agent.agent`: :class:`Agent`, start-up, decisions, safety filter, setpoints, shutdown;
 - :mod:`~hgam_fly.agent.cli`: ``hgam-fly agent``; ``python -m hgam_fly.agent`` runs one;
 - :mod:`~hgam_fly.agent.fly`: ``hgam-fly fly``, the agent against an external autopilot, mission in shadow mode;
-- :mod:`~hgam_fly.agent.team`: :func:`fly_mission`, the simulator plus one agent process per UAV (and
-  failure injection: a killed agent, a degraded team relay);
+- :mod:`~hgam_fly.agent.launcher`, :mod:`~hgam_fly.agent.forkserver`: starting agent processes.
 
-Nothing here imports the training code (``hgam_fly.learning``): a companion computer installs none.
+Nothing here imports the training code (``hgam_fly.learning``) or the simulator (``hgam_fly.sim``), not
+even inside a function: a companion computer installs neither.
 """
 
 __all__ = ["Agent", "AgentConfig", "AgentError", "AgentReport", "Perception"]

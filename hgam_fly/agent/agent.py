@@ -10,7 +10,7 @@ heartbeat and health (SYS_STATUS: GPS and pre-arm bits healthy, a position) -> a
 (the z of the setpoint; climbing in OFFBOARD at MPC_Z_VEL_MAX_UP is twice as fast as the
 Takeoff mode's MPC_TKO_SPEED) -> the mission. On its layer the agent holds it until the
 vehicle's HGAM_MISSION_STATUS stream says the mission runs (beside our simulator the mission
-clock starts once the whole team is on its layers, :class:`~hgam_fly.sim.mission.MissionWorld`'s
+clock starts once the whole team is on its layers, :class:`~hgam_fly.mission.world.MissionWorld`'s
 ``on_station_m``), then decides every step.
 
 Each decision (once per mission step, ``step_s`` of vehicle time): the agent asks the vehicle for
@@ -49,7 +49,6 @@ Subclasses change the mission source and what is sent through a few hooks: ``_pe
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
@@ -62,14 +61,15 @@ import numpy as np
 
 from hgam_fly.agent.perception import Perception, TrackingNoise
 from hgam_fly.agent.policy import load_agent_policy
-from hgam_fly.errors import HgamFlyError
+from hgam_fly.dynamics.airframe import load_airframe, load_world_scale
+from hgam_fly.errors import HgamFlyError, LinkError, LinkTimeoutError
+from hgam_fly.jsonio import write_json
+from hgam_fly.link.client import FRAME_LOCAL_NED, VehicleLink
+from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN
+from hgam_fly.mission.payload import MISSION_STEP_MESSAGES
 from hgam_fly.profile import load_profile
+from hgam_fly.registry import default_policy
 from hgam_fly.safety.cbf import SafetyFilter, SafetyState, mission_safety_params
-from hgam_fly.sim.airframe import load_airframe, load_world_scale
-from hgam_fly.sim.client import FRAME_LOCAL_NED, VehicleLink
-from hgam_fly.sim.errors import LinkError, LinkTimeoutError
-from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN
-from hgam_fly.sim.payload import MISSION_STEP_MESSAGES
 
 # SET_POSITION_TARGET_LOCAL_NED: north/east velocity and down position used; x/y position, vz,
 # accelerations, yaw and yaw rate ignored (bits 1, 2, 32, 64, 128, 256, 1024, 2048)
@@ -133,7 +133,7 @@ class AgentConfig:
     index: int = 0
     role: str | None = None                  # "muav" / "cuav"; None: from the index (MUAVs first)
     profile: str = "paper-2m1c"
-    policy: str = "greedy"
+    policy: str | None = None                # None: the shipped HGAM for the profile, else greedy
     lockstep: bool = False
     world: str = "paper"
     airframe: str = "sih-quad"               # limits used when the vehicle does not answer a parameter read
@@ -236,7 +236,7 @@ class Agent:
                               pos_std_m=cfg.track_pos_std_m, vel_std_m_s=cfg.track_vel_std_m_s)
         self.perception = Perception(p, cfg.index, self.scale, max_predict_s=cfg.track_max_predict_s, tracking=noise)
         # (``hgam-fly fly`` names its shadow mission's layout episode_seed; the simulator's agents, seed)
-        self.policy = load_agent_policy(cfg.policy, p, cfg.index, seed=cfg.seed + cfg.index,
+        self.policy = load_agent_policy(cfg.policy or default_policy(p), p, cfg.index, seed=cfg.seed + cfg.index,
                                         episode_seed=getattr(cfg, "episode_seed", cfg.seed))
         if hasattr(self.policy, "bind"):
             self.policy.bind(self.perception)
@@ -685,6 +685,4 @@ class Agent:
         if self._decisions:
             write_decision_log(Path(self.config.decision_log), self._decisions)
         if self.config.report_path is not None:
-            path = Path(self.config.report_path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(r.to_dict(), indent=2))
+            write_json(self.config.report_path, r.to_dict())

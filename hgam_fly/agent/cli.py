@@ -14,10 +14,12 @@ autopilot, the mission world in shadow mode inside it (:mod:`hgam_fly.agent.fly`
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from hgam_fly.argtypes import nonneg_float, nonneg_int, positive_float
+from hgam_fly.jsonio import dumps
 
 if TYPE_CHECKING:   # the agent (filterpy, CasADi, numba kernels) is imported when one runs, not to parse
     from hgam_fly.agent.agent import AgentConfig
@@ -30,30 +32,34 @@ def add_agent_arguments(parser: argparse.ArgumentParser, connect: str = "udpin:/
     """The options of ``hgam-fly agent`` (``hgam-fly fly`` adds its own, see :func:`add_fly_arguments`)."""
     parser.add_argument("--connect", default=connect, metavar="URL",
                         help="udpin://HOST:PORT the agent listens on; vehicle i sends to 14540+i (default %(default)s)")
-    parser.add_argument("--index", type=int, default=0, help="the UAV's index in the team, MUAVs first (default 0)")
+    parser.add_argument("--index", type=nonneg_int, default=0,
+                        help="the UAV's index in the team, MUAVs first (default 0)")
     parser.add_argument("--role", choices=("muav", "cuav"), default=None, required=role_required,
                         help="checked against --index" + ("" if role_required else " (default: the index's role)"))
     parser.add_argument("--profile", default="paper-2m1c", metavar="NAME|FILE",
                         help="mission profile (default %(default)s)")
-    parser.add_argument("--policy", "--actor", dest="policy", default="greedy", metavar="greedy|planner|NAME|PATH",
+    parser.add_argument("--policy", "--actor", dest="policy", default=None, metavar="greedy|planner|NAME|PATH",
                         help="greedy, greedy-cover, random, planner (plans the episode's layout: --seed; with "
                              "fly, --episode-seed), a shipped learned policy's name or an exported actor folder "
-                             "(--actor is the same option)")
+                             "(--actor is the same option; default: the shipped HGAM for the profile, else greedy)")
     parser.add_argument("--lockstep", action="store_true",
                         help="answer the simulator's lockstep clock (HGAM_LOCKSTEP) instead of streaming in real time")
     parser.add_argument("--world", default="paper",
                         help="sim world file: mission units and steps in metres and seconds")
     parser.add_argument("--airframe", default="sih-quad",
                         help="airframe whose limits are used when the vehicle does not answer a parameter read")
-    parser.add_argument("--seed", type=int, default=0, help="seed of a random-drawing policy (plus the index)")
-    parser.add_argument("--setpoint-hz", type=float, default=25.0, help="real time: setpoint rate, at least 20 Hz")
-    parser.add_argument("--safety-margin-m", type=float, default=None,
+    parser.add_argument("--seed", type=nonneg_int, default=0, help="seed of a random-drawing policy (plus the index)")
+    parser.add_argument("--setpoint-hz", type=positive_float, default=25.0,
+                        help="real time: setpoint rate, at least 20 Hz")
+    parser.add_argument("--safety-margin-m", type=nonneg_float, default=None,
                         help="clearance beyond the UAV radius the safety filter keeps, m (default: one mission step)")
     parser.add_argument("--no-safety", action="store_true",
                         help="fly the policy's velocity unfiltered (for measurements)")
-    parser.add_argument("--startup-timeout", type=float, default=120.0, help="vehicle seconds for the start-up")
-    parser.add_argument("--link-timeout", type=float, default=3.0, help="wall seconds of silence that mean a lost link")
-    parser.add_argument("--max-wall", type=float, default=None, help="stop after this many wall seconds")
+    parser.add_argument("--startup-timeout", type=positive_float, default=120.0,
+                        help="vehicle seconds for the start-up")
+    parser.add_argument("--link-timeout", type=positive_float, default=3.0,
+                        help="wall seconds of silence that mean a lost link")
+    parser.add_argument("--max-wall", type=positive_float, default=None, help="stop after this many wall seconds")
     parser.add_argument("--report", type=Path, default=None, metavar="FILE", help="also write the report here (JSON)")
     parser.add_argument("--decision-log", type=Path, default=None, metavar="FILE",
                         help="save every decision's observation, action and velocities here (.npz) at the end")
@@ -83,7 +89,7 @@ def add_fly_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dry-run", action="store_true",
                         help="send nothing that changes the vehicle: perceive, decide and log the setpoints "
                              "(setpoints.csv in the run folder) from the telemetry as it is")
-    parser.add_argument("--episode-seed", type=int, default=0,
+    parser.add_argument("--episode-seed", type=nonneg_int, default=0,
                         help="the shadow mission's layout of PoIs and obstacles (default 0)")
     parser.add_argument("--anchor", choices=("start", "origin"), default="start",
                         help="start: the vehicle's position when the mission starts is its UAV's start position "
@@ -119,7 +125,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
                 print(shadow_summary(agent), file=sys.stderr, flush=True)
     finally:
         signal.signal(signal.SIGTERM, previous)
-    print(json.dumps(report.to_dict()), flush=True)
+    print(dumps(report.to_dict()), flush=True)
     return 0 if report.exit_reason == "mission ended" else 1
 
 
@@ -134,5 +140,5 @@ def cmd_agent(args: argparse.Namespace) -> int:
     print(f"{READY} agent {agent.config.index} ({agent.role}, {agent.policy.name}) listening on "
           f"{agent.host}:{agent.port}", file=sys.stderr, flush=True)
     report = agent.run()
-    print(json.dumps(report.to_dict()), flush=True)
+    print(dumps(report.to_dict()), flush=True)
     return 0 if report.exit_reason == "mission ended" else 1

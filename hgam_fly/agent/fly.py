@@ -8,7 +8,7 @@ mission world running in shadow mode inside the agent.
 What differs from the agent beside our simulator (:class:`~hgam_fly.agent.agent.Agent`):
 
 - **Shadow mission.** An external autopilot carries no mission payload, so the agent builds
-  the profile's mission world itself (:class:`~hgam_fly.sim.mission.MissionWorld`, episode
+  the profile's mission world itself (:class:`~hgam_fly.mission.world.MissionWorld`, episode
   ``episode_seed``): virtual PoIs, obstacles, walls and mission energy. The vehicle's own
   position comes from LOCAL_POSITION_NED; team mates from HGAM_TEAM_STATE when such reports
   reach this link (each predicted to now by its Kalman filter); a mate never heard of when
@@ -47,7 +47,6 @@ and ``shadow.json`` (the shadow mission's outcome and metrics).
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,9 +55,9 @@ from typing import Any
 import numpy as np
 
 from hgam_fly.agent.agent import Agent, AgentConfig, AgentError, AgentReport, _Stop
-from hgam_fly.sim.fleet_api import LANDED_IN_AIR, PX4_MAIN
-from hgam_fly.sim.mission import MissionWorld
-from hgam_fly.sim.runner import mode_name
+from hgam_fly.jsonio import write_json
+from hgam_fly.link.px4 import LANDED_IN_AIR, PX4_MAIN, mode_name
+from hgam_fly.mission.world import MissionWorld
 
 ANCHORS = ("start", "origin")
 DEFAULT_FLY_DIR = Path("runs") / "fly"
@@ -94,7 +93,7 @@ class FlyAgent(Agent):
         self.sends_commands = not config.dry_run
         self.shadow = MissionWorld(self.profile, config.episode_seed, world=self.scale)
         if config.run_dir is None:
-            from hgam_fly.sim.tlog import new_run_dir
+            from hgam_fly.link.tlog import new_run_dir
 
             config.run_dir = new_run_dir(DEFAULT_FLY_DIR)
         self.run_dir = Path(config.run_dir)
@@ -118,13 +117,13 @@ class FlyAgent(Agent):
         finally:
             self._csv_file.close()
             out = self.shadow.outcome()
-            (self.run_dir / "shadow.json").write_text(json.dumps(
+            write_json(self.run_dir / "shadow.json", (
                 {"profile": out.profile, "episode_seed": out.episode_seed, "steps": out.steps,
                  "max_steps": out.max_steps, "ended": out.ended, "cause": out.cause, "metrics": out.metrics,
                  "started_at_s": self.shadow.started_s, "anchor": self.config.anchor,
                  "ned_offset_m": self.perception.ned_offset_m.tolist(), "absent_mates": self.absent,
                  "dry_run": self.config.dry_run, "setpoints_sent": self.sent_setpoints,
-                 "taken_over_by": self.taken_over or None}, indent=2))
+                 "taken_over_by": self.taken_over or None}))
 
     def _perceive(self, msg: Any) -> None:
         if msg.get_type() in _FROM_VEHICLE:

@@ -1,4 +1,4 @@
-"""Starting the agent processes of :func:`hgam_fly.agent.team.fly_mission`.
+"""Starting the agent processes of :func:`hgam_fly.sim.team.fly_mission`.
 
     launcher = AgentLauncher()                       # "fork" on Linux, else "spawn"
     proc = launcher.start(argv, log_path)            # Popen-like: pid, poll(), send_signal(), kill(), wait()

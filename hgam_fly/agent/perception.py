@@ -4,11 +4,11 @@
     link.on_message(perception.handle)             # every message the vehicle sends
     obs, graph, mask = perception.observe(now_s=t)  # the same arrays as the batched env's
 
-What each message gives (frames and units as :mod:`hgam_fly.sim.payload` and the hgam dialect
+What each message gives (frames and units as :mod:`hgam_fly.mission.payload` and the hgam dialect
 define them; mission frame: x east, y north, mission units):
 
 - ``LOCAL_POSITION_NED``: own position (NED metres -> mission units via
-  :class:`~hgam_fly.sim.airframe.WorldScale`) and velocity (m/s -> units per step, ``vel``);
+  :class:`~hgam_fly.dynamics.airframe.WorldScale`) and velocity (m/s -> units per step, ``vel``);
 - ``OBSTACLE_DISTANCE``: laser ranges (cm, clockwise from north) -> ``laser`` (N,) in units,
   in the world's beam order (beam k at world angle ``2 pi k / N``), clipped at the view range;
   a distance above ``max_distance`` is free (the view range). The wire carries whole
@@ -53,9 +53,9 @@ import numpy as np
 from numba import njit
 
 from hgam_fly.agent.tracking import NeighbourTracker
+from hgam_fly.dynamics.airframe import WorldScale, load_airframe
+from hgam_fly.mission.payload import LaserScan, MissionPayload
 from hgam_fly.profile import Profile
-from hgam_fly.sim.airframe import WorldScale, load_airframe
-from hgam_fly.sim.payload import LaserScan, MissionPayload
 from hgam_fly.world.observation import (
     N_NBR,
     encode_cuav,

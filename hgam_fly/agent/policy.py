@@ -30,6 +30,7 @@ import numpy as np
 
 from hgam_fly.errors import PolicyError
 from hgam_fly.profile import Profile
+from hgam_fly.registry import resolve
 from hgam_fly.world.observation import N_NBR, observation_specs
 
 OBS_ONLY_POLICIES = ("greedy", "greedy-cover", "random")
@@ -213,29 +214,25 @@ class PlannerAgentPolicy:
 
 def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0,
                       episode_seed: int | None = None) -> AgentPolicy:
-    """The policy one UAV flies: ``greedy`` / ``random`` (seeded with ``seed``), ``planner``
-    (planned from episode ``episode_seed``'s layout; a policy with ``bind(perception)``), a
-    shipped learned policy's name (``policies/<profile>-<name>/``) or the path of an exported folder."""
-    if spec in OBS_ONLY_POLICIES:
+    """The policy one UAV flies, by any name :func:`hgam_fly.registry.resolve` knows: ``greedy`` /
+    ``greedy-cover`` / ``random`` (seeded with ``seed``), ``planner`` (planned from episode
+    ``episode_seed``'s layout; a policy with ``bind(perception)``), a shipped learned policy's name
+    (``policies/<profile>-<name>/``) or the path of an exported folder."""
+    source = resolve(spec, profile)
+    if source.kind == "baseline":
         if spec in ("greedy", "greedy-cover"):
             return GreedyAgentPolicy(profile, index, seed=seed, cover=spec == "greedy-cover")
+        if spec == "planner":
+            if episode_seed is None:
+                raise PolicyError("the planner plans from the episode's layout: give the episode seed "
+                                  f"(or fly one of {', '.join(OBS_ONLY_POLICIES)} or an exported actor folder).")
+            return PlannerAgentPolicy(profile, index, episode_seed)
         from hgam_fly.baselines.base import RandomPolicy
 
         return OneWorldPolicy(RandomPolicy(profile, seed=seed), profile, index)
-    if spec == "planner":
-        if episode_seed is None:
-            raise PolicyError("the planner plans from the episode's layout: give the episode seed "
-                              f"(or fly one of {', '.join(OBS_ONLY_POLICIES)} or an exported actor folder).")
-        return PlannerAgentPolicy(profile, index, episode_seed)
-    from hgam_fly.runtime.actors import shipped_policy_dir
-
-    shipped = shipped_policy_dir(spec, profile)
-    if shipped is not None:
-        return ExportedActorPolicy(shipped, profile, index, name=spec)
-    path = Path(spec)
-    if (path / "manifest.json").is_file():
-        return ExportedActorPolicy(path, profile, index)
+    if source.kind == "actors":
+        shipped = source.path != Path(spec)
+        return ExportedActorPolicy(source.path, profile, index, name=spec if shipped else None)
     raise PolicyError(
-        f"Unknown agent policy {spec!r} for profile {profile.name!r}: give one of {', '.join(OBS_ONLY_POLICIES)}, "
-        f"a shipped learned policy (policies/{profile.name}-<name>/), or an exported folder with manifest.json "
-        "(`hgam-fly export`); a training checkpoint must be exported first.")
+        f"{spec}: a training run or checkpoint cannot fly on a companion computer; export its actors first "
+        "(`hgam-fly export --checkpoint RUN --out FOLDER`) and fly FOLDER.")

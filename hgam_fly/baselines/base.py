@@ -1,4 +1,6 @@
-"""The policy interface every baseline (and, later, every learned actor) follows.
+"""The policy interface every baseline and learned actor follows, and the random floor.
+
+Names are resolved by :mod:`hgam_fly.registry`.
 
 A policy acts on a whole batch at once:
 
@@ -16,8 +18,6 @@ from typing import Protocol
 
 import numpy as np
 
-from hgam_fly.errors import PolicyError
-
 
 class Policy(Protocol):
     name: str
@@ -25,52 +25,6 @@ class Policy(Protocol):
     def reset(self, env, envs: np.ndarray) -> None: ...
 
     def act(self, env, obs) -> np.ndarray: ...
-
-
-def policy_names() -> tuple[str, ...]:
-    return ("greedy", "greedy-cover", "planner", "random")
-
-
-def make_policy(name: str, profile) -> Policy:
-    """A policy by name or path.
-
-    ``greedy``, ``planner``, ``random``; a learned algorithm's name (``hgam``) for the policy shipped
-    in ``policies/<profile>-<name>/``; an exported folder (with ``manifest.json``); or a training run
-    folder / checkpoint file (its actors, run in eager mode).
-    """
-    if name == "greedy":
-        from hgam_fly.baselines.greedy import GreedyPolicy
-
-        return GreedyPolicy(profile)
-    if name == "greedy-cover":
-        from hgam_fly.baselines.cover import CoverPolicy
-
-        return CoverPolicy(profile)
-    if name == "planner":
-        from hgam_fly.baselines.planner import PlannerPolicy
-
-        return PlannerPolicy(profile)
-    if name == "random":
-        return RandomPolicy(profile)
-    from pathlib import Path
-
-    from hgam_fly.runtime.actors import ActorPolicy, shipped_policy_dir
-
-    shipped = shipped_policy_dir(name, profile)
-    if shipped is not None:
-        return ActorPolicy(shipped, profile, name=name)
-    path = Path(name)
-    if (path / "manifest.json").is_file():
-        return ActorPolicy(path, profile)
-    if path.exists():
-        from hgam_fly.learning.policy import CheckpointPolicy
-
-        return CheckpointPolicy(path, profile)
-    raise PolicyError(
-        f"Unknown policy {name!r} for profile {profile.name!r}. Non-learned policies: {', '.join(policy_names())}; "
-        f"learned ones by name when policies/{profile.name}-<name>/ is shipped, or by path to an exported folder "
-        "or a training run."
-    )
 
 
 class RandomPolicy:

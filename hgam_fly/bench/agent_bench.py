@@ -11,7 +11,7 @@ holds to the certified velocity: the world's encoder, the policy, the CBF-QP):
   numba and torch, and flies one agent per UAV through a mission in process, with no MAVLink
   and no simulator: every step each agent's perception takes what its vehicle would send
   (LOCAL_POSITION_NED, the mission payload and laser scan, its mates' HGAM_TEAM_STATE) from a
-  :class:`~hgam_fly.sim.mission.MissionWorld`, the agent decides, and each UAV moves by its
+  :class:`~hgam_fly.mission.world.MissionWorld`, the agent decides, and each UAV moves by its
   certified velocity for one step (kinematic). This is the figure the issue sets (p99 on one
   core); it is the decision alone, nothing else runs on that core but what the machine runs.
 - **mission** (``mission=True``): ``hgam-fly sim``'s whole mission, one agent process per UAV
@@ -151,7 +151,7 @@ def run_one_core_bench(policy: str = "greedy", profile: str = "paper-2m1c", seed
 
 def _fly_in_process(spec: str, profile: str, seed: int, steps: int, idle_s: float) -> dict[str, Any]:
     from hgam_fly.agent.agent import Agent, AgentConfig
-    from hgam_fly.sim.mission import MissionWorld
+    from hgam_fly.mission.world import MissionWorld
 
     load0 = os.getloadavg()[0]
     first = Agent(AgentConfig(index=0, profile=profile, policy=spec, seed=seed))
@@ -218,7 +218,7 @@ PARTS = ("perception", "policy", "safety")
 def run_mission_bench(policy: str = "greedy", profile: str = "paper-2m1c", seed: int = 0,
                       tlog_dir: str = str(BENCH_DIR)) -> dict[str, Any]:
     """Decision latency as the agents measured it during one whole mission over MAVLink."""
-    from hgam_fly.agent.team import fly_mission
+    from hgam_fly.sim.team import fly_mission
 
     spec, note = resolve_policy(policy, profile)
     load0 = os.getloadavg()[0]

@@ -7,7 +7,7 @@
 
 ``eval`` is :func:`hgam_fly.evaluation.runner.evaluate` (what ``hgam-fly eval`` runs: the batched
 env, kinematic motion, the policy acting on all UAVs at once); ``sim`` is
-:func:`hgam_fly.agent.team.fly_mission` per seed (what ``hgam-fly sim`` runs: PX4-like vehicles
+:func:`hgam_fly.sim.team.fly_mission` per seed (what ``hgam-fly sim`` runs: PX4-like vehicles
 in lockstep, one agent process per UAV flying the policy through the safety layer). Both use
 episode seeds ``seed .. seed + episodes - 1``, i.e. the same layouts. The gap of a metric is
 ``(sim mean - eval mean) / eval mean``; the issue's target is within 5% for C and D.
@@ -34,10 +34,10 @@ LABELS = {"C": "C", "omega": "ω", "upsilon": "υ", "D": "D", "F": "F"}
 def run_gap_bench(policy: str = "greedy", profile: str = "paper-2m1c", episodes: int = 20, seed: int = 0,
                   tlog_dir: str = "runs/bench-gap", progress: Callable[[str], None] | None = None,
                   decompose: bool = True) -> dict[str, Any]:
-    from hgam_fly.agent.team import fly_mission
-    from hgam_fly.baselines import make_policy
     from hgam_fly.evaluation.runner import evaluate
     from hgam_fly.profile import load_profile
+    from hgam_fly.registry import make_policy
+    from hgam_fly.sim.team import fly_mission
 
     prof = load_profile(profile)
     t0 = time.perf_counter()
@@ -77,9 +77,9 @@ def evaluate_with_safety(profile, policy: str, episodes: int, seed: int, motion:
     the agents' safety layer; one row per episode (seed, steps, cause, metrics)."""
     import numpy as np
 
-    from hgam_fly.baselines import make_policy
     from hgam_fly.bench.safety_bench import BatchedSafetyLayer
     from hgam_fly.env.batched import BatchedEnv
+    from hgam_fly.registry import make_policy
 
     env = BatchedEnv(profile, num_envs=episodes, seed=seed, motion=motion, auto_reset=False)
     obs = env.reset(seeds=np.arange(seed, seed + episodes, dtype=np.int64))

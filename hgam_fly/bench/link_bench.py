@@ -56,7 +56,7 @@ class FrameFuzzer:
     """Random and mutated MAVLink frames for the hgam dialect, deterministic for a seed."""
 
     def __init__(self, seed: int = 0, target_system: int = 1) -> None:
-        from hgam_fly.sim.dialect import load_dialect
+        from hgam_fly.link.dialect import load_dialect
 
         self.rng = random.Random(seed)
         self.m = load_dialect()
@@ -180,8 +180,8 @@ def run_fuzz(n: int = 100_000, seed: int = 0, burst: int = 200, check_every: int
     ``counters``, ``pings_answered`` / ``pings_sent``, ``alive`` (answered the final request),
     ``crashed`` (an exception escaped; it is re-raised), ``frames_per_s``.
     """
-    from hgam_fly.sim.client import VehicleLink
-    from hgam_fly.sim.errors import LinkTimeoutError
+    from hgam_fly.errors import LinkTimeoutError
+    from hgam_fly.link.client import VehicleLink
     from hgam_fly.sim.runner import SimConfig, Simulator
 
     fleet = (fleet_factory or _default_fleet)(2)
@@ -340,12 +340,12 @@ class _SyntheticPayload:
     """Fixed mission payload (5 PoIs in view) so that the HGAM_* streams run in the benchmark."""
 
     def __init__(self) -> None:
-        from hgam_fly.sim.payload import PoiView
+        from hgam_fly.mission.payload import PoiView
 
         self._pois = PoiView(ids=np.arange(5), pos=np.full((5, 2), 3.0), remaining=np.full(5, 0.5))
 
     def payload(self, i: int, time_s: float) -> Any:
-        from hgam_fly.sim.payload import MissionPayload
+        from hgam_fly.mission.payload import MissionPayload
 
         return MissionPayload(step=int(time_s * 2), pos_xy=(1.0, 2.0), energy_remaining=50.0, energy_charged=0.0,
                               energy_consumed=10.0, pois=self._pois)
@@ -355,7 +355,7 @@ class _SyntheticPayload:
 
 
 def _synthetic_lasers(i: int, time_s: float) -> Any:
-    from hgam_fly.sim.payload import LaserScan
+    from hgam_fly.mission.payload import LaserScan
 
     return LaserScan(ranges_m=np.full(16, 20.0), increment_deg=22.5, max_m=40.0)
 

@@ -4,11 +4,11 @@
     result = run_relay_bench(seeds=range(5), loss=0.3, latency_s=0.3)
     print(format_relay_bench(result))
 
-Each seed is one whole mission over MAVLink (:func:`hgam_fly.agent.team.fly_mission`, lockstep,
+Each seed is one whole mission over MAVLink (:func:`hgam_fly.sim.team.fly_mission`, lockstep,
 one agent process per UAV) flown twice: with the simulator's nominal relay (``SimConfig``:
 50 ms latency, 20 ms jitter, no loss) and with ``loss`` of every copy lost and ``latency_s``
 latency (the same jitter). The figures are C and D per seed and their means, and the relative
-drop of mean C, ``(C_nominal - C_degraded) / C_nominal`` (issue 5's target: at most 10% at
+drop of mean C, ``(C_nominal - C_degraded) / C_nominal`` (the figure to hold: at most 10% at
 30% loss and 300 ms). Team mates' states reach each agent only through the relay; its own
 mission payload and lasers do not go through it.
 """
@@ -25,7 +25,7 @@ import numpy as np
 def run_relay_bench(seeds: Iterable[int] = range(5), policy: str = "greedy", profile: str = "paper-2m1c",
                     loss: float = 0.3, latency_s: float = 0.3, tlog_dir: str | Path = "runs/bench-relay",
                     progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    from hgam_fly.agent.team import fly_mission
+    from hgam_fly.sim.team import fly_mission
 
     links = {"nominal": {}, "degraded": {"relay_loss": loss, "relay_latency_s": latency_s}}
     rows = []

@@ -53,8 +53,8 @@ class BatchedSafetyLayer:
     previous certified setpoint is kept in ``setpoint`` (B, U, 2), east/north m/s."""
 
     def __init__(self, env, motion: str, world: str = "paper", airframe: str = "sih-quad"):
+        from hgam_fly.dynamics.airframe import load_airframe, load_world_scale
         from hgam_fly.safety.cbf import SafetyFilter, mission_safety_params
-        from hgam_fly.sim.airframe import load_airframe, load_world_scale
 
         scale = load_world_scale(world)
         self.env, self.motion, self.profile = env, motion, env.profile

@@ -27,14 +27,14 @@ from typing import Any
 import numpy as np
 
 from hgam_fly.errors import EnvUsageError
-from hgam_fly.sim.fleet import Fleet
-from hgam_fly.sim.fleet_api import (
+from hgam_fly.link.px4 import (
     MAV_CMD_DO_SET_MODE,
     MAV_FRAME_LOCAL_NED,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     PX4_MAIN,
     TYPEMASK_VELOCITY_NED,
 )
+from hgam_fly.sim.fleet import Fleet
 
 BENCH_ALT_M = 10.0
 BENCH_SPEED_M_S = 5.0

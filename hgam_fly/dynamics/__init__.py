@@ -5,9 +5,11 @@ A motion model has one method, ``move(state, actions, envs) -> moved``: it updat
 flew ``(B, U)``. The world never looks inside it: ``kinematic`` is the paper's fixed-length step,
 ``multirotor`` the simulator's vehicle dynamics and velocity controller, ``external`` positions
 set from outside (the simulator's vehicles, an autopilot's telemetry; :mod:`.external`), all
-built by ``make_motion``.
+built by ``make_motion`` (:mod:`.motion`). ``airframe`` reads the airframe files
+(``sim/airframes/*.yaml``) and sim world files (``sim/worlds/*.yaml``) the multirotor model flies.
 """
 
-from hgam_fly.dynamics.kinematic import KinematicMotion, MotionModel, make_motion
+from hgam_fly.dynamics.kinematic import KinematicMotion
+from hgam_fly.dynamics.motion import MotionModel, make_motion
 
 __all__ = ["KinematicMotion", "MotionModel", "make_motion"]

@@ -48,13 +48,12 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+# hgam_fly.dynamics.airframe is a leaf module (schema and loader, no simulator code), so the dynamics
+# depending on it keeps dependencies pointing one way: dynamics <- sim.
+from hgam_fly.dynamics.airframe import Airframe, WorldScale, load_airframe, load_world_scale
 from hgam_fly.dynamics.kinematic import headings
 from hgam_fly.errors import EnvUsageError
 from hgam_fly.profile import Profile
-
-# hgam_fly.sim.airframe is a leaf module (schema and loader, no simulator code), so the dynamics
-# depending on it keeps dependencies pointing one way: dynamics <- sim.
-from hgam_fly.sim.airframe import Airframe, WorldScale, load_airframe, load_world_scale
 
 # Controller parameters the kernel reads, as columns of the params matrix (PX4 names and units).
 CONTROL_PARAMS = (

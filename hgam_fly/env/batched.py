@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hgam_fly.dynamics.kinematic import check_actions, make_motion
+from hgam_fly.dynamics.motion import check_actions, make_motion
 from hgam_fly.errors import EnvUsageError
 from hgam_fly.profile import NewPoisEvent, ObstacleEvent, Profile, UavLostEvent
 from hgam_fly.world.layout import (

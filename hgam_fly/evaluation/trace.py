@@ -89,8 +89,8 @@ class TraceRecorder:
         return EpisodeTrace(
             policy=policy, profile=env.profile.name, seed=self.seed, pos=np.array(self.pos),
             roles=roles,
-            charge_target=np.array(self.targets).reshape(-1, c),
-            charge_stored=np.array(self.stored).reshape(-1, c),
+            charge_target=np.array(self.targets, np.int64).reshape(len(self.targets), c),
+            charge_stored=np.array(self.stored, np.float64).reshape(len(self.stored), c),
             poi_pos=s.poi_pos[b].copy(), poi_data0=s.poi_data0[b].copy(),
             poi_data=s.poi_data[b].copy(), poi_on=s.poi_on[b].copy(),
             cylinders=s.cyl[b][s.cyl_on[b]].copy(), boxes=s.box[b][s.box_on[b]].copy(),

@@ -21,6 +21,7 @@ import torch
 from hgam_fly.baselines.steering import Shield
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.errors import PolicyError
+from hgam_fly.jsonio import write_json
 from hgam_fly.learning.policy import CheckpointPolicy
 from hgam_fly.profile import load_profile
 from hgam_fly.runtime.actors import MANIFEST_FORMAT, load_actors, profile_fingerprint, read_manifest, sha256_file
@@ -113,9 +114,7 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
         "parity_max_abs_diff": worst,
         "parity_samples": int(sum(len(recorded[r][0]) for r in roles)),
     }
-    tmp = out / ".manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=2) + "\n")
-    os.replace(tmp, out / "manifest.json")
+    write_json(out / "manifest.json", manifest)
     load_actors(out, profile)   # everything written loads back and verifies
     return manifest
 
@@ -140,7 +139,5 @@ def add_numpy_weights(folder: str | Path, profile_name: str | None = None) -> di
     manifest = read_manifest(folder, profile)
     actors = load_actors(folder, profile).actors
     manifest["files"].update(write_numpy_weights(folder, actors, observation_specs(profile)))
-    tmp = folder / ".manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=2) + "\n")
-    os.replace(tmp, folder / "manifest.json")
+    write_json(folder / "manifest.json", manifest)
     return manifest

@@ -11,7 +11,6 @@ log interval, self-explaining columns), TensorBoard events (when ``tensorboard``
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import shutil
@@ -24,6 +23,7 @@ import torch
 
 from hgam_fly.baselines.steering import Shield
 from hgam_fly.env.batched import BatchedEnv
+from hgam_fly.jsonio import write_json
 from hgam_fly.learning.algos import explores_by_sampling, make_learner
 from hgam_fly.learning.ddpg import DdpgSettings
 from hgam_fly.learning.maac import MaacSettings
@@ -217,7 +217,7 @@ class Trainer:
         self.shield = Shield.from_profile(self.profile) if cfg.shield else None
         self.teacher = None
         if cfg.teacher:
-            from hgam_fly.baselines import make_policy
+            from hgam_fly.registry import make_policy
 
             if cfg.teacher_rescue_battery:
                 from hgam_fly.baselines.cover import CoverPolicy
@@ -376,7 +376,7 @@ class Trainer:
     def collect_demonstrations(self) -> None:
         """Fill the replay with the demonstrator's episodes (flagged ``demo``), then warm the
         actors up by behaviour cloning and the critics by evaluating the cloned policy."""
-        from hgam_fly.baselines import make_policy
+        from hgam_fly.registry import make_policy
 
         c = self.cfg
         teacher = make_policy(c.demo_policy, self.profile)
@@ -475,7 +475,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
     tr = Trainer(cfg)
     if resume and (tr.out / "checkpoint.pt").exists():
         tr.load()
-    (tr.out / "config.json").write_text(json.dumps(asdict(cfg), indent=2) + "\n")
+    write_json(tr.out / "config.json", asdict(cfg))
     writer = _tensorboard(tr.out)
     csv_path = tr.out / "progress.csv"
     fields = ["env_steps", "updates", "episodes", "wall_s", "charts/C", "charts/omega", "charts/upsilon", "charts/D",

@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN
+from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN
 
 AUTO, OFFBOARD = PX4_MAIN["AUTO"], PX4_MAIN["OFFBOARD"]
 TAKEOFF, LOITER, RTL, LAND = PX4_AUTO_SUB["TAKEOFF"], PX4_AUTO_SUB["LOITER"], PX4_AUTO_SUB["RTL"], PX4_AUTO_SUB["LAND"]

@@ -38,7 +38,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from hgam_fly.sim.errors import SimConfigError
+from hgam_fly.errors import SimConfigError
 
 
 class ClockHost(Protocol):

@@ -54,13 +54,14 @@ from typing import Any
 
 import numpy as np
 
-from hgam_fly.sim.dialect import load_dialect
-from hgam_fly.sim.errors import SimConfigError
-from hgam_fly.sim.fleet_api import FleetApi, VehicleSnapshot, encode_custom_mode
-from hgam_fly.sim.framing import IFLAG_SIGNED, MAGIC_V2, FrameDecoder, FramePacker, split_frames
-from hgam_fly.sim.payload import MISSION_STEP_MESSAGES, LaserProvider, PayloadProvider, SharedState
-from hgam_fly.sim.signing import ALLOW_UNSIGNED, setup_signing
-from hgam_fly.sim.tlog import TlogWriter
+from hgam_fly.errors import SimConfigError
+from hgam_fly.link.dialect import load_dialect
+from hgam_fly.link.framing import IFLAG_SIGNED, MAGIC_V2, FrameDecoder, FramePacker, split_frames
+from hgam_fly.link.px4 import encode_custom_mode
+from hgam_fly.link.signing import ALLOW_UNSIGNED, setup_signing
+from hgam_fly.link.tlog import TlogWriter
+from hgam_fly.mission.payload import MISSION_STEP_MESSAGES, LaserProvider, PayloadProvider, SharedState
+from hgam_fly.sim.fleet_api import FleetApi, VehicleSnapshot
 
 log = logging.getLogger(__name__)
 

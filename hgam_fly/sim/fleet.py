@@ -50,12 +50,10 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError
 
+from hgam_fly.dynamics.airframe import INT_PARAMS, Airframe, AutopilotSpec, load_airframe
 from hgam_fly.dynamics.multirotor import MultirotorBodies, param_order
 from hgam_fly.errors import EnvUsageError
-from hgam_fly.sim import autopilot
-from hgam_fly.sim.airframe import INT_PARAMS, Airframe, AutopilotSpec, load_airframe
-from hgam_fly.sim.autopilot import FAILSAFES, FS_NONE, RTL_LAND, STATE_FIELDS
-from hgam_fly.sim.fleet_api import (
+from hgam_fly.link.px4 import (
     ARM_DISARM_FORCE,
     LANDED_IN_AIR,
     LANDED_LANDING,
@@ -83,8 +81,10 @@ from hgam_fly.sim.fleet_api import (
     TYPEMASK_VEL,
     TYPEMASK_YAW,
     TYPEMASK_YAW_RATE,
-    VehicleSnapshot,
 )
+from hgam_fly.sim import autopilot
+from hgam_fly.sim.autopilot import FAILSAFES, FS_NONE, RTL_LAND, STATE_FIELDS
+from hgam_fly.sim.fleet_api import VehicleSnapshot
 
 AUTO, OFFBOARD = PX4_MAIN["AUTO"], PX4_MAIN["OFFBOARD"]
 TAKEOFF, LOITER, RTL, LAND = PX4_AUTO_SUB["TAKEOFF"], PX4_AUTO_SUB["LOITER"], PX4_AUTO_SUB["RTL"], PX4_AUTO_SUB["LAND"]

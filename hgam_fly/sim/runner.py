@@ -15,23 +15,19 @@ relay, send every endpoint's due telemetry (and, in lockstep, announce the new s
 :mod:`hgam_fly.sim.endpoint` for ports, streams and what is counted.
 
 With a mission profile (``run_sim(profile="paper-2m1c", episode_seed=0)``, ``hgam-fly sim
---profile paper-2m1c``) the mission world (:class:`hgam_fly.sim.mission.MissionWorld`) runs beside
+--profile paper-2m1c``) the mission world (:class:`hgam_fly.mission.world.MissionWorld`) runs beside
 the vehicles: they start at the mission's start positions, fenced by its walls; each step
-ends with :meth:`~hgam_fly.sim.mission.MissionWorld.sync` (the world steps every ``step_s`` of
+ends with :meth:`~hgam_fly.mission.world.MissionWorld.sync` (the world steps every ``step_s`` of
 simulated time), the endpoints send its payload (HGAM_MISSION_STATUS, HGAM_POIS_IN_VIEW, the team
 relay's HGAM_TEAM_STATE) and laser ranges (OBSTACLE_DISTANCE), the run ends with the episode
 (``SimConfig.stop_at_mission_end``) and the report carries the paper's five metrics.
 
 Every :func:`run_sim` writes one .tlog per vehicle (``vehicle-<sysid>.tlog``) under
 ``tlog_dir/<run stamp>/``; ``mavlogdump.py --types LOCAL_POSITION_NED FILE`` reads them.
-
-``add_sim_arguments`` / ``cmd_sim`` are the ``hgam-fly sim`` command line (``--no-agents``: the
-vehicles alone, waiting for any MAVLink client).
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import select
 import threading
@@ -43,31 +39,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hgam_fly.errors import SimConfigError, SimError
+from hgam_fly.link.tlog import TlogWriter, new_run_dir
+from hgam_fly.mission.payload import LaserProvider, PayloadProvider
+from hgam_fly.mission.relay import TeamRelay
 from hgam_fly.sim.clock import LockstepClock, RealTimeClock
-from hgam_fly.sim.endpoint import DEFAULT_STREAM_HZ, EndpointConfig, EndpointCounters, PortPlan, VehicleEndpoint
-from hgam_fly.sim.errors import SimConfigError, SimError
-from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN, FleetApi
-from hgam_fly.sim.payload import LaserProvider, PayloadProvider
-from hgam_fly.sim.relay import TeamRelay
-from hgam_fly.sim.tlog import TlogWriter, new_run_dir
+from hgam_fly.sim.endpoint import EndpointConfig, EndpointCounters, PortPlan, VehicleEndpoint
+from hgam_fly.sim.fleet_api import FleetApi
 
 if TYPE_CHECKING:
+    from hgam_fly.mission.world import MissionOutcome, MissionWorld
     from hgam_fly.profile import Profile
-    from hgam_fly.sim.mission import MissionOutcome, MissionWorld
 
 DEFAULT_TLOG_DIR = Path("runs") / "sim"
 REALTIME_PERIOD_S = 0.01   # 100 Hz loop: commands answered within 10 ms, streams up to 100 Hz
 LOCKSTEP_PERIOD_S = 0.02   # 50 Hz: the control period agents decide at
-_MAIN_NAMES = {v: k for k, v in PX4_MAIN.items()}
-_SUB_NAMES = {v: k for k, v in PX4_AUTO_SUB.items()}
-
-
-def mode_name(main: int, sub: int) -> str:
-    """PX4's name for a (main, sub) mode: ``OFFBOARD``, ``AUTO.LOITER`` (Hold), ..."""
-    name = _MAIN_NAMES.get(main, f"MODE{main}")
-    if main == PX4_MAIN["AUTO"]:
-        return f"AUTO.{_SUB_NAMES.get(sub, sub)}"
-    return name
 
 
 @dataclass
@@ -142,7 +128,7 @@ class SimReport:
 class Simulator:
     """The fleet behind one endpoint per vehicle, stepped by a real-time or lockstep clock.
 
-    ``mission``: a :class:`~hgam_fly.sim.mission.MissionWorld` synced after every fleet step; it
+    ``mission``: a :class:`~hgam_fly.mission.world.MissionWorld` synced after every fleet step; it
     also provides the payload and the lasers unless ``payload`` / ``lasers`` are given."""
 
     def __init__(self, fleet: FleetApi, config: SimConfig | None = None, *, payload: PayloadProvider | None = None,
@@ -358,8 +344,8 @@ def make_fleet(team: str = "2m1c", airframe: str | Path = "sih-quad", world: str
     start (default: the fleet's start row at the origin); ``geofence_ned_m`` (6,): the fence box
     (default none). A mission world gives both: :meth:`MissionWorld.start_ned_m` and
     :attr:`MissionWorld.geofence_ned_m`."""
+    from hgam_fly.dynamics.airframe import load_world_scale
     from hgam_fly.profile import parse_team
-    from hgam_fly.sim.airframe import load_world_scale
     from hgam_fly.sim.fleet import Fleet
 
     scale = load_world_scale(world)
@@ -394,20 +380,20 @@ def run_sim(team: str | None = None, base_port: int | None = None, realtime: boo
 
     ``airframe`` / ``world``: shipped names or YAML paths (``sim/airframes``, ``sim/worlds``); the
     world file gives the geodetic origin. ``signing_key``: 32 key bytes, or the path of a key file
-    (:func:`hgam_fly.sim.signing.load_signing_key`).
+    (:func:`hgam_fly.link.signing.load_signing_key`).
     Logs go to ``tlog_dir/<YYYYmmdd-HHMMSS>/vehicle-<sysid>.tlog``. ``fleet`` replaces the real
     fleet (tests); ``on_start`` is called once the sockets are bound, before the first step.
     """
-    from hgam_fly.sim.signing import load_signing_key
+    from hgam_fly.link.signing import load_signing_key
 
     key = signing_key
     if isinstance(signing_key, (str, Path)):
         key = load_signing_key(signing_key)
-    from hgam_fly.sim.airframe import load_world_scale
+    from hgam_fly.dynamics.airframe import load_world_scale
 
     mission = None
     if profile is not None:
-        from hgam_fly.sim.mission import MissionWorld
+        from hgam_fly.mission.world import MissionWorld
 
         mission = MissionWorld(profile, episode_seed, world=world, team=team)
         team = str(mission.profile.team)
@@ -430,109 +416,3 @@ def run_sim(team: str | None = None, base_port: int | None = None, realtime: boo
 
 
 # ---------------------------------------------------------------------------- command line
-
-def _host_port(text: str) -> tuple[str, int]:
-    host, _, port = text.rpartition(":")
-    try:
-        return (host or "127.0.0.1"), int(port)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not HOST:PORT, e.g. 127.0.0.1:14550") from None
-
-
-def _rate(text: str) -> tuple[str, float]:
-    name, _, hz = text.partition("=")
-    name = name.strip().upper()
-    if name not in DEFAULT_STREAM_HZ:
-        raise argparse.ArgumentTypeError(f"unknown stream {name!r}; streams are {', '.join(DEFAULT_STREAM_HZ)}")
-    try:
-        return name, float(hz)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not NAME=HZ, e.g. LOCAL_POSITION_NED=50") from None
-
-
-def add_sim_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``hgam-fly sim``."""
-    parser.add_argument("--uavs", default=None,
-                        help="team <M>m<C>c: M mission UAVs, C charging UAVs (default: the profile's team, else 2m1c)")
-    parser.add_argument("--no-agents", action="store_true",
-                        help="run the vehicles alone: any MAVLink client (MAVSDK, MAVProxy, QGC) can fly them")
-    parser.add_argument("--lockstep", action="store_true",
-                        help="lockstep clock: time advances when every vehicle's client is done with the step")
-    parser.add_argument("--duration", type=float, default=None, help="simulated seconds to run (default: until Ctrl-C)")
-    parser.add_argument("--period", type=float, default=None,
-                        help=f"control period in s (default {REALTIME_PERIOD_S} real time, "
-                             f"{LOCKSTEP_PERIOD_S} lockstep)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--base-port", type=int, default=None,
-                        help="vehicle i sends to BASE+stride*i (default 14540, or 15540 for teams over 10)")
-    parser.add_argument("--bind-base-port", type=int, default=None,
-                        help="vehicle i binds BIND+stride*i (default 14580, or 16540 for teams over 10; 0: any)")
-    parser.add_argument("--port-stride", type=int, default=1, help="ports between vehicles (ArduPilot SITL style: 10)")
-    parser.add_argument("--bind", default="127.0.0.1", help="address the vehicles bind (default loopback only)")
-    parser.add_argument("--remote-host", default="127.0.0.1", help="address the vehicles send to")
-    parser.add_argument("--gcs", type=_host_port, action="append", default=[], metavar="HOST:PORT",
-                        help="also stream every vehicle to this address, e.g. QGroundControl at 127.0.0.1:14550")
-    parser.add_argument("--signing-key", type=Path, default=None, metavar="FILE",
-                        help="MAVLink 2 signing key file (32 bytes, 64 hex digits or a passphrase)")
-    parser.add_argument("--tlog-dir", type=Path, default=DEFAULT_TLOG_DIR, help="where the per-vehicle .tlog go")
-    parser.add_argument("--stream-rate", type=_rate, action="append", default=[], metavar="NAME=HZ",
-                        help="telemetry rate, e.g. LOCAL_POSITION_NED=50 (0 turns a stream off)")
-    parser.add_argument("--airframe", default="sih-quad", help="airframe name or YAML file (default sih-quad)")
-    parser.add_argument("--world", default="paper", help="sim world file: scale and geodetic origin (default paper)")
-    parser.add_argument("--profile", default=None, metavar="NAME|FILE",
-                        help="run this mission profile's world beside the vehicles (e.g. paper-2m1c): PoIs, mission "
-                             "energy, charging, collisions; the run ends with the episode and prints its metrics")
-    parser.add_argument("--episode-seed", type=int, default=0,
-                        help="with --profile: which episode (layout of PoIs and obstacles) to fly (default 0)")
-
-
-def cmd_sim(args: argparse.Namespace) -> int:
-    """``hgam-fly sim --no-agents``: run the vehicles, print where to connect and a status line."""
-    from rich.console import Console
-
-    console = Console(stderr=True, soft_wrap=True)
-    if not args.no_agents:
-        raise SimConfigError("flying agents beside the simulator is not available yet; "
-                             "pass --no-agents to run the vehicles alone and fly them with any MAVLink client.")
-
-    def on_start(sim: Simulator) -> None:
-        clock = "lockstep" if args.lockstep else "real time"
-        team = str(sim.mission.profile.team) if sim.mission is not None else (args.uavs or "2m1c")
-        console.print(f"[bold]{len(sim.endpoints)} vehicles[/bold] ({team}), {clock}, "
-                      f"period {sim.clock.period_s * 1e3:.0f} ms, signing {'on' if args.signing_key else 'off'}")
-        for ep in sim.endpoints:
-            console.print(f"  vehicle {ep.index} (system {ep.sysid}): {ep.bound[0]}:{ep.bound[1]} -> "
-                          f"{ep.remote[0]}:{ep.remote[1]}")
-        p0 = sim.endpoints[0].remote[1]
-        console.print(f"  MAVSDK: udpin://0.0.0.0:{p0}   MAVProxy: mavproxy.py --master=udpin:127.0.0.1:{p0}   "
-                      "QGroundControl: add --gcs 127.0.0.1:14550")
-        if sim.tlogs:
-            console.print(f"  logs: {sim.tlogs[0].path.parent}/")
-        if sim.mission is not None:
-            m = sim.mission
-            layers = ", ".join(f"{a:.0f}" for a in m.altitudes_m)
-            console.print(f"  mission {m.profile.name}, episode seed {m.episode_seed}: {m.profile.world.max_steps} "
-                          f"steps of {m.step_s} s; altitude layers (m above ground, vehicle order): {layers}")
-
-    def progress(sim: Simulator) -> None:
-        parts = []
-        for i, ep in enumerate(sim.endpoints[:6]):
-            s = sim.fleet.snapshot(i)
-            parts.append(f"{ep.sysid}:{mode_name(s.main_mode, s.sub_mode)}{'*' if s.armed else ''} "
-                         f"({s.pos_ned_m[0]:.1f},{s.pos_ned_m[1]:.1f},{s.pos_ned_m[2]:.1f}) {s.battery_remaining:.0%}")
-        more = f" +{len(sim.endpoints) - 6}" if len(sim.endpoints) > 6 else ""
-        console.print(f"t={sim.clock.sim_time_s:7.1f} s | " + " | ".join(parts) + more, highlight=False)
-        if sim.mission is not None:
-            console.print("  " + sim.mission.status(), highlight=False)
-
-    report = run_sim(team=args.uavs, base_port=args.base_port, realtime=not args.lockstep,
-                     duration_s=args.duration, signing_key=args.signing_key, tlog_dir=args.tlog_dir,
-                     seed=args.seed, period_s=args.period, bind_base_port=args.bind_base_port,
-                     port_stride=args.port_stride, bind_host=args.bind, remote_host=args.remote_host,
-                     extra_remotes=tuple(args.gcs), stream_hz=dict(args.stream_rate), airframe=args.airframe,
-                     world=args.world, profile=args.profile, episode_seed=args.episode_seed,
-                     progress=progress, on_start=on_start)
-    console.print(report.summary())
-    for path in report.tlogs:
-        console.print(f"  {path}")
-    return 0

@@ -21,7 +21,7 @@ import select
 import time
 from dataclasses import dataclass, field
 
-from hgam_fly.sim.client import VehicleLink
+from hgam_fly.link.client import VehicleLink
 
 
 @dataclass

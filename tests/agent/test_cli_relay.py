@@ -17,7 +17,7 @@ def test_sim_passes_the_relay_options_to_the_mission(monkeypatch, tmp_path):
         return SimpleNamespace(metrics=metrics, steps=700, max_steps=700, cause="time limit", wall_s=1.0,
                                flight_wall_s=1.0, trace=None, run_dir=Path(tmp_path))
 
-    monkeypatch.setattr("hgam_fly.agent.team.fly_mission", fake_fly_mission)
+    monkeypatch.setattr("hgam_fly.sim.team.fly_mission", fake_fly_mission)
     assert main(["sim", "--uavs", "2m1c", "--policy", "greedy", "--relay-loss", "0.3", "--relay-latency", "0.3"]) == 0
     assert seen["relay_loss"] == 0.3 and seen["relay_latency_s"] == 0.3
     seen.clear()

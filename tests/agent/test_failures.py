@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hgam_fly.agent.team import fly_mission
+from hgam_fly.sim.team import fly_mission
 from tests.agent.test_flight import _children, _gone, _profile_copy
 from tests.sim.fakes import free_base_port
 

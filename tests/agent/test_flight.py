@@ -17,24 +17,25 @@ import pytest
 import yaml
 
 from hgam_fly.agent.agent import PHASES, Agent, AgentConfig
-from hgam_fly.agent.team import TeamError, fly_mission
 from hgam_fly.env.batched import BatchedEnv
+from hgam_fly.mission.world import MissionWorld
 from hgam_fly.profile import load_profile
 from hgam_fly.resources import resource_dir
-from hgam_fly.sim.mission import MissionWorld
 from hgam_fly.sim.runner import SimConfig, Simulator, make_fleet
+from hgam_fly.sim.team import TeamError, fly_mission
 from hgam_fly.world.observation import observation_specs
 from tests.sim.fakes import free_base_port
 
 
-def _profile_copy(tmp_path: Path, **world) -> Path:
-    """paper-2m1c with some ``world`` (and ``team``) fields changed, as a YAML file."""
+def _profile_copy(tmp_path: Path, name: str = "paper-2m1c-test", **world) -> Path:
+    """paper-2m1c with some ``world`` (and ``team``) fields changed, as a YAML file; under the name
+    ``paper-2m1c`` the shipped policies fit it."""
     raw = yaml.safe_load((resource_dir("mission_profiles") / "paper-2m1c.yaml").read_text())
     team = world.pop("team", None)
     if team is not None:
         raw["team"] = team
     raw["world"].update(world)
-    raw["name"] = "paper-2m1c-test"
+    raw["name"] = name
     path = tmp_path / "profile.yaml"
     path.write_text(yaml.safe_dump(raw))
     return path
@@ -160,20 +161,29 @@ def test_the_pre_planned_mission_flies_over_mavlink_too(tmp_path):
 
 
 @pytest.mark.slow
-def test_hgam_fly_sim_front_door_flies_a_short_mission(tmp_path, capsys):
-    """``hgam-fly sim --uavs 2m1c`` end to end (short horizon): metrics printed, run folder written."""
+def test_hgam_fly_sim_front_door_flies_a_short_mission_with_the_default_policy(tmp_path, capsys):
+    """``hgam-fly sim --uavs 2m1c`` end to end (short horizon), no --policy: the shipped HGAM flies,
+    metrics are printed, the run folder is written and the JSON is strict."""
     from hgam_fly.cli import main
 
-    profile = _profile_copy(tmp_path, max_steps=30)
+    profile = _profile_copy(tmp_path, name="paper-2m1c", max_steps=30)
     out_json = tmp_path / "sim.json"
-    code = main(["sim", "--uavs", "2m1c", "--profile", str(profile), "--policy", "greedy",
+    code = main(["sim", "--uavs", "2m1c", "--profile", str(profile),
                  "--tlog-dir", str(tmp_path / "runs"), "--json", str(out_json)])
     assert code == 0
-    printed = capsys.readouterr().out
-    assert "30/30 steps" in printed and "C " in printed
-    payload = json.loads(out_json.read_text())
+    captured = capsys.readouterr()
+    assert "30/30 steps" in captured.out and "C " in captured.out
+    assert "policy: hgam" in captured.err
+    payload = json.loads(out_json.read_text(), parse_constant=_refuse)
+    assert payload["policy"] == "hgam"
     episode = payload["episodes"][0]
     assert episode["steps"] == 30 and 0.0 <= episode["metrics"]["C"] <= 1.0
     run_dir = Path(episode["run_dir"])
-    assert (run_dir / "metrics.json").is_file() and (run_dir / "trajectory.png").is_file()
+    metrics = json.loads((run_dir / "metrics.json").read_text(), parse_constant=_refuse)
+    assert [a["policy"] for a in metrics["agents"]] == ["hgam"] * 3
+    assert (run_dir / "trajectory.png").is_file()
     assert len(list(run_dir.glob("*.tlog"))) == 3
+
+
+def _refuse(constant: str):
+    raise ValueError(f"{constant} is not JSON")

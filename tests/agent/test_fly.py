@@ -20,9 +20,10 @@ import numpy as np
 import pytest
 
 from hgam_fly.cli import main
-from hgam_fly.sim.airframe import load_world_scale
-from hgam_fly.sim.mission import MissionWorld
-from hgam_fly.sim.runner import SimConfig, Simulator, make_fleet, mode_name
+from hgam_fly.dynamics.airframe import load_world_scale
+from hgam_fly.link.px4 import mode_name
+from hgam_fly.mission.world import MissionWorld
+from hgam_fly.sim.runner import SimConfig, Simulator, make_fleet
 from tests.agent.test_flight import _children, _profile_copy
 from tests.sim.fakes import free_base_port
 
@@ -152,7 +153,7 @@ def test_a_vehicle_already_flying_is_flown_without_arm(vehicle, tmp_path):
 
 @pytest.mark.parametrize("vehicle", [(True, 12.0)], indirect=True)
 def test_when_the_pilot_takes_over_the_agent_stops_and_sends_nothing_more(vehicle, tmp_path):
-    from hgam_fly.sim.client import VehicleLink
+    from hgam_fly.link.client import VehicleLink
 
     profile = _profile_copy(tmp_path, max_steps=60)
     run_dir = tmp_path / "takeover"

@@ -16,9 +16,9 @@ from hgam_fly.agent.agent import layer_altitudes
 from hgam_fly.agent.perception import Perception, TrackingNoise
 from hgam_fly.agent.policy import load_agent_policy
 from hgam_fly.errors import PolicyError
-from hgam_fly.sim.client import VehicleLink
+from hgam_fly.link.client import VehicleLink
+from hgam_fly.mission.world import MissionWorld
 from hgam_fly.sim.endpoint import PortPlan, VehicleEndpoint
-from hgam_fly.sim.mission import MissionWorld
 from hgam_fly.world.observation import observation_specs
 from tests.sim.fakes import FakeFleet, free_base_port
 
@@ -167,7 +167,7 @@ def test_the_agent_imports_no_training_code():
     import subprocess
     import sys
 
-    code = ("import sys; from hgam_fly.agent.agent import Agent, AgentConfig; import hgam_fly.agent.team; "
+    code = ("import sys; from hgam_fly.agent.agent import Agent, AgentConfig; import hgam_fly.sim.team; "
             "Agent(AgentConfig(connect='udpin://127.0.0.1:1', index=2)); "
             "bad = sorted(m for m in sys.modules if m.startswith(('hgam_fly.learning', 'torch'))); "
             "assert not bad, bad")

@@ -9,7 +9,7 @@ import pytest
 
 from hgam_fly.agent.perception import Perception, TrackingNoise
 from hgam_fly.agent.tracking import NeighbourTracker, cv_process_noise
-from hgam_fly.sim.airframe import load_world_scale
+from hgam_fly.dynamics.airframe import load_world_scale
 
 
 def test_a_constant_velocity_track_is_predicted_across_a_gap():

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hgam_fly.baselines import make_policy
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.profile import load_profile
+from hgam_fly.registry import make_policy
 from hgam_fly.world.observation import observation_specs
 
 

@@ -10,11 +10,13 @@ import math
 import numpy as np
 import pytest
 
-from hgam_fly.baselines.base import make_policy
-from hgam_fly.baselines.planner import PlannerPolicy, _certify, _nav_graph, _nav_nodes, _route
+from hgam_fly.baselines.planner import PlannerPolicy
+from hgam_fly.baselines.planner.execution import certify
+from hgam_fly.baselines.planner.navmap import nav_graph, nav_nodes, plan_route
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.evaluation.runner import evaluate
 from hgam_fly.profile import Profile, load_profile
+from hgam_fly.registry import make_policy
 from hgam_fly.world.geometry import beam_directions
 
 SEEDS = [100000, 100001, 100002]
@@ -100,10 +102,10 @@ def test_a_leg_blocked_by_a_box_goes_round_the_grown_corners():
     # whose edges count 1.1 x, would give 2 * 3.92156 + 1.1 * 2.6006 = 10.7038: longer.)
     cyl, cyl_on = np.zeros((0, 3)), np.zeros(0, bool)
     box, box_on = np.array([[8.0, 8.0, 1.0, 1.0]]), np.ones(1, bool)
-    nodes, keep = _nav_nodes(cyl, cyl_on, box, box_on, (0.45, 0.3), 16.0, 16.0)
-    dist, nxt = _nav_graph(nodes, keep, cyl, cyl_on, box, box_on, 0.45, 0.1)
+    nodes, keep = nav_nodes(cyl, cyl_on, box, box_on, (0.45, 0.3), 16.0, 16.0)
+    dist, nxt = nav_graph(nodes, keep, cyl, cyl_on, box, box_on, 0.45, 0.1)
     out = np.zeros(len(nodes) + 2, np.int64)
-    length, n = _route(3.0, 8.0, 13.0, 8.0, nodes, keep, dist, nxt, cyl, cyl_on, box, box_on, 0.45, 0.45, out)
+    length, n = plan_route(3.0, 8.0, 13.0, 8.0, nodes, keep, dist, nxt, cyl, cyl_on, box, box_on, 0.45, 0.45, out)
     assert length == pytest.approx(10.5698, abs=1e-3)
     assert n == 2
     np.testing.assert_allclose(np.abs(nodes[out[:2]] - 8.0), 1.45045, atol=1e-5)
@@ -112,7 +114,7 @@ def test_a_leg_blocked_by_a_box_goes_round_the_grown_corners():
 def certify_one(x: float, y: float, heading) -> np.ndarray:
     dirs = beam_directions(16)
     out = np.zeros((1, 1, 2))
-    _certify(np.array([[[x, y]]]), np.array([[heading]], dtype=float), np.ones((1, 1), bool),
+    certify(np.array([[[x, y]]]), np.array([[heading]], dtype=float), np.ones((1, 1), bool),
              np.full((1, 1, 16), 4.0), np.zeros((1, 1, 16), bool), dirs, np.zeros((1, 0, 3)),
              np.zeros((1, 0), bool), np.zeros((1, 0, 4)), np.zeros((1, 0), bool), 16.0, 16.0, 0.13, 0.24, out)
     return out[0, 0]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hgam_fly.dynamics.external import ExternalMotion
-from hgam_fly.dynamics.kinematic import make_motion
+from hgam_fly.dynamics.motion import make_motion
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.errors import EnvUsageError
 from hgam_fly.world.step import allocate_state

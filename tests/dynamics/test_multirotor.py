@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from hgam_fly.dynamics.kinematic import make_motion
+from hgam_fly.dynamics.airframe import load_airframe
+from hgam_fly.dynamics.motion import make_motion
 from hgam_fly.dynamics.multirotor import MultirotorBodies, MultirotorMotion, body_params, layer_altitudes
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.errors import EnvUsageError
-from hgam_fly.sim.airframe import load_airframe
 
 AF = load_airframe("sih-quad")
 H = 1.0 / AF.simulation.physics_hz

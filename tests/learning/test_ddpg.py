@@ -73,7 +73,7 @@ def test_dagger_labels_every_transition_and_validation_keeps_the_best(tmp_path):
     tr = train(cfg)
     n = len(tr.replay)
     assert tr.replay.data["demo"][:n].all()
-    # round 1 acted with the learner half the time: there, the executed action is not the label
+    # the first DAgger round acted with the learner half the time: there, the executed action is not the label
     differ = np.abs(tr.replay.data["act"][:n] - tr.replay.data["label"][:n]).max(axis=(1, 2)) > 0.2
     assert 0.1 < differ.mean() < 0.95
     run = tmp_path / "run"

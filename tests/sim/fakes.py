@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from hgam_fly.sim.fleet_api import MAV_PARAM_TYPE_REAL32, PX4_AUTO_SUB, PX4_MAIN, VehicleSnapshot
+from hgam_fly.link.px4 import MAV_PARAM_TYPE_REAL32, PX4_AUTO_SUB, PX4_MAIN
+from hgam_fly.sim.fleet_api import VehicleSnapshot
 
 CMD_ARM = 400
 CMD_TAKEOFF = 22
@@ -261,7 +262,7 @@ class Rig:
     """A 2-vehicle simulator on the lockstep clock, ticked by hand, and a client of vehicle 0."""
 
     def __init__(self, config: Any = None, signing_key: bytes | None = None, **sim_kw: Any) -> None:
-        from hgam_fly.sim.client import VehicleLink
+        from hgam_fly.link.client import VehicleLink
         from hgam_fly.sim.runner import SimConfig, Simulator
 
         base = free_base_port(2)

@@ -11,10 +11,10 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from hgam_fly.errors import SimConfigError
+from hgam_fly.link.framing import FramePacker
+from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN, decode_custom_mode, encode_custom_mode
 from hgam_fly.sim.endpoint import EARTH_RADIUS_M, EndpointConfig, PortPlan
-from hgam_fly.sim.errors import SimConfigError
-from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN, decode_custom_mode, encode_custom_mode
-from hgam_fly.sim.framing import FramePacker
 from hgam_fly.sim.runner import SimConfig
 from tests.sim.fakes import Rig
 
@@ -280,7 +280,7 @@ def test_frames_with_our_own_system_id_are_ignored(rig):
 
 class _Payload:
     def payload(self, i, time_s):
-        from hgam_fly.sim.payload import CHARGING_RECEIVING, MissionPayload, PoiView
+        from hgam_fly.mission.payload import CHARGING_RECEIVING, MissionPayload, PoiView
 
         pois = PoiView(ids=np.arange(15), pos=np.stack([np.arange(15.0), np.full(15, 2.0)], 1),
                        remaining=np.linspace(0.1, 1.5, 15))
@@ -289,14 +289,14 @@ class _Payload:
                               charge_partner=1, charge_rate=0.25, pois=pois)
 
     def shared_state(self, i, time_s):
-        from hgam_fly.sim.payload import ROLE_CUAV, ROLE_MUAV, SharedState
+        from hgam_fly.mission.payload import ROLE_CUAV, ROLE_MUAV, SharedState
 
         return SharedState(vehicle=i, time_s=time_s, pos=(float(i), 1.0, 2.0), vel_xy=(0.1, 0.0),
                            battery=0.5, role=ROLE_CUAV if i == 1 else ROLE_MUAV)
 
 
 def test_mission_payload_pois_and_team_states_are_sent():
-    from hgam_fly.sim.payload import LaserScan
+    from hgam_fly.mission.payload import LaserScan
 
     ranges = np.array([0.5, 10.0, 100.0, np.inf])
     r = Rig(SimConfig(realtime=False, relay_latency_s=0.04, relay_jitter_s=0.0),

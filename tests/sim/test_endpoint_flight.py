@@ -1,4 +1,4 @@
-"""The MAVSDK flight, with pymavlink alone (through :class:`hgam_fly.sim.client.VehicleLink`):
+"""The MAVSDK flight, with pymavlink alone (through :class:`hgam_fly.link.client.VehicleLink`):
 arm, take off, offboard refused without setpoints, velocity flight, battery, Hold, and the
 offboard-loss failsafe as a client sees it."""
 
@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from hgam_fly.sim.client import VehicleLink
-from hgam_fly.sim.errors import LinkError
-from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN
+from hgam_fly.errors import LinkError
+from hgam_fly.link.client import VehicleLink
+from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN
 from hgam_fly.sim.runner import SimConfig, Simulator
 from tests.sim.fakes import free_base_port
 

@@ -7,10 +7,10 @@ import time
 import numpy as np
 import pytest
 
-from hgam_fly.sim.client import VehicleLink
+from hgam_fly.link.client import VehicleLink
+from hgam_fly.link.tlog import read_tlog
 from hgam_fly.sim.runner import SimConfig, Simulator
 from hgam_fly.sim.scripted import ScriptedLockstepClient, ScriptedPlan
-from hgam_fly.sim.tlog import read_tlog
 from tests.sim.fakes import FakeFleet, free_base_port
 
 

@@ -7,12 +7,15 @@ import re
 
 import pytest
 
+from hgam_fly.cli.sim import add_sim_arguments
+from hgam_fly.cli.sim import cmd_vehicles_alone as cmd_sim
+from hgam_fly.errors import MissionError, SimConfigError
+from hgam_fly.link.px4 import mode_name
+from hgam_fly.link.tlog import read_tlog
+from hgam_fly.mission.payload import SharedState
+from hgam_fly.mission.relay import TeamRelay
 from hgam_fly.sim.clock import LockstepClock, RealTimeClock
-from hgam_fly.sim.errors import SimConfigError
-from hgam_fly.sim.payload import SharedState
-from hgam_fly.sim.relay import TeamRelay
-from hgam_fly.sim.runner import add_sim_arguments, cmd_sim, mode_name, run_sim
-from hgam_fly.sim.tlog import read_tlog
+from hgam_fly.sim.runner import run_sim
 from tests.sim.fakes import FakeFleet, free_base_port
 
 
@@ -50,8 +53,6 @@ def test_cmd_sim_runs_the_vehicles_alone(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"udpin://0.0.0.0:{base}" in err and "vehicle 1 (system 2)" in err
     assert len(list(tmp_path.glob("*/vehicle-*.tlog"))) == 2
-    with pytest.raises(SimConfigError, match="--no-agents"):
-        cmd_sim(parser.parse_args(["--uavs", "1m1c"]))
     with pytest.raises(SystemExit):
         parser.parse_args(["--stream-rate", "NOPE=3"])
 
@@ -112,7 +113,7 @@ def test_relay_is_deterministic_for_a_seed_and_respects_latency_jitter_and_loss(
 
 
 def test_relay_settings_are_checked():
-    with pytest.raises(SimConfigError, match="probability"):
+    with pytest.raises(MissionError, match="probability"):
         TeamRelay(2, loss=1.5)
-    with pytest.raises(SimConfigError, match="latency_s"):
+    with pytest.raises(MissionError, match="latency_s"):
         TeamRelay(2, latency_s=-1.0)

@@ -6,10 +6,10 @@ import hashlib
 
 import pytest
 
-from hgam_fly.sim.errors import SimConfigError
-from hgam_fly.sim.framing import FramePacker
+from hgam_fly.errors import LinkConfigError
+from hgam_fly.link.framing import FramePacker
+from hgam_fly.link.signing import load_signing_key, setup_signing, signing_timestamp_now
 from hgam_fly.sim.runner import SimConfig
-from hgam_fly.sim.signing import load_signing_key, setup_signing, signing_timestamp_now
 from tests.sim.fakes import Rig
 
 KEY = bytes(range(32))
@@ -101,7 +101,7 @@ def test_signing_key_files(tmp_path):
     assert load_signing_key(phrase) == hashlib.sha256(b"correct horse battery staple").digest()
     empty = tmp_path / "empty.key"
     empty.write_text("\n")
-    with pytest.raises(SimConfigError, match="empty"):
+    with pytest.raises(LinkConfigError, match="empty"):
         load_signing_key(empty)
-    with pytest.raises(SimConfigError, match="cannot read"):
+    with pytest.raises(LinkConfigError, match="cannot read"):
         load_signing_key(tmp_path / "missing.key")

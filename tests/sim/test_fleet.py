@@ -14,8 +14,7 @@ import pytest
 
 from hgam_fly.bench.sim_bench import format_sim_bench, plot_step_response, run_fleet_bench, step_response
 from hgam_fly.errors import EnvUsageError
-from hgam_fly.sim.fleet import Fleet
-from hgam_fly.sim.fleet_api import (
+from hgam_fly.link.px4 import (
     ARM_DISARM_FORCE,
     LANDED_IN_AIR,
     LANDED_LANDING,
@@ -38,10 +37,11 @@ from hgam_fly.sim.fleet_api import (
     PX4_AUTO_SUB,
     PX4_MAIN,
     TYPEMASK_VELOCITY_NED,
-    FleetApi,
     decode_custom_mode,
     encode_custom_mode,
 )
+from hgam_fly.sim.fleet import Fleet
+from hgam_fly.sim.fleet_api import FleetApi
 
 NAN = math.nan
 ZERO = np.zeros(3)

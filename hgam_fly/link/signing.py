@@ -30,7 +30,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from hgam_fly.sim.errors import SimConfigError
+from hgam_fly.errors import LinkConfigError
 
 KEY_BYTES = 32
 ALLOW_UNSIGNED = ("HEARTBEAT",)
@@ -45,7 +45,7 @@ def load_signing_key(path: str | Path) -> bytes:
     try:
         raw = path.read_bytes()
     except OSError as err:
-        raise SimConfigError(f"{path}: cannot read the signing key file ({err.strerror}).") from None
+        raise LinkConfigError(f"{path}: cannot read the signing key file ({err.strerror}).") from None
     if len(raw) == KEY_BYTES:
         return raw
     text = raw.decode("utf-8", errors="replace").strip()
@@ -53,7 +53,7 @@ def load_signing_key(path: str | Path) -> bytes:
     if _HEX_KEY.match(compact):
         return bytes.fromhex(compact)
     if not text:
-        raise SimConfigError(
+        raise LinkConfigError(
             f"{path}: the signing key file is empty; write 32 raw bytes, 64 hex digits or a passphrase into it."
         )
     return hashlib.sha256(text.encode("utf-8")).digest()
@@ -93,7 +93,7 @@ def setup_signing(mav: Any, key: bytes, *, sign_outgoing: bool = True,
     ``allow_unsigned``: message names accepted without a valid signature.
     """
     if len(key) != KEY_BYTES:
-        raise SimConfigError(f"a MAVLink signing key is {KEY_BYTES} bytes, got {len(key)}.")
+        raise LinkConfigError(f"a MAVLink signing key is {KEY_BYTES} bytes, got {len(key)}.")
     allowed_names = frozenset(allow_unsigned)
 
     def allow_unsigned_callback(_mav: Any, msg_id: int) -> bool:

@@ -25,11 +25,11 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from hgam_fly.sim.dialect import load_dialect
-from hgam_fly.sim.errors import LinkError, LinkTimeoutError
-from hgam_fly.sim.fleet_api import PX4_AUTO_SUB, PX4_MAIN, decode_custom_mode
-from hgam_fly.sim.framing import FrameDecoder, FramePacker, split_frames
-from hgam_fly.sim.signing import setup_signing
+from hgam_fly.errors import LinkError, LinkTimeoutError
+from hgam_fly.link.dialect import load_dialect
+from hgam_fly.link.framing import FrameDecoder, FramePacker, split_frames
+from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN, decode_custom_mode
+from hgam_fly.link.signing import setup_signing
 
 MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
                     5: "IN_PROGRESS", 6: "CANCELLED"}

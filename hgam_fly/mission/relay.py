@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hgam_fly.sim.errors import SimConfigError
-from hgam_fly.sim.payload import SharedState
+from hgam_fly.errors import MissionError
+from hgam_fly.mission.payload import SharedState
 
 
 @dataclass
@@ -38,12 +38,12 @@ class TeamRelay:
     def __init__(self, n_vehicles: int, latency_s: float = 0.0, jitter_s: float = 0.0, loss: float = 0.0,
                  seed: int = 0, max_pending: int = 100_000) -> None:
         if n_vehicles < 1:
-            raise SimConfigError(f"the team relay needs at least one vehicle, got n_vehicles={n_vehicles}.")
+            raise MissionError(f"the team relay needs at least one vehicle, got n_vehicles={n_vehicles}.")
         for name, value in (("latency_s", latency_s), ("jitter_s", jitter_s)):
             if not (value >= 0.0 and np.isfinite(value)):
-                raise SimConfigError(f"relay {name} must be a finite number of seconds >= 0, got {value}.")
+                raise MissionError(f"relay {name} must be a finite number of seconds >= 0, got {value}.")
         if not 0.0 <= loss <= 1.0:
-            raise SimConfigError(f"relay loss is a probability in [0, 1], got {loss}.")
+            raise MissionError(f"relay loss is a probability in [0, 1], got {loss}.")
         self.n_vehicles = n_vehicles
         self.latency_s = float(latency_s)
         self.jitter_s = float(jitter_s)

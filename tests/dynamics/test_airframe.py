@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
+from hgam_fly.dynamics.airframe import load_airframe, load_world_scale, shipped_airframes
 from hgam_fly.errors import AirframeError, HgamFlyError
 from hgam_fly.resources import resource_dir
-from hgam_fly.sim.airframe import load_airframe, load_world_scale, shipped_airframes
 
 SHIPPED = resource_dir("sim") / "airframes" / "sih-quad.yaml"
 

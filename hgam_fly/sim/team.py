@@ -7,7 +7,7 @@
 The runner starts one agent process for each UAV (``python -m hgam_fly.agent``'s ``main``,
 forked from a fork server that has imported the agent once, see
 :mod:`hgam_fly.agent.launcher`; vehicle ``i`` sends to the agent's port ``base_port + i``),
-builds, while they start, the :class:`~hgam_fly.sim.mission.MissionWorld` (episode ``seed``;
+builds, while they start, the :class:`~hgam_fly.mission.world.MissionWorld` (episode ``seed``;
 its clock starts once every vehicle is within NAV_MC_ALT_RAD of its altitude layer, so take-off
 and climb are not counted against ``max_steps``, as in the batched env's episodes) and the fleet
 at its start positions on the ground inside its walls, binds every vehicle's endpoint, waits
@@ -18,7 +18,7 @@ then starts the simulator's clock in a thread. It returns when the episode ends 
 released from the lockstep clock (:meth:`Simulator.release`): its vehicle, no longer streaming
 setpoints, goes to Hold after COM_OF_LOSS_T (PX4's offboard-loss failsafe) and the others fly
 on. ``relay_latency_s`` / ``relay_jitter_s`` / ``relay_loss`` set the team relay
-(:class:`~hgam_fly.sim.relay.TeamRelay`; default the simulator's nominal link).
+(:class:`~hgam_fly.mission.relay.TeamRelay`; default the simulator's nominal link).
 
 Whatever happens (an agent failing to start, an exception, Ctrl-C), the ``finally`` stops the
 clock, asks each agent to stop (SIGTERM: Hold, Land, exit), kills any that do not exit within
@@ -43,8 +43,10 @@ from pathlib import Path
 
 from hgam_fly.agent.cli import READY
 from hgam_fly.agent.launcher import AgentLauncher, ForkedAgent
-from hgam_fly.sim.errors import SimError
-from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet, mode_name
+from hgam_fly.errors import SimError
+from hgam_fly.jsonio import write_json
+from hgam_fly.link.px4 import mode_name
+from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
 
 FLY_PERIOD_S = 0.05   # lockstep control period: setpoints at 20 Hz of vehicle time (MAVSDK's rate), 10 per mission step
 
@@ -153,10 +155,10 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     each agent saves its decisions to ``decisions-<i>.npz`` in the run folder
     (:func:`hgam_fly.agent.agent.write_decision_log`).
     """
+    from hgam_fly.dynamics.airframe import load_airframe, load_world_scale
+    from hgam_fly.link.tlog import new_run_dir
+    from hgam_fly.mission.world import MissionWorld
     from hgam_fly.profile import load_profile
-    from hgam_fly.sim.airframe import load_airframe, load_world_scale
-    from hgam_fly.sim.mission import MissionWorld
-    from hgam_fly.sim.tlog import new_run_dir
 
     wall0 = time.perf_counter()
     launcher = AgentLauncher(launch, python)
@@ -261,10 +263,10 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         run_dir=run_dir, agents=agents, exit_codes=exit_codes, pids=[proc.pid for proc in procs], sim=report,
         trace=mission.trace(policy), killed=killed, final_vehicles=final,
         relay=dict(vars(sim.relay.counters)) if sim.relay is not None else {})
-    (run_dir / "metrics.json").write_text(json.dumps(
+    write_json(run_dir / "metrics.json", (
         {"profile": str(profile), "policy": policy, "seed": seed, "lockstep": lockstep, "steps": result.steps,
          "cause": result.cause, "metrics": result.metrics, "wall_s": result.wall_s,
          "flight_wall_s": result.flight_wall_s, "sim_time_s": result.sim_time_s,
          "lockstep_timeouts": result.lockstep_timeouts, "relay": {**relay, **result.relay}, "killed": killed,
-         "final_vehicles": final, "agents": agents}, indent=2))
+         "final_vehicles": final, "agents": agents}))
     return result

@@ -50,7 +50,7 @@ def read_tlog(path: str | Path, mavlink_module=None) -> Iterator[tuple[int, obje
     """Yield ``(timestamp_us, message)`` for every frame of a .tlog, decoded with ``mavlink_module``
     (default: the hgam dialect). Undecodable frames are skipped, as mavlogdump does."""
     if mavlink_module is None:
-        from hgam_fly.sim.dialect import load_dialect
+        from hgam_fly.link.dialect import load_dialect
 
         mavlink_module = load_dialect()
     mav = mavlink_module.MAVLink(None)

@@ -9,9 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from hgam_fly.sim.client import VehicleLink
-from hgam_fly.sim.fleet import Fleet
-from hgam_fly.sim.fleet_api import (
+from hgam_fly.cli.sim import add_sim_arguments
+from hgam_fly.cli.sim import cmd_vehicles_alone as cmd_sim
+from hgam_fly.link.client import VehicleLink
+from hgam_fly.link.px4 import (
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_DO_SET_MODE,
     MAV_CMD_NAV_TAKEOFF,
@@ -21,10 +22,11 @@ from hgam_fly.sim.fleet_api import (
     PX4_MAIN,
     TYPEMASK_VELOCITY_NED,
 )
-from hgam_fly.sim.mission import MissionWorld
-from hgam_fly.sim.payload import CHARGING_GIVING, CHARGING_RECEIVING, ROLE_CUAV, ROLE_MUAV
-from hgam_fly.sim.runner import SimConfig, Simulator, add_sim_arguments, cmd_sim, run_sim
-from hgam_fly.sim.tlog import read_tlog
+from hgam_fly.link.tlog import read_tlog
+from hgam_fly.mission.payload import CHARGING_GIVING, CHARGING_RECEIVING, ROLE_CUAV, ROLE_MUAV
+from hgam_fly.mission.world import MissionWorld
+from hgam_fly.sim.fleet import Fleet
+from hgam_fly.sim.runner import SimConfig, Simulator, run_sim
 from tests.sim.fakes import free_base_port
 
 PERIOD_S = 0.02

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import pytest
 
-from hgam_fly.sim.dialect import DIALECT_XML, dialect_hash, generate, load_dialect, module_path
-from hgam_fly.sim.errors import DialectError
-from hgam_fly.sim.framing import FrameDecoder, FramePacker, split_frames
+from hgam_fly.errors import DialectError
+from hgam_fly.link.dialect import DIALECT_XML, dialect_hash, generate, load_dialect, module_path
+from hgam_fly.link.framing import FrameDecoder, FramePacker, split_frames
+from hgam_fly.link.signing import setup_signing
+from hgam_fly.link.tlog import read_tlog
 from hgam_fly.sim.runner import SimConfig, Simulator
-from hgam_fly.sim.signing import setup_signing
-from hgam_fly.sim.tlog import read_tlog
 from tests.sim.fakes import FakeFleet, free_base_port
 
 

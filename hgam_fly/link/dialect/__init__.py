@@ -12,7 +12,7 @@ pymavlink version, so editing the XML or upgrading pymavlink regenerates it; a s
 never loaded. Generation takes a few seconds once. Why not commit the module: it is ~1 MB of
 generated code that must match the pymavlink beside it, and a reviewer should read the XML.
 
-``python -m hgam_fly.sim.dialect`` generates (if needed) and prints the module's path, e.g. to
+``python -m hgam_fly.link.dialect`` generates (if needed) and prints the module's path, e.g. to
 hand it to tools: ``mavlogdump.py`` only knows pymavlink's own dialects, and shows our messages
 as unknown ones (their ids are free in every shipped dialect, so nothing is misdecoded).
 """
@@ -31,7 +31,7 @@ from functools import lru_cache
 from pathlib import Path
 from types import ModuleType
 
-from hgam_fly.sim.errors import DialectError
+from hgam_fly.errors import DialectError
 
 DIALECT_XML = Path(__file__).with_name("hgam.xml")
 _INCLUDED = ("common.xml", "standard.xml", "minimal.xml")

@@ -14,7 +14,7 @@ metrics, rewards) are the env's own, never a second copy. What it adds is the ma
 the vehicles and the world:
 
 - **who**: vehicle ``i`` is UAV ``i`` of the world, MUAVs first (``0 .. M-1``), then CUAVs.
-- **where**: NED metres from the sim world file's origin (:class:`~hgam_fly.sim.airframe.WorldScale`)
+- **where**: NED metres from the sim world file's origin (:class:`~hgam_fly.dynamics.airframe.WorldScale`)
   to mission units: ``x = east_m / unit_m``, ``y = north_m / unit_m``, altitude ``= -down_m / unit_m``.
   The world is 2-D (obstacles span every layer), so it uses ``x, y`` only.
 - **when**: one world step is ``step_s`` seconds of simulated time (0.5 s in the ``paper`` world).
@@ -37,7 +37,7 @@ Once the episode ends (collision, an empty mission battery, or ``max_steps``) th
 metrics (before the end, the metrics of the episode so far).
 
 The providers (:meth:`payload_provider`, :meth:`laser_provider`) implement
-:mod:`hgam_fly.sim.payload`'s interfaces for the endpoints. Frames and units, as the hgam dialect
+:mod:`hgam_fly.mission.payload`'s interfaces for the endpoints. Frames and units, as the hgam dialect
 defines them: every position, PoI and team-mate state is in the mission frame (mission units,
 velocities in units per second); laser ranges are in metres.
 
@@ -65,12 +65,11 @@ from typing import Any
 import numba
 import numpy as np
 
+from hgam_fly.dynamics.airframe import WorldScale, load_world_scale
 from hgam_fly.dynamics.external import ExternalMotion
 from hgam_fly.env.batched import BatchedEnv, EpisodeRecord, StepResult
-from hgam_fly.profile import Profile, load_profile
-from hgam_fly.sim.airframe import WorldScale, load_world_scale
-from hgam_fly.sim.errors import SimConfigError
-from hgam_fly.sim.payload import (
+from hgam_fly.errors import MissionError
+from hgam_fly.mission.payload import (
     CHARGING_GIVING,
     CHARGING_IDLE,
     CHARGING_RECEIVING,
@@ -81,6 +80,7 @@ from hgam_fly.sim.payload import (
     PoiView,
     SharedState,
 )
+from hgam_fly.profile import Profile, load_profile
 from hgam_fly.world.geometry import cast_lasers
 from hgam_fly.world.metrics import METRICS, batch_episode_metrics
 
@@ -143,7 +143,7 @@ class MissionWorld:
         self._box0 = st.box[0][st.box_on[0]].copy()
         self._lost = np.full(self.n_uav, -1, np.int64)
         if on_station_m is not None and not on_station_m > 0:
-            raise SimConfigError(f"on_station_m must be a distance > 0 in metres (or None), got {on_station_m!r}.")
+            raise MissionError(f"on_station_m must be a distance > 0 in metres (or None), got {on_station_m!r}.")
         self.on_station_m = on_station_m
         self.start_deadline_s = float(start_deadline_s)
         self.first_sync_s: float | None = None
@@ -190,7 +190,7 @@ class MissionWorld:
         """Take every vehicle's position from ``fleet`` (a FleetApi; vehicle i = UAV i) at its
         ``time_s`` and step the world as often as is due. Returns the world steps taken."""
         if fleet.n_vehicles != self.n_uav:
-            raise SimConfigError(
+            raise MissionError(
                 f"the fleet has {fleet.n_vehicles} vehicles but the mission's team {self.profile.team} has "
                 f"{self.n_uav} UAVs; start the fleet with the profile's team (or pass --uavs to both).")
         pos = getattr(fleet, "pos_ned_m", None)
@@ -206,10 +206,10 @@ class MissionWorld:
         seconds (shadow mode beside an external autopilot). Returns the world steps taken."""
         pos_ned_m = np.asarray(pos_ned_m, dtype=np.float64)
         if pos_ned_m.shape != (self.n_uav, 3) or not np.isfinite(pos_ned_m).all():
-            raise SimConfigError(
+            raise MissionError(
                 f"vehicle positions must be finite ({self.n_uav}, 3) NED metres, got shape {pos_ned_m.shape}.")
         if not math.isfinite(time_s):
-            raise SimConfigError(f"the vehicles' time must be finite seconds, got {time_s!r}.")
+            raise MissionError(f"the vehicles' time must be finite seconds, got {time_s!r}.")
         xy, alt = self.scale.from_ned_m(pos_ned_m)
         self.time_s = time_s
         self.alt = alt
@@ -391,11 +391,11 @@ class MissionWorld:
 
     def _check(self, i: int) -> None:
         if not 0 <= i < self.n_uav:
-            raise SimConfigError(f"vehicle index {i} is out of range: the mission has UAVs 0..{self.n_uav - 1}.")
+            raise MissionError(f"vehicle index {i} is out of range: the mission has UAVs 0..{self.n_uav - 1}.")
 
 
 class MissionPayloadProvider:
-    """:class:`hgam_fly.sim.payload.PayloadProvider` backed by a :class:`MissionWorld`.
+    """:class:`hgam_fly.mission.payload.PayloadProvider` backed by a :class:`MissionWorld`.
 
     The mission payload exists once the mission clock has started (None before: nothing is
     sent). The team radio carries each vehicle's shared state from the first sync on (position
@@ -418,7 +418,7 @@ class MissionPayloadProvider:
 
 
 class MissionLaserProvider:
-    """:data:`hgam_fly.sim.payload.LaserProvider` backed by a :class:`MissionWorld`."""
+    """:data:`hgam_fly.mission.payload.LaserProvider` backed by a :class:`MissionWorld`."""
 
     def __init__(self, mission: MissionWorld):
         self.mission = mission

@@ -5,12 +5,12 @@ The endpoint does not know the mission world. The runner hands it two optional p
 - a :class:`PayloadProvider`: per vehicle and step, the mission payload (:class:`MissionPayload`:
   data collected, mission energy, charging, PoIs in view) and the state the vehicle shares with
   its team mates over the team radio (:class:`SharedState`, delivered by
-  :class:`hgam_fly.sim.relay.TeamRelay`). The endpoint sends them as the hgam dialect's
+  :class:`hgam_fly.mission.relay.TeamRelay`). The endpoint sends them as the hgam dialect's
   HGAM_MISSION_STATUS, HGAM_POIS_IN_VIEW and HGAM_TEAM_STATE;
 - a :data:`LaserProvider`: per vehicle, the laser ranges (:class:`LaserScan`), sent as
   OBSTACLE_DISTANCE.
 
-:class:`hgam_fly.sim.mission.MissionWorld` implements both (``run_sim(profile=...)``, ``hgam-fly
+:class:`hgam_fly.mission.world.MissionWorld` implements both (``run_sim(profile=...)``, ``hgam-fly
 sim --profile``); a run without a mission profile has no PoIs and no lasers, and these messages
 are not sent.
 
@@ -85,7 +85,7 @@ class SharedState:
 
 
 class PayloadProvider(Protocol):
-    """Mission state per vehicle; :class:`hgam_fly.sim.mission.MissionPayloadProvider` implements it."""
+    """Mission state per vehicle; :class:`hgam_fly.mission.world.MissionPayloadProvider` implements it."""
 
     def payload(self, i: int, time_s: float) -> MissionPayload | None:
         """Vehicle ``i``'s payload report at ``time_s``; None sends nothing this time."""

@@ -13,7 +13,7 @@
   Positions are in the mission frame (x, y in mission units, z altitude in mission units), the
   frame hgam_fly.world uses, not in a vehicle's local NED frame: the provider that fills these
   messages owns the mapping between the two.
-  Edit this file, not the generated Python: hgam_fly.sim.dialect regenerates it when it changes.
+  Edit this file, not the generated Python: hgam_fly.link.dialect regenerates it when it changes.
 -->
 <mavlink>
   <include>common.xml</include>

@@ -1,0 +1,28 @@
+"""What every command group shares: the two consoles, metric labels, a stat's format, JSON out."""
+
+from __future__ import annotations
+
+import math
+
+from rich.console import Console
+
+from hgam_fly.jsonio import write_json
+
+console = Console(stderr=True)   # progress and notes
+out = Console()                  # results
+
+METRIC_LABELS = {"C": "C", "omega": "ω", "upsilon": "υ", "D": "D", "F": "F"}
+
+
+def fmt_stat(stat: dict) -> str:
+    """``mean ± ci95``; ``n/a`` for an undefined figure (None or NaN)."""
+    mean, ci = stat["mean"], stat["ci95"]
+    if mean is None or math.isnan(mean):
+        return "n/a"
+    return f"{mean:.3f}" if ci is None or math.isnan(ci) else f"{mean:.3f} ± {ci:.3f}"
+
+
+def save_json(path: str, obj) -> None:
+    """Write a command's ``--json`` file (strict JSON) and say so."""
+    write_json(path, obj)
+    console.print(f"wrote {path}")

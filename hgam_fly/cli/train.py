@@ -1,0 +1,130 @@
+"""``hgam-fly train``, ``export`` and ``curves``: learning a team, exporting its actors, its curves."""
+
+from __future__ import annotations
+
+import argparse
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from hgam_fly.argtypes import nonneg_int, positive_float, positive_int, team
+from hgam_fly.cli.common import console, out
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        console.print("[red]error:[/red] training needs PyTorch: pip install 'hgam-fly[train]' "
+                      "(and the torch build for your machine).")
+        return 2
+    import signal
+
+    from hgam_fly.learning.train import RECIPE, SCRATCH_BUDGET, TrainConfig, apply_setting, train
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    # A run started in the background (nohup ... &) inherits an ignored SIGINT: make `kill` (TERM)
+    # and Ctrl-C both end it through the trainer's finally, which writes a last checkpoint.
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    out_dir = args.out or f"runs/{args.profile}-{args.algo}-s{args.seed}"
+    tuning = {k: v for k, v in (("noise_start", args.noise_start), ("updates_per_step", args.updates_per_step))
+              if v is not None}
+    recipe = {} if (args.from_scratch or args.demo) else dict(RECIPE)
+    budget = args.budget if args.budget is not None else recipe.pop("budget", SCRATCH_BUDGET)
+    recipe.pop("budget", None)
+    cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=budget, out=out_dir,
+                      view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo,
+                      **{**recipe, **tuning})
+    try:
+        for item in args.set:
+            apply_setting(cfg, item)
+    except ValueError as exc:
+        console.print(f"[red]error:[/red] --set: {exc}")
+        return 2
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
+        task = bar.add_task(f"{args.algo} on {args.profile}", total=budget, status="collecting")
+
+        def show(tr, row):
+            bar.update(task, completed=tr.env_steps, status=(
+                f"C {row['charts/C']:.3f}  len {row['charts/episode_length']:.0f}  "
+                f"R_muav {row['charts/return_muav']:.1f}  R_cuav {row['charts/return_cuav']:.1f}  "
+                f"ep {tr.episodes}  upd {tr.updates}"))
+            if "validation/C" in row:
+                console.print(f"validation at {tr.env_steps} env steps ({tr.wall / 60:.1f} min): deterministic C "
+                              f"{row['validation/C']:.3f}  D {row['validation/D']:.3f}  F {row['validation/F']:.3f}"
+                              f"  (best {tr.best_validation:.3f})")
+
+        def dagger_round(tr, r, share):
+            row = tr.recent
+            c_mean = sum(x["C"] for x in row) / max(len(row), 1)
+            bar.update(task, completed=tr.env_steps, status=f"DAgger round {r}: C {c_mean:.3f}")
+            console.print(f"DAgger round {r}: learner acts in {share:.0%} of steps, C {c_mean:.3f} "
+                          f"over {len(row)} episodes, {tr.env_steps} env steps")
+
+        tr = train(cfg, resume=args.resume, progress=show, dagger_log=dagger_round)
+        bar.update(task, completed=tr.env_steps)
+    console.print(f"run folder: {out_dir} (progress.csv, checkpoint.pt); {tr.episodes} episodes, "
+                  f"{tr.updates} updates, {tr.wall:.0f} s")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from hgam_fly.learning.export import export_actors
+
+    manifest = export_actors(args.checkpoint, args.out, profile_name=args.profile, parity_samples=args.samples)
+    out.print(f"exported {', '.join(manifest['files'])} and manifest.json to {args.out}")
+    out.print(f"parity: max |eager - scripted| = {manifest['parity_max_abs_diff']:.2e} over "
+              f"{manifest['parity_samples']} recorded observations (tolerance 1e-05)")
+    return 0
+
+
+def cmd_curves(args: argparse.Namespace) -> int:
+    from hgam_fly.learning.curves import plot_training_curves
+
+    path = plot_training_curves(args.runs, args.out, labels=args.labels.split(",") if args.labels else None)
+    console.print(f"wrote {path}")
+    return 0
+
+
+def add_commands(sub) -> None:
+    tr = sub.add_parser("train", help="train HGAM or a learned baseline in the batched env")
+    tr.add_argument("--profile", default="paper-2m1c")
+    tr.add_argument("--algo", choices=("hgam", "maddpg", "maac"), default="hgam")
+    tr.add_argument("--seed", type=nonneg_int, default=0)
+    tr.add_argument("--budget", type=positive_int, default=None,
+                    help="env steps to collect (worlds x steps); default 450k (the recipe), 2M --from-scratch")
+    tr.add_argument("--out", default=None, help="run folder (default runs/PROFILE-ALGO-sSEED)")
+    tr.add_argument("--view", choices=("local", "global"), default=None)
+    tr.add_argument("--uavs", type=team, default=None, metavar="TEAM")
+    tr.add_argument("--num-envs", type=positive_int, default=16)
+    tr.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
+    tr.add_argument("--noise-start", type=positive_float, default=None,
+                    help="exploration noise (std of the Gaussian on the heading) at the start, decaying to 0.05 "
+                         "(default 0.5)")
+    tr.add_argument("--updates-per-step", type=positive_float, default=None,
+                    help="learner updates per batched env step (default 1)")
+    tr.add_argument("--demo", choices=("greedy", "planner"), default=None,
+                    help="start from demonstrations of a baseline (behaviour cloning, then RL; see docs/learning.md)")
+    tr.add_argument("--from-scratch", action="store_true",
+                    help="pure RL from random actors, without the recipe's DAgger warm start from the greedy-cover "
+                         "teacher and its imitation term (see docs/learning.md)")
+    tr.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="any other training setting, e.g. --set bc_floor=0.1 --set ddpg.lr_actor=5e-5 "
+                         "(fields of hgam_fly.learning.train.TrainConfig; repeatable)")
+    tr.set_defaults(func=cmd_train)
+
+    ex = sub.add_parser("export", help="turn a training run's actors into TorchScript files and a manifest")
+    ex.add_argument("--checkpoint", required=True, help="run folder or checkpoint.pt")
+    ex.add_argument("--out", required=True, help="folder to write muav.pt, cuav.pt, manifest.json")
+    ex.add_argument("--profile", default=None, help="profile (default: the run's)")
+    ex.add_argument("--samples", type=positive_int, default=10_000, help="recorded observations for the parity check")
+    ex.set_defaults(func=cmd_export)
+
+    cu = sub.add_parser("curves", help="training curves of run folders (C, episode length, reward; paper Fig. 6)")
+    cu.add_argument("runs", nargs="+", help="run folders written by `hgam-fly train`")
+    cu.add_argument("--out", required=True, help="PNG to write")
+    cu.add_argument("--labels", default=None, help="comma-separated labels (default: each run's algorithm)")
+    cu.set_defaults(func=cmd_curves)
