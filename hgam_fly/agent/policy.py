@@ -186,7 +186,8 @@ class PlannerAgentPolicy:
         from hgam_fly.env.batched import BatchedEnv
 
         self.index = int(index)
-        self.env = BatchedEnv(profile, num_envs=1, seed=episode_seed, motion="external", auto_reset=False)
+        self.env = BatchedEnv(profile, num_envs=1, seed=episode_seed, motion="external", auto_reset=False,
+                              observe=False)
         self.env.reset(seeds=np.array([episode_seed]))
         self.planner = PlannerPolicy(profile)
         self.planner.reset(self.env, np.arange(1))       # the plan, from the episode's initial layout

@@ -9,26 +9,35 @@ a mission: every step is guarded.
 
 from __future__ import annotations
 
-import numpy as np
-
 import hgam_fly.agent.__main__  # noqa: F401  (the agent's entry point and everything it imports)
 from hgam_fly.agent.agent import Agent, AgentConfig
 from hgam_fly.agent.policy import load_agent_policy
 
 
-def _warm_up() -> None:
-    agent = Agent(AgentConfig(index=0, profile="paper-2m1c", policy="greedy", lockstep=True))
+def _warm_up_role(index: int) -> None:
+    """One UAV's hot path, as :meth:`Agent.open` and the first decisions run it: its role's
+    encoder, greedy's and the shipped HGAM's action, and the safety filter's QP rows with mates."""
+    agent = Agent(AgentConfig(index=index, profile="paper-2m1c", policy="greedy", lockstep=True))
     obs, graph, mask = agent.perception.observe()
     agent.policy.act(obs.copy(), graph.copy(), mask.copy())
     try:
-        load_agent_policy("hgam", agent.profile, 0).act(obs.copy(), graph.copy(), mask.copy())
+        load_agent_policy("hgam", agent.profile, index).act(obs.copy(), graph.copy(), mask.copy())
     except Exception:
         pass
+    agent.acc_hor_m_s2 = float(agent.airframe.autopilot.MPC_ACC_HOR)
     safety = agent._make_safety()
     if safety is not None:
-        from hgam_fly.safety.cbf import SafetyState
+        from hgam_fly.safety.cbf import warm_up
 
-        safety.certify(SafetyState(pos=np.zeros(2), vel=np.zeros(2), ranges=agent.perception.laser), np.zeros(2))
+        warm_up(safety.p)
+
+
+def _warm_up() -> None:
+    from hgam_fly.profile import load_profile
+
+    team = load_profile("paper-2m1c").team
+    for index in (0, team.muavs):          # a MUAV and a CUAV
+        _warm_up_role(index)
 
 
 try:

@@ -23,6 +23,10 @@ def fmt_stat(stat: dict) -> str:
 
 
 def save_json(path: str, obj) -> None:
-    """Write a command's ``--json`` file (strict JSON) and say so."""
-    write_json(path, obj)
+    """Write a command's ``--json`` file (strict JSON, its provenance under ``"run"``) and say so;
+    a list of results is written as ``{"results": [...], "run": ...}``."""
+    from hgam_fly.provenance import provenance
+
+    body = dict(obj) if isinstance(obj, dict) else {"results": list(obj)}
+    write_json(path, {**body, "run": provenance()})
     console.print(f"wrote {path}")

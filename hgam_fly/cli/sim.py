@@ -23,6 +23,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from hgam_fly.agent.launcher import AgentLauncher
 
     AgentLauncher().prepare()   # the agents' fork server loads their modules while this process loads its own
+    from hgam_fly.compiling import compile_notes
     from hgam_fly.profile import load_profile
     from hgam_fly.registry import default_policy
     from hgam_fly.sim.team import fly_mission
@@ -47,8 +48,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
         relay = {k: v for k, v in (("relay_loss", args.relay_loss), ("relay_latency_s", args.relay_latency))
                  if v is not None}
-        result = fly_mission(profile_name, policy=policy, seed=seed, lockstep=not args.realtime, **relay,
-                             tlog_dir=args.tlog_dir, world=args.world, airframe=args.airframe, progress=progress)
+        with compile_notes(console):
+            result = fly_mission(profile_name, policy=policy, seed=seed, lockstep=not args.realtime, **relay,
+                                 tlog_dir=args.tlog_dir, world=args.world, airframe=args.airframe, progress=progress,
+                                 note=lambda text: console.print(f"  {text}", highlight=False))
         m = result.metrics
         out.print(f"episode seed {seed}: {result.steps}/{result.max_steps} steps, {result.cause or 'ended'}; "
                   + "  ".join(f"{METRIC_LABELS[k]} {_metric(m[k])}" for k in METRIC_LABELS)

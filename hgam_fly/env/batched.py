@@ -43,6 +43,7 @@ from hgam_fly.world.step import (
     allocate_state,
     observe_worlds,
     step_worlds,
+    step_worlds_rules,
 )
 
 
@@ -85,7 +86,7 @@ class BatchedEnv:
     """B worlds of one profile, stepped together."""
 
     def __init__(self, profile: Profile, num_envs: int = 1, seed: int = 0,
-                 motion: str = "kinematic", auto_reset: bool = True):
+                 motion: str = "kinematic", auto_reset: bool = True, observe: bool = True):
         if num_envs < 1:
             raise EnvUsageError(f"num_envs must be at least 1, got {num_envs}.")
         if not 0 <= int(seed) < 2**20:
@@ -94,6 +95,9 @@ class BatchedEnv:
         self.num_envs = num_envs
         self.seed = int(seed)
         self.auto_reset = auto_reset
+        # observe=False: the rules alone, no lasers, observations or rewards (obs None, rewards 0),
+        # for a world whose UAVs sense and decide for themselves; its kernels compile in seconds
+        self.observe = observe
         self.world = World(profile)
         self.specs = self.world.specs
         self.motion = make_motion(motion, profile)
@@ -112,7 +116,7 @@ class BatchedEnv:
         self._all = np.arange(num_envs, dtype=np.int64)
 
     # --- public API --------------------------------------------------------------------
-    def reset(self, seeds: list[int] | np.ndarray | None = None) -> Observation:
+    def reset(self, seeds: list[int] | np.ndarray | None = None) -> Observation | None:
         """Start an episode in every world; ``seeds`` (B,) picks them (else the run's stream)."""
         if seeds is not None:
             seeds = np.asarray(seeds).reshape(-1)
@@ -123,7 +127,7 @@ class BatchedEnv:
                 raise EnvUsageError(f"reset needs one seed per world ({self.num_envs}), got {seeds.shape[0]}.")
         for b in range(self.num_envs):
             self._reset_world(b, None if seeds is None else int(seeds[b]))
-        observe_worlds(self.state, self.world.rules, self.world.obs, self.world.dirs, self._all, self.out, self.scratch)
+        self._observe(self._all)
         self._done[:] = False
         return self._observation()
 
@@ -137,8 +141,14 @@ class BatchedEnv:
         self._apply_events(envs)
         prev = s.pos.copy()
         moved = self.motion.move(s, actions, envs)
-        step_worlds(s, prev, moved, self.world.rules, self.world.obs, self.world.dirs, envs, self.out,
-                    self.scratch)
+        if self.observe:
+            step_worlds(s, prev, moved, self.world.rules, self.world.obs, self.world.dirs, envs, self.out,
+                        self.scratch)
+        else:
+            out = self.out
+            out.reward[envs] = 0.0
+            out.terms[envs] = 0.0
+            step_worlds_rules(s, prev, moved, self.world.rules, envs, out, self.scratch)
         out = self.out
         running = np.zeros(self.num_envs, bool)
         running[envs] = True
@@ -167,8 +177,7 @@ class BatchedEnv:
             if self.auto_reset:
                 for b in ended:
                     self._reset_world(int(b), None)
-                observe_worlds(s, self.world.rules, self.world.obs, self.world.dirs,
-                               ended.astype(np.int64), self.out, self.scratch)
+                self._observe(ended.astype(np.int64))
                 self._done[ended] = False
         result.obs = self._observation()
         return result
@@ -183,7 +192,13 @@ class BatchedEnv:
         return {role: spec.size for role, spec in self.specs.items()}
 
     # --- internals --------------------------------------------------------------------
-    def _observation(self, rows: np.ndarray | None = None) -> Observation:
+    def _observe(self, envs: np.ndarray) -> None:
+        if self.observe:
+            observe_worlds(self.state, self.world.rules, self.world.obs, self.world.dirs, envs, self.out, self.scratch)
+
+    def _observation(self, rows: np.ndarray | None = None) -> Observation | None:
+        if not self.observe:
+            return None
         o = self.out
         if rows is None:
             return Observation(o.obs_muav.copy(), o.obs_cuav.copy(), o.graph.copy(),

@@ -111,14 +111,16 @@ class MissionWorld:
 
     def __init__(self, profile: Profile | str | Path = "paper-2m1c", episode_seed: int = 0, *,
                  world: str | Path | WorldScale = "paper", team: str | None = None,
-                 on_station_m: float | None = None, start_deadline_s: float = 120.0):
+                 on_station_m: float | None = None, start_deadline_s: float = 120.0, observe: bool = False):
         if isinstance(profile, Profile):
             self.profile = profile.with_team(team) if team is not None else profile
         else:
             self.profile = load_profile(profile, team=team)
         self.scale = world if isinstance(world, WorldScale) else load_world_scale(world)
         self.episode_seed = int(episode_seed)
-        self.env = BatchedEnv(self.profile, num_envs=1, seed=0, motion="external", auto_reset=False)
+        # The vehicles' agents sense and decide for themselves: the world steps the rules alone
+        # unless ``observe`` (its own observations in env.out, to check an agent's perception against)
+        self.env = BatchedEnv(self.profile, num_envs=1, seed=0, motion="external", auto_reset=False, observe=observe)
         self.motion: ExternalMotion = self.env.motion   # type: ignore[assignment]
         # One throw-away step before the episode starts: the step kernels' first call (loading
         # numba's cache, ~40 ms) then happens here, not inside the simulator's real-time loop.

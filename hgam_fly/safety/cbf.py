@@ -317,20 +317,22 @@ class SafetyFilter:
         kinds of constraint that hold with equality at the certified velocity: "obstacle",
         "wall", "mate", "speed", "accel")."""
         p = self.p
-        v_cmd = np.asarray(v_cmd, dtype=np.float64).reshape(2)
+        v_cmd = np.ascontiguousarray(v_cmd, dtype=np.float64).reshape(2)
         if not (math.isfinite(v_cmd[0]) and math.isfinite(v_cmd[1])):
             v_cmd = np.zeros(2)   # a NaN command is treated as "hold": the caller also counts it
-        v_prev = np.asarray(state.vel, dtype=np.float64).reshape(2)
+        v_prev = np.ascontiguousarray(state.vel, dtype=np.float64).reshape(2)
         others = state.others_pos
         if len(others):
-            others = np.asarray(others, dtype=np.float64).reshape(-1, 2)
-            others_v = np.asarray(state.others_vel, dtype=np.float64).reshape(-1, 2)
+            # C-contiguous float64 whatever the caller passes: one compiled signature of _fill_rows
+            others = np.ascontiguousarray(others, dtype=np.float64).reshape(-1, 2)
+            others_v = np.ascontiguousarray(state.others_vel, dtype=np.float64).reshape(-1, 2)
         else:
             others = others_v = self._zeros
         beam_range, walls, w, h, r_safe, a_brake, dt, gamma = self._consts
-        ok = _fill_rows(self.a, self.lb, self.ub, self.beams, np.asarray(state.ranges, dtype=np.float64), beam_range,
-                        np.asarray(state.pos, dtype=np.float64), walls, w, h, r_safe, a_brake, dt, gamma,
-                        others, others_v, p.d_sep, self._mates.start, p.max_neighbours, self.poly,
+        ranges = np.ascontiguousarray(state.ranges, dtype=np.float64)
+        pos = np.ascontiguousarray(state.pos, dtype=np.float64)
+        ok = _fill_rows(self.a, self.lb, self.ub, self.beams, ranges, beam_range, pos, walls, w, h, r_safe, a_brake,
+                        dt, gamma, others, others_v, p.d_sep, self._mates.start, p.max_neighbours, self.poly,
                         self._accel.start, self._dv_max, v_prev, v_cmd)
         if ok:
             return v_cmd, {"fallback": False, "intervened": False, "change": 0.0, "solved": False, "status": "",
@@ -351,3 +353,12 @@ class SafetyFilter:
         binding = tuple(kind for k, kind in enumerate(BINDING_KINDS) if bits >> k & 1) if feasible else ()
         return v, {"fallback": not feasible, "intervened": change > 1e-6, "change": change, "solved": True,
                    "status": status, "binding": binding}
+
+
+def warm_up(params: SafetyParams) -> None:
+    """Compile (or load from numba's cache) the filter's kernels for the arguments a flying agent
+    passes them: mates in view, a command to certify."""
+    mates = np.array([[5.0, 5.0], [9.0, 2.0]])
+    SafetyFilter(params).certify(SafetyState(pos=np.zeros(2), vel=np.zeros(2),
+                                             ranges=np.full(params.n_beams, params.beam_range),
+                                             others_pos=mates, others_vel=np.zeros_like(mates)), np.array([1.0, 0.5]))

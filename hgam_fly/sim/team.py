@@ -36,19 +36,23 @@ import json
 import math
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from hgam_fly.agent.cli import READY
-from hgam_fly.agent.launcher import AgentLauncher, ForkedAgent
+from hgam_fly.agent.launcher import AgentLauncher, ForkedAgent, module_command
+from hgam_fly.compiling import cached
 from hgam_fly.errors import SimError
 from hgam_fly.jsonio import write_json
 from hgam_fly.link.px4 import mode_name
 from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
 
 FLY_PERIOD_S = 0.05   # lockstep control period: setpoints at 20 Hz of vehicle time (MAVSDK's rate), 10 per mission step
+AGENT_WAIT_NOTE_S = 2.0   # say why the start-up waits once the agents take longer than this
+WARM_TIMEOUT_S = 300.0   # the vehicles' kernels compile in ~10 s on a quiet 2-core machine
 
 
 class TeamError(SimError):
@@ -113,10 +117,16 @@ def _stop_children(procs: list[subprocess.Popen | ForkedAgent], timeout_s: float
     return [proc.returncode for proc in procs]
 
 
-def _wait_ready(procs: list[subprocess.Popen | ForkedAgent], logs: list[Path], timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
+def _wait_ready(procs: list[subprocess.Popen | ForkedAgent], logs: list[Path], timeout_s: float,
+                note: Callable[[str], None] | None = None) -> None:
+    start = time.monotonic()
+    deadline = start + timeout_s
     pending = set(range(len(procs)))
+    noted = False
     while pending:
+        if note is not None and not noted and time.monotonic() - start > AGENT_WAIT_NOTE_S:
+            note(f"waiting for {len(pending)} agents to start (on a first run they compile their kernels) ...")
+            noted = True
         for i in sorted(pending):
             if procs[i].poll() is not None:
                 tail = logs[i].read_text(errors="replace")[-2000:] if logs[i].exists() else ""
@@ -140,7 +150,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 progress: Callable[[Simulator], None] | None = None, progress_every_s: float = 1.0,
                 python: str | None = None, launch: str | None = None, relay_latency_s: float | None = None,
                 relay_jitter_s: float | None = None, relay_loss: float | None = None,
-                kill_at_step: dict[int, int] | None = None, log_decisions: bool = False) -> TeamResult:
+                kill_at_step: dict[int, int] | None = None, log_decisions: bool = False,
+                note: Callable[[str], None] | None = None) -> TeamResult:
     """Fly one mission of ``profile`` (a shipped name or a YAML path; episode ``seed``) with one
     ``policy`` agent process per UAV; returns its metrics and logs (see the module docstring).
 
@@ -153,7 +164,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     agent once) or "spawn" (a fresh ``python -m hgam_fly.agent`` each); None: fork unless
     ``python`` names another interpreter (see :mod:`hgam_fly.agent.launcher`). ``log_decisions``:
     each agent saves its decisions to ``decisions-<i>.npz`` in the run folder
-    (:func:`hgam_fly.agent.agent.write_decision_log`).
+    (:func:`hgam_fly.agent.agent.write_decision_log`). ``note``: called with a sentence when the
+    start-up waits long on the agents.
     """
     from hgam_fly.dynamics.airframe import load_airframe, load_world_scale
     from hgam_fly.link.tlog import new_run_dir
@@ -190,8 +202,19 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     try:
         # The mission clock starts once every vehicle is on its altitude layer (the agents' own
         # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
+        # A cold numba cache (the first run after an install): the vehicles' kernels compile in a
+        # second process while this one compiles the mission world's, two cores instead of one.
+        warmer = None if cached("hgam_fly.sim.autopilot", "autopilot_tick") else subprocess.Popen(
+            [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         mission = MissionWorld(profile, seed, world=world,
                                on_station_m=float(load_airframe(airframe).autopilot.NAV_MC_ALT_RAD))
+        if warmer is not None:
+            try:
+                warmer.wait(WARM_TIMEOUT_S)
+            except subprocess.TimeoutExpired:      # make_fleet compiles whatever is missing itself
+                warmer.kill()
+                warmer.wait()
         if policy == "planner":
             # Plan once here first: that compiles the planner's kernels into numba's disk cache
             # (tens of seconds on a fresh install), which the agents then load instead of all
@@ -210,7 +233,7 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                     *(["--lockstep"] if lockstep else []),
                     *(["--decision-log", str(run_dir / f"decisions-{i}.npz")] if log_decisions else []), *agent_args]
             procs.append(launcher.start(argv, logs[i]))
-        _wait_ready(procs, logs, agent_start_timeout_s)
+        _wait_ready(procs, logs, agent_start_timeout_s, note)
         t_fly = time.perf_counter()
         thread = sim.start_background(max_wall_s=max_wall_s)
         next_progress = time.perf_counter() + progress_every_s

@@ -177,11 +177,14 @@ def _layout_kernel(u, team, start_region, n_cyl, r_lo, r_hi, n_box, h_lo, h_hi, 
         if ok and _bounding_gap(cx, cy, bound, cyl, placed_c, box, placed_b) < spacing:
             ok = False
         if ok:
+            # element by element: a row assignment compiles numba's shape-mismatch error path (~2 s)
             if is_cyl:
-                cyl[placed_c] = one_c[0]
+                for q in range(3):
+                    cyl[placed_c, q] = one_c[0, q]
                 placed_c += 1
             else:
-                box[placed_b] = one_b[0]
+                for q in range(4):
+                    box[placed_b, q] = one_b[0, q]
                 placed_b += 1
     total = 0
     for r in range(counts.shape[0]):

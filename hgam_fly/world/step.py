@@ -289,7 +289,9 @@ def observe_worlds(s, p, op, dirs, envs, out, w):
 
 
 @njit(cache=True)
-def _step_env(s, b, prev_pos, moved, p, op, dirs, out, w):
+def _rules_env(s, b, prev_pos, moved, p, out, w):
+    """Sections 1-6 of a step of world ``b``, before its lasers and observations; returns the mean
+    battery after use (section 7's hierarchy compares against it)."""
     m = p.n_muav
     c = p.n_cuav
     u = m + c
@@ -360,10 +362,21 @@ def _step_env(s, b, prev_pos, moved, p, op, dirs, out, w):
             progress = min(max((d0 - d1) / p.step_length, -1.0), 1.0)
             terms[j, T_APPROACH] = p.w_approach * progress
 
-    # 6. coverage, time, lasers and observations at the new state
+    # 6. coverage and time at the new state (then its lasers and observations: the callers)
     mark_visited(s.visited[b], s.pos[b, :m], muav_ok, p.width, p.height)
     s.t[b] += 1
-    _observe_env(s, b, p, op, dirs, out, w)
+    return mean_after
+
+
+@njit(cache=True)
+def _rewards_env(s, b, moved, p, out, w, mean_after):
+    """Section 7 of a step of world ``b``: the reward terms, from the new state and its lasers."""
+    m = p.n_muav
+    c = p.n_cuav
+    u = m + c
+    terms = out.terms[b]
+    muav_ok = s.alive[b, :m]
+    after_use = w.mf[b, 1]
 
     # 7. rewards
     for j in range(u):
@@ -424,6 +437,13 @@ def _step_env(s, b, prev_pos, moved, p, op, dirs, out, w):
         out.reward[b, j] = total
 
 
+@njit(cache=True)
+def _step_env(s, b, prev_pos, moved, p, op, dirs, out, w):
+    mean_after = _rules_env(s, b, prev_pos, moved, p, out, w)
+    _observe_env(s, b, p, op, dirs, out, w)
+    _rewards_env(s, b, moved, p, out, w, mean_after)
+
+
 @njit(cache=True, parallel=True)
 def step_worlds(s, prev_pos, moved, p, op, dirs, envs, out, w):
     """Apply one step of the rules to the worlds listed in ``envs``, after the motion model.
@@ -432,6 +452,16 @@ def step_worlds(s, prev_pos, moved, p, op, dirs, envs, out, w):
     """
     for i in prange(envs.shape[0]):
         _step_env(s, envs[i], prev_pos, moved, p, op, dirs, out, w)
+
+
+@njit(cache=True)
+def step_worlds_rules(s, prev_pos, moved, p, envs, out, w):
+    """The rules of :func:`step_worlds` alone, one world after another: collisions, collection,
+    energy and charging, dilemmas, coverage and time; no lasers, observations or rewards. For a
+    world whose UAVs sense and decide for themselves (the mission world beside the simulator's
+    vehicles): its state, endings and metrics are those of :func:`step_worlds`."""
+    for i in range(envs.shape[0]):
+        _rules_env(s, envs[i], prev_pos, moved, p, out, w)
 
 
 __all__ = [
@@ -449,4 +479,5 @@ __all__ = [
     "observe_worlds",
     "rule_params",
     "step_worlds",
+    "step_worlds_rules",
 ]

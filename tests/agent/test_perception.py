@@ -33,7 +33,7 @@ EXACT_REPORTS = TrackingNoise(accel_std_m_s2=3.0, pos_std_m=1e-6, vel_std_m_s=1e
 def _fly_and_perceive(profile, seed: int = 1, steps: int = 4):
     """Move the team ``steps`` world steps towards the workspace centre; after each step send every
     vehicle's messages and let its perception observe. Returns the mission and the perceptions."""
-    mission = MissionWorld(profile, episode_seed=seed)
+    mission = MissionWorld(profile, episode_seed=seed, observe=True)   # its own observations to compare with
     scale = mission.scale
     n = mission.n_uav
     fleet = FakeFleet(n)

@@ -358,3 +358,30 @@ def test_reward_terms_are_named_by_TERMS(paper: Profile) -> None:
     assert not muav[:, TERMS.index("move")].any()
     idle = result.info["collected"][0] <= 0.0
     np.testing.assert_array_equal(muav[:, TERMS.index("idle")], np.where(idle, -paper.rewards.muav.p_idle, 0.0))
+
+
+def test_a_world_without_observations_steps_the_same_rules(profile):
+    """observe=False (the mission world beside the simulator): the same positions, data, energy,
+    endings and metrics as the observing env; no observations, rewards zero."""
+    seeds = np.array([3, 11])
+    full = BatchedEnv(profile, num_envs=2, seed=0, auto_reset=False)
+    bare = BatchedEnv(profile, num_envs=2, seed=0, auto_reset=False, observe=False)
+    assert full.reset(seeds=seeds) is not None and bare.reset(seeds=seeds) is None
+    rng = np.random.default_rng(0)
+    records = {id(full): [], id(bare): []}
+    for _ in range(profile.world.max_steps):
+        actions = rng.uniform(-1, 1, (2, profile.team.size, 2))
+        a, b = full.step(actions), bare.step(actions)
+        assert b.obs is None
+        for key in ("pos", "poi_data", "e_rem", "e_chg", "e_con", "c_active", "alive", "visited", "t"):
+            np.testing.assert_array_equal(getattr(full.state, key), getattr(bare.state, key), err_msg=key)
+        np.testing.assert_array_equal(a.terminated, b.terminated)
+        np.testing.assert_array_equal(a.info["charge_target"], b.info["charge_target"])
+        assert (b.reward == 0).all() and (b.terms == 0).all() and (a.reward != 0).any()
+        records[id(full)] += a.episodes
+        records[id(bare)] += b.episodes
+        if full.done.all():
+            break
+    assert len(records[id(full)]) == 2
+    for ra, rb in zip(records[id(full)], records[id(bare)], strict=True):
+        assert ra.metrics == rb.metrics and ra.cause == rb.cause

@@ -27,6 +27,7 @@ from hgam_fly.mission.payload import CHARGING_GIVING, CHARGING_RECEIVING, ROLE_C
 from hgam_fly.mission.world import MissionWorld
 from hgam_fly.sim.fleet import Fleet
 from hgam_fly.sim.runner import SimConfig, Simulator, run_sim
+from hgam_fly.world.geometry import cast_lasers
 from tests.sim.fakes import free_base_port
 
 PERIOD_S = 0.02
@@ -142,7 +143,12 @@ def test_providers_report_the_poi_in_view_the_charging_and_the_lasers_in_metres(
     # entry j points 90 + 22.5 j degrees clockwise from north: 0 east, 4 south, 8 west, 12 north
     assert scan.ranges_m[4] == pytest.approx(y * unit) and scan.ranges_m[8] == pytest.approx(x * unit)
     assert scan.ranges_m[0] == scan.ranges_m[12] == scan.max_m          # the far walls are out of view
-    np.testing.assert_allclose(scan.ranges_m, s.lasers[0, 0][(-np.arange(16)) % 16] * unit, atol=1e-9)
+    # the world's laser kernel at the vehicle's position (counter-clockwise from east), reordered
+    world = np.zeros(16)
+    rules = mission.env.world.rules
+    cast_lasers(float(x), float(y), mission.env.world.dirs, s.cyl[0], s.cyl_on[0], s.box[0], s.box_on[0],
+                rules.width, rules.height, rules.laser_range, world)
+    np.testing.assert_allclose(scan.ranges_m, world[(-np.arange(16)) % 16] * unit, atol=1e-9)
 
 
 def test_shadow_updates_catch_up_and_charge_the_path_once(profile):

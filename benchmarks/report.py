@@ -1,0 +1,237 @@
+"""Generate ``docs/results.md`` (every table) and the README's results block (the headline ones)
+from the JSON files the commands write, so that a figure and its table cannot drift apart.
+
+    python benchmarks/report.py            # rewrite both from docs/figures/*.json
+    python benchmarks/report.py --check    # exit 1 if either is out of date
+
+Each claim names its file; each file carries the command that wrote it and the code it ran on
+(``"run"``: :mod:`hgam_fly.provenance`). A missing file is reported as missing, never invented.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / "docs" / "figures"
+RESULTS = ROOT / "docs" / "results.md"
+README = ROOT / "README.md"
+START, END = "<!-- results:start (benchmarks/report.py) -->", "<!-- results:end -->"
+METRICS = (("C", "C"), ("omega", "ω"), ("upsilon", "υ"), ("D", "D"), ("F", "F"))
+PAPER_LOCAL = {"C": 0.928, "omega": 0.929, "upsilon": 0.298, "D": 0.613, "F": 0.969}
+PAPER_GLOBAL = {"C": 0.582, "omega": 0.610, "upsilon": 0.422, "D": 0.370, "F": 0.989}
+
+
+def load(name: str) -> dict | None:
+    path = FIGURES / name
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def num(x, digits: int = 3) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def stat(s: dict) -> str:
+    return num(s["mean"]) if s.get("ci95") is None else f"{num(s['mean'])} ± {num(s['ci95'])}"
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def source(d: dict, name: str) -> str:
+    run = d.get("run") or {}
+    code = run.get("code_date") or "unknown date"
+    commit = (run.get("commit") or "")[:10]
+    where = f"code of {code}" + (f" ({commit}{', uncommitted changes' if run.get('dirty') else ''})" if commit else "")
+    cmd = run.get("command") or "(command not recorded)"
+    machine = (run.get("machine") or {}).get("cpu")
+    return f"`{cmd}` → `docs/figures/{name}`; {where}" + (f"; {machine}, {run['machine']['cores']} cores"
+                                                             if machine else "")
+
+
+# --- the claims ---------------------------------------------------------------------------------
+
+def eval_table(d: dict, names: list[str] | None = None, paper: dict | None = None, seeds3: list[str] | None = None):
+    res = d["results"]
+    names = [n for n in (names or list(res)) if n in res]
+    header = ["metric ↑"] + (["HGAM, 3 seeds (sd)"] if seeds3 else []) + names + (["paper HGAM"] if paper else [])
+    rows = []
+    for key, label in METRICS:
+        row = [label]
+        if seeds3:
+            vals = [res[s][key]["mean"] for s in seeds3]
+            row.append(f"{num(statistics.mean(vals))} ({num(statistics.stdev(vals))})")
+        row += [stat(res[n][key]) for n in names]
+        rows.append(row + ([num(paper[key])] if paper else []))
+    rows.append(["ended by collision / depletion"] + (["" ] if seeds3 else [])
+                + [f"{res[n]['collisions']:.0f} / {res[n]['depletions']:.0f}" for n in names] + ([""] if paper else []))
+    return table(header, rows)
+
+
+def claim_table2(d):
+    seeds = [s for s in ("hgam-s0", "hgam-s1", "hgam-s2") if s in d["results"]]
+    names = ["maddpg", "maac", "greedy", "greedy-cover", "planner", "random"]
+    return eval_table(d, names, PAPER_LOCAL, seeds if len(seeds) == 3 else None), (
+        f"{d['profile']}, local view, evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}, mean ± 95% "
+        "interval over episodes; HGAM as the mean and spread of three training seeds.")
+
+
+def claim_table3(d):
+    return eval_table(d, ["hgam", "maddpg", "maac", "greedy", "greedy-cover", "planner"], PAPER_GLOBAL), (
+        f"{d['profile']}, global view, evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}.")
+
+
+def claim_dynamic(d):
+    return eval_table(d), (f"{d['profile']} (the world changes mid-mission), evaluation seeds "
+                           f"{d['seed']}..{d['seed'] + d['episodes'] - 1}.")
+
+
+def claim_gap(d):
+    t = d["tables"]
+    def gap(k: str) -> str:
+        e, s = t["eval"][k]["mean"], t["sim"][k]["mean"]
+        return f"{100 * (s / e - 1):+.1f}%" if e else "n/a"
+
+    rows = [[label, stat(t["eval"][k]), stat(t["sim"][k]), gap(k)] for k, label in METRICS]
+    return table(["metric", "eval (batched)", "sim (MAVLink loop)", "gap"], rows), (
+        f"policy {d['policy']}, {d['profile']}, seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}, paired by seed; "
+        "target: within 5% on C and D.")
+
+
+def claim_agent(d):
+    results = d.get("results", [d])
+    rows = [[r["policy"], r["mode"], num(r["p50_ms"], 2), num(r["p99_ms"], 2), num(r["max_ms"], 2)] for r in results]
+    return table(["policy", "run", "p50 ms", "p99 ms", "max ms"], rows), (
+        "one decision: perception, policy and the CasADi safety QP; target p99 ≤ 1 ms.")
+
+
+def claim_sim(d):
+    f, lk, rt, fz, st = d["fleet"], d["lockstep"], d["realtime"], d["fuzz"], d["step_response"]
+    rows = [["velocity step 0 → 5 m/s", f"90% at {st['rise_time_s']:.2f} s, overshoot {100 * st['overshoot']:.1f}%"],
+            [f"fleet of {f['n_vehicles']}, {f['physics_hz']} Hz physics", f"{f['real_time_factor']:.1f}x real time"],
+            [f"lockstep {lk['team']}, scripted 50 Hz setpoints", f"{lk['realtime_factor']:.1f}x real time"],
+            [f"real time, {rt['n_vehicles']} vehicles, every stream", f"lateness p99 {rt['lateness_p99_ms']:.2f} ms"],
+            [f"{fz['sent']:,} random and mutated frames", f"{'no crash' if not fz['crashed'] else 'CRASHED'}, "
+             f"{fz['dropped']:,} dropped and counted, {fz['pings_answered']}/{fz['pings_sent']} pings answered"]]
+    return table(["figure", "measured"], rows), "the PX4-like vehicles behind their MAVLink endpoints."
+
+
+def claim_env(d):
+    rows = [[f"{d['num_envs']} worlds", f"{d['env_steps_per_s']:,.0f}",
+             f"{d['vmas_env_steps_per_s']:,.0f}" if d.get("vmas_env_steps_per_s") else "not run",
+             num(d.get("ratio_vs_vmas"), 2), f"{d['env_memory_mib']:.1f} MiB"]]
+    return table(["batch", "ours, env-steps/s", "VMAS navigation, env-steps/s", "ratio", "env memory"], rows), (
+        "the batched env of paper-2m1c (full observations, rewards, auto-reset) beside VMAS in the same command.")
+
+
+def claim_learner(d):
+    rows = [[a, str(r["batch"]), f"{r['updates_per_s']:.1f}", f"{r['ms_per_update']:.1f}"] for a, r in d.items()
+            if isinstance(r, dict) and "updates_per_s" in r]
+    return table(["learner", "batch", "updates/s", "ms per update"], rows), "one torch thread."
+
+
+def claim_relay(d):
+    m = d["mean"]
+    rows = [["nominal (50 ms, no loss)", num(m["nominal"]["C"]), num(m["nominal"]["D"])],
+            [f"{100 * d['loss']:.0f}% loss, {1000 * d['latency_s']:.0f} ms", num(m["degraded"]["C"]),
+             num(m["degraded"]["D"])]]
+    return table(["team relay", "C", "D"], rows), (
+        f"policy {d['policy']}, seeds {d['seeds'][0]}..{d['seeds'][-1]}; relative drop of C "
+        f"{100 * d['c_relative_drop']:.1f}% (target ≤ 10%).")
+
+
+def claim_safety(d):
+    rows = [[r["motion"], f"{r['off']['collision_episodes']}/{r['episodes']}",
+             f"{r['on']['collision_episodes']}/{r['episodes']}", f"{100 * r['on']['intervention_rate']:.0f}%"]
+            for r in d["results"]]
+    return table(["motion", "collisions, layer off", "collisions, layer on", "interventions"], rows), (
+        "random actions from every UAV, the same episodes with the safety layer off and on.")
+
+
+def claim_first_run(d):
+    rows = [["`pip install .` (fresh environment)", f"{d['install_s']:.0f} s"],
+            ["first `hgam-fly sim --uavs 2m1c` (compiles numba kernels)", f"{d['first_s']:.1f} s"],
+            ["second `hgam-fly sim --uavs 2m1c`", f"{d['second_s']:.1f} s"],
+            ["first / second", f"{d['first_over_second']:.2f} (target ≤ {d['target_first_over_second']:.0f})"]]
+    return table(["step", "wall"], rows), "whole commands, start-up included, one after another on a quiet machine."
+
+
+def claim_mission(d):
+    rows = [[str(e["seed"]), f"{e['steps']}", e["cause"] or "", *[num(e["metrics"][k]) for k, _ in METRICS],
+             f"{e['wall_s']:.1f} s"] for e in d["episodes"]]
+    return table(["seed", "steps", "ended", *[lab for _, lab in METRICS], "wall"], rows), (
+        f"the whole mission over MAVLink, policy {d['policy']}, lockstep, one agent process per UAV.")
+
+
+CLAIMS: list[tuple[str, str, Callable, bool]] = [
+    # (title, file, renderer, headline in the README)
+    ("The paper's Table 2: HGAM in local view", "table2-local.json", claim_table2, True),
+    ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
+    ("A world that changes mid-mission", "eval-paper-2m1c-dynamic.json", claim_dynamic, True),
+    ("The front door: a whole mission over MAVLink", "sim-2m1c.json", claim_mission, True),
+    ("The first run after an install", "first-run.json", claim_first_run, True),
+    ("The loop flies as the batched world does", "gap-hgam.json", claim_gap, True),
+    ("Agent decision latency", "bench-agent.json", claim_agent, True),
+    ("The simulator", "bench-sim.json", claim_sim, False),
+    ("The batched env against VMAS", "bench-env.json", claim_env, False),
+    ("Learner speed", "bench-learner.json", claim_learner, False),
+    ("A degraded team relay", "relay-hgam.json", claim_relay, False),
+    ("The safety layer", "bench-safety.json", claim_safety, False),
+]
+
+
+def section(title: str, name: str, render: Callable, level: str) -> str:
+    d = load(name)
+    if d is None:
+        return f"{level} {title}\n\nNot measured: `docs/figures/{name}` is missing.\n"
+    body, note = render(d)
+    return f"{level} {title}\n\n{note}\n\n{body}\n\n{source(d, name)}\n"
+
+
+def results_md() -> str:
+    parts = ["# Results\n", "Generated by `python benchmarks/report.py` from the JSON files in `docs/figures/`; each "
+             "table ends with the command that wrote its file and the code it ran on. Timings depend on the "
+             "machine and its load: compare figures measured side by side only.\n"]
+    parts += [section(t, n, r, "##") for t, n, r, _ in CLAIMS]
+    return "\n".join(parts)
+
+
+def readme_block() -> str:
+    parts = [START, "", "Headline figures (all of them, with their seeds and commands: `docs/results.md`).", ""]
+    parts += [section(t, n, r, "###") for t, n, r, head in CLAIMS if head]
+    return "\n".join([*parts, END])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--check", action="store_true", help="only check that both files are up to date")
+    args = ap.parse_args()
+    new_results = results_md()
+    readme = README.read_text()
+    if START not in readme or END not in readme:
+        print(f"{README}: no results block ({START} ... {END}); add one where the results belong.", file=sys.stderr)
+        return 2
+    head, rest = readme.split(START, 1)
+    new_readme = head + readme_block() + rest.split(END, 1)[1]
+    stale = [p for p, text in ((RESULTS, new_results), (README, new_readme))
+             if not p.is_file() or p.read_text() != text]
+    if args.check:
+        for p in stale:
+            print(f"{p.relative_to(ROOT)} is out of date: run python benchmarks/report.py", file=sys.stderr)
+        return 1 if stale else 0
+    RESULTS.write_text(new_results)
+    README.write_text(new_readme)
+    print(f"wrote {RESULTS.relative_to(ROOT)} and the results block of {README.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Every figure in docs/results.md and the README, measured again on the code as it is, one command
+# after another (never beside another heavy job: the timings would say so), then the report.
+# About 25 minutes on a 2-core machine. Run from the repository root with hgam-fly installed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+F=docs/figures
+POLICIES=hgam-s0,hgam-s1,hgam-s2,maddpg,maac,greedy,greedy-cover,planner,random
+
+hgam-fly eval --profile paper-2m1c --policy "$POLICIES" --episodes 100 --seed 0 --json $F/table2-local.json \
+    --plot $F/paths-paper-2m1c.png
+hgam-fly eval --profile paper-2m1c-global --policy hgam,maddpg,maac,greedy,greedy-cover,planner --episodes 100 \
+    --seed 0 --json $F/table3-global.json
+hgam-fly eval --profile paper-2m1c-dynamic --policy policies/paper-2m1c-hgam,greedy,greedy-cover,planner --episodes 100 --seed 0 \
+    --json $F/eval-paper-2m1c-dynamic.json --plot $F/paths-paper-2m1c-dynamic.png
+hgam-fly sim --uavs 2m1c --json $F/sim-2m1c.json
+cp "$(python -c "import json; print(json.load(open('$F/sim-2m1c.json'))['episodes'][0]['run_dir'])")/trajectory.png" \
+    $F/sim-trajectory.png
+python benchmarks/first_run.py --json $F/first-run.json
+hgam-fly bench gap --policy hgam --episodes 20 --json $F/gap-hgam.json
+hgam-fly bench agent --policy greedy,hgam --json $F/bench-agent.json
+hgam-fly bench sim --json $F/bench-sim.json
+hgam-fly bench env --num-envs 1024 --steps 200 --json $F/bench-env.json
+hgam-fly bench learner --algo all --json $F/bench-learner.json
+hgam-fly bench relay --policy hgam --seeds 6 --json $F/relay-hgam.json
+hgam-fly bench safety --episodes 200 --json $F/bench-safety.json
+python benchmarks/report.py

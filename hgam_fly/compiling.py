@@ -1,0 +1,76 @@
+"""Numba's compilation made visible: the first run after an install compiles the kernels it needs
+(tens of seconds) into numba's disk cache; later runs load them in milliseconds.
+
+    with compile_notes(console):        # a status line while kernels compile, a summary after
+        world = MissionWorld(...)
+
+    cached("hgam_fly.sim.autopilot", "autopilot_tick")   # is this kernel in the disk cache?
+
+Nothing is printed when nothing compiles, so a run with a warm cache looks as it always did.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+FIRST_RUN_NOTE = "first run after an install: compiling numba kernels into its cache (later runs load them)"
+
+
+def cached(module: str, kernel: str) -> bool:
+    """Whether numba's disk cache holds compiled code for ``module.kernel`` (any signature)."""
+    try:
+        dispatcher = getattr(importlib.import_module(module), kernel)
+        return os.path.exists(dispatcher._cache._cache_file._index_path)
+    except Exception:       # no cache (cache=False, an unusual numba): say cold, the caller warms up
+        return False
+
+
+@contextmanager
+def compile_notes(console, label: str = "") -> Iterator[list[tuple[str, float]]]:
+    """Show each kernel numba compiles inside the block (name, seconds) on ``console`` (a rich
+    Console); yields the list of (kernel, seconds) compiled at top level."""
+    from numba.core import event
+
+    done: list[tuple[str, float]] = []
+    state = {"depth": 0, "t0": 0.0, "status": None, "name": "", "started": None}
+    lock = threading.Lock()
+
+    class _Listener(event.Listener):
+        def on_start(self, ev) -> None:
+            with lock:
+                state["depth"] += 1
+                if state["depth"] != 1:
+                    return
+                dispatcher = (ev.data or {}).get("dispatcher")
+                state["name"] = getattr(getattr(dispatcher, "py_func", None), "__qualname__", "kernel")
+                state["t0"] = time.perf_counter()
+                if state["started"] is None:
+                    state["started"] = state["t0"]
+                    console.print(f"[dim]{label}{FIRST_RUN_NOTE}[/dim]", highlight=False)
+                    state["status"] = console.status("")
+                state["status"].update(f"compiling {state['name']} ({len(done)} done)")
+                state["status"].start()
+
+        def on_end(self, ev) -> None:
+            with lock:
+                state["depth"] -= 1
+                if state["depth"] == 0:
+                    done.append((state["name"], time.perf_counter() - state["t0"]))
+                    state["status"].stop()     # shown only while a kernel compiles
+
+    listener = _Listener()
+    event.register("numba:compile", listener)
+    try:
+        yield done
+    finally:
+        event.unregister("numba:compile", listener)
+        if state["status"] is not None:
+            total = time.perf_counter() - state["started"]
+            spent = sum(t for _, t in done)
+            console.print(f"[dim]{label}compiled {len(done)} kernels ({spent:.0f} s of {total:.0f} s); cached for "
+                          "the next run[/dim]", highlight=False)
