@@ -667,6 +667,11 @@ class Agent:
                     command(timeout_s=0.5, retries=2)
                 except (LinkError, OSError):
                     pass
+        if self.config.lockstep and link.vehicle_addr is not None:
+            try:
+                link.lockstep_goodbye()        # the simulator's clock stops waiting for this client now
+            except OSError:
+                pass
         link.close()
 
     def _finish_report(self) -> None:

@@ -18,8 +18,9 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from hgam_fly.argtypes import nonneg_float, nonneg_int, positive_float
+from hgam_fly.argtypes import fraction, nonneg_float, nonneg_int, positive_float, team
 from hgam_fly.jsonio import dumps
+from hgam_fly.link.team import DEFAULT_TEAM_LINK
 
 if TYPE_CHECKING:   # the agent (filterpy, CasADi, numba kernels) is imported when one runs, not to parse
     from hgam_fly.agent.agent import AgentConfig
@@ -81,8 +82,28 @@ def config_from_args(args: argparse.Namespace) -> AgentConfig:
 
 
 def add_fly_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``hgam-fly fly``: the agent's, plus arming, dry run and the shadow mission."""
-    add_agent_arguments(parser, connect="udpin://0.0.0.0:14540", role_required=True)
+    """The options of ``hgam-fly fly``: the agent's, plus arming, dry run, the shadow mission and the team."""
+    add_agent_arguments(parser, connect="udpin://0.0.0.0:14540")
+    parser.add_argument("--team", type=team, default=None, metavar="TEAM",
+                        help="fly a whole team (e.g. 2m1c) from this one command: one agent per vehicle, vehicle i "
+                             "at --connect's port + i (system id i + 1, as PX4 SITL instances are), the team link on "
+                             "loopback among them; no --index or --role")
+    parser.add_argument("--team-link", default=None, metavar="URL",
+                        help="hear the team mates over this link: udp://HOST:PORT (member i at PORT+i), "
+                             "udp://H0:P0,H1:P1,... or udpm://GROUP:PORT (default with --team: "
+                             f"{DEFAULT_TEAM_LINK}; without: no team link)")
+    parser.add_argument("--team-key", type=Path, default=None, metavar="FILE",
+                        help="sign the team link with this key (32 bytes, 64 hex digits or a passphrase); unsigned "
+                             "or wrongly signed reports are refused")
+    parser.add_argument("--team-wait", type=positive_float, default=0.6, metavar="SECONDS",
+                        help="vehicle seconds to wait for the mates' records of a mission step before estimating "
+                             "the missing ones (default 0.6: a step and a bit, so a lost record is resent first)")
+    parser.add_argument("--team-link-loss", type=fraction, default=0.0, metavar="FRACTION",
+                        help="emulate a lossy team link: drop this fraction of what arrives (tests, benchmarks)")
+    parser.add_argument("--team-link-latency", type=nonneg_float, default=0.0, metavar="SECONDS",
+                        help="emulate a slow team link: deliver reports this many vehicle seconds late")
+    parser.add_argument("--json", default=None, metavar="FILE",
+                        help="with --team: write the mission's metrics in the format of hgam-fly sim --json")
     parser.add_argument("--arm", action="store_true",
                         help="allow the agent to arm and take off; without it a disarmed (or landed) vehicle is "
                              "refused, and only a vehicle already armed and in the air is flown")
@@ -104,6 +125,15 @@ def cmd_fly(args: argparse.Namespace) -> int:
     (no --arm) raises :class:`~hgam_fly.agent.agent.AgentError` (status 2 from the CLI)."""
     import signal
 
+    if args.team is not None:
+        from hgam_fly.agent.squad import cmd_fly_team
+
+        return cmd_fly_team(args)
+    if args.role is None:
+        from hgam_fly.agent.agent import AgentError
+
+        raise AgentError("--role muav|cuav is needed for one vehicle (checked against --index); "
+                         "or fly a whole team with --team TEAM.")
     from hgam_fly.agent.fly import FlyAgent, FlyConfig, shadow_summary
 
     def interrupt(signum: int, frame: object) -> None:
@@ -112,8 +142,16 @@ def cmd_fly(args: argparse.Namespace) -> int:
     # a terminated `fly` (systemd, a parent process) must still command Hold and Land
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
-        agent = FlyAgent(FlyConfig(**_agent_fields(args), arm=args.arm, dry_run=args.dry_run,
-                                   episode_seed=args.episode_seed, anchor=args.anchor, run_dir=args.run_dir))
+        config = FlyConfig(**_agent_fields(args), arm=args.arm, dry_run=args.dry_run, episode_seed=args.episode_seed,
+                           anchor=args.anchor, run_dir=args.run_dir, team_link=args.team_link, team_key=args.team_key,
+                           team_wait_s=args.team_wait, team_loss=args.team_link_loss,
+                           team_latency_s=args.team_link_latency)
+        if args.team_link is not None:
+            from hgam_fly.agent.teamlink import TeamFlyAgent
+
+            agent = TeamFlyAgent(config)
+        else:
+            agent = FlyAgent(config)
         agent.open()
         mode = "dry run: nothing will be sent" if args.dry_run else ("may arm" if args.arm else "will not arm")
         print(f"{READY} fly {agent.config.index} ({agent.role}, {agent.policy.name}, {mode}) listening on "

@@ -76,6 +76,14 @@ class FlyConfig(AgentConfig):
     episode_seed: int = 0             # which layout of PoIs and obstacles the shadow world holds
     anchor: str = "start"             # "start" | "origin": how the vehicle's NED maps onto the world
     run_dir: Path | None = None       # None: a fresh folder under runs/fly
+    # a team of external autopilots (hgam_fly.agent.teamlink): the mates over a team link
+    team_link: str | None = None      # None: alone (mates only as the vehicle's link reports them)
+    team_key: Path | None = None      # signing key file for the team link
+    team_wait_s: float = 0.6          # vehicle seconds to wait for the mates' records of a step
+    team_lost_after: int = 4          # mission steps without a mate's record after which it is lost
+    team_loss: float = 0.0            # emulated loss on the team link (tests, benchmarks)
+    team_latency_s: float = 0.0       # emulated latency on the team link, vehicle seconds
+    team_same_clock: bool | None = None   # the members share one vehicle clock (None: in lockstep)
 
 
 class FlyAgent(Agent):
@@ -241,6 +249,11 @@ class FlyAgent(Agent):
     def _shutdown(self) -> None:
         if self.config.dry_run or self.taken_over:
             if self.link is not None:
+                if self.config.lockstep and self.link.vehicle_addr is not None:
+                    try:
+                        self.link.lockstep_goodbye()
+                    except OSError:
+                        pass
                 self.link.close()
             return
         super()._shutdown()

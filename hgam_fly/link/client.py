@@ -38,6 +38,7 @@ TYPE_MASK_VELOCITY = 0x9C7 | 0x400  # ignore position, acceleration, yaw rate (a
 TYPE_MASK_POSITION = 0x9F8 | 0x400
 FRAME_LOCAL_NED = 1
 FRAME_BODY_NED = 8
+LOCKSTEP_GOODBYE = 0xFFFFFFFF   # HGAM_LOCKSTEP.step from a client that leaves
 
 
 def _msg_id(frame: bytes) -> int:
@@ -286,3 +287,7 @@ class VehicleLink:
     def lockstep_done(self, step: int) -> None:
         """Tell the vehicle this client is done with lockstep step ``step``."""
         self.send_frame("HGAM_LOCKSTEP", 0, step & 0xFFFFFFFF, 0, self.target_system)
+
+    def lockstep_goodbye(self) -> None:
+        """Tell the vehicle this client leaves: its lockstep clock stops waiting for it at once."""
+        self.send_frame("HGAM_LOCKSTEP", 0, LOCKSTEP_GOODBYE, 0, self.target_system)

@@ -58,6 +58,7 @@ velocities in units per second); laser ranges are in metres.
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -254,6 +255,64 @@ class MissionWorld:
         finally:
             numba.set_num_threads(threads)
         return taken
+
+    # ------------------------------------------------------------------ stepped from records
+
+    def begin(self, time_s: float, xy: np.ndarray, members: np.ndarray | None = None) -> None:
+        """Start the mission now, at vehicle time ``time_s``, with the UAVs at ``xy`` (U, 2)
+        mission units; UAVs not in ``members`` (U,) bool are out of the mission from the start,
+        as if lost. For a world stepped by :meth:`advance` (a team's shadow world) rather than
+        by :meth:`update`."""
+        s = self.env.state
+        if members is not None:
+            for j in np.flatnonzero(~np.asarray(members, bool)):
+                self.lose(int(j))
+        xy = np.asarray(xy, dtype=np.float64).reshape(self.n_uav, 2)
+        s.pos[0] = np.where(s.alive[0][:, None], xy, s.pos[0])
+        self.pos_xy = s.pos[0].copy()
+        self.first_sync_s = time_s if self.first_sync_s is None else self.first_sync_s
+        self.started_s = self.time_s = time_s
+
+    def advance(self, xy: np.ndarray, moved: np.ndarray) -> StepResult | None:
+        """One world step with every UAV at ``xy`` (U, 2) mission units at its end, having flown
+        ``moved`` (U,) units during it. Nothing happens once the episode has ended (None)."""
+        if self.started_s is None:
+            raise MissionError("advance() before begin(): start the mission first.")
+        if self.episode_done:
+            return None
+        xy = np.asarray(xy, dtype=np.float64).reshape(self.n_uav, 2)
+        moved = np.asarray(moved, dtype=np.float64).reshape(self.n_uav)
+        if not (np.isfinite(xy).all() and np.isfinite(moved).all()):
+            raise MissionError("advance() needs finite positions and distances.")
+        threads = numba.get_num_threads()
+        numba.set_num_threads(1)
+        try:
+            self.motion.set_positions(xy[None], np.maximum(moved, 0.0)[None])
+            result = self.env.step(np.zeros((1, self.n_uav, 2)))
+        finally:
+            numba.set_num_threads(threads)
+        self.pos_xy = xy.copy()
+        self.time_s = self.started_s + self.step * self.step_s
+        self._after(result)
+        return result
+
+    def lose(self, j: int) -> None:
+        """UAV ``j`` leaves the mission now (lost), as a ``uav_lost`` event takes it out."""
+        self._check(j)
+        s = self.env.state
+        s.alive[0, j] = False
+        s.vel[0, j] = 0.0
+        if self._lost[j] < 0:
+            self._lost[j] = len(self._trace_pos)
+
+    def digest(self) -> int:
+        """CRC-32 of what the members of a team must agree on: the step, every PoI's data, every
+        UAV's energies and whether it is in the mission, the CUAVs' charging counters."""
+        s = self.env.state
+        h = zlib.crc32(np.int64(s.t[0]).tobytes())
+        for a in (s.poi_data[0], s.poi_on[0], s.e_rem[0], s.e_chg[0], s.e_con[0], s.alive[0], s.c_active[0]):
+            h = zlib.crc32(np.ascontiguousarray(a).tobytes(), h)
+        return h & 0xFFFFFFFF
 
     def _on_station(self, alt_units: np.ndarray, time_s: float) -> bool:
         """Whether the mission may start now (see ``on_station_m`` in the module docstring)."""

@@ -25,8 +25,10 @@ can speak (the hgam dialect's HGAM_LOCKSTEP, id 43103):
 
 While it waits, each vehicle repeats its HGAM_LOCKSTEP (and so stays discoverable) every
 ``beacon_s`` of wall time. A client that has not answered after ``timeout_s`` of wall time is
-skipped for that step (counted in ``timeouts``): the run goes on, but it is no longer
-deterministic, so determinism claims should check ``timeouts == 0``. MAVSDK cannot send custom
+skipped for that step (counted in ``timeouts``) and is not waited for again until it answers: the
+run goes on at full speed with the others, but it is no longer deterministic, so determinism
+claims should check ``timeouts == 0``. A client that leaves says so
+(``HGAM_LOCKSTEP(step=0xFFFFFFFF)``): the clock stops waiting for it at once. MAVSDK cannot send custom
 messages and streams setpoints on its own 20 Hz wall clock; MAVSDK clients fly the real-time clock.
 """
 
@@ -52,6 +54,9 @@ class ClockHost(Protocol):
 
     def beacon(self) -> None:
         """Lockstep: repeat the current step's announcement."""
+
+    def timed_out(self) -> None:
+        """Lockstep: the wait for the current step ran out (the silent clients are gone)."""
 
     def stop_requested(self) -> bool: ...
 
@@ -147,6 +152,7 @@ class LockstepClock:
             now = time.perf_counter()
             if now >= deadline:
                 self.timeouts += 1
+                host.timed_out()
                 break
             if now >= next_beacon:
                 host.beacon()

@@ -55,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from hgam_fly.errors import SimConfigError
+from hgam_fly.link.client import LOCKSTEP_GOODBYE
 from hgam_fly.link.dialect import load_dialect
 from hgam_fly.link.framing import IFLAG_SIGNED, MAGIC_V2, FrameDecoder, FramePacker, split_frames
 from hgam_fly.link.px4 import encode_custom_mode
@@ -218,6 +219,7 @@ class EndpointCounters:
     params_rejected: int = 0       # unknown name, non-finite value, or refused by the fleet
     handler_errors: int = 0        # a handler raised on some input (logged once per type)
     lockstep_acks: int = 0
+    lockstep_goodbyes: int = 0
     tx_messages: int = 0
     tx_datagrams: int = 0
     tx_bytes: int = 0
@@ -350,6 +352,9 @@ class VehicleEndpoint:
         self.lockstep_step = -1
         self.lockstep_ready = False
         self.lockstep_on_setpoint = True
+        # the client said goodbye, or was silent through a whole lockstep timeout: not waited for
+        # until it answers again
+        self.client_gone = False
         self._beacon_period_s = math.nan
         self._beacon_period_us = 0
 
@@ -878,6 +883,7 @@ class VehicleEndpoint:
             self.counters.setpoints_rejected += 1
         if self.lockstep_on_setpoint:
             self.lockstep_ready = True
+            self.client_gone = False
 
     def _send_param(self, idx: int, to: tuple | None) -> bool:
         if not 0 <= idx < len(self._param_names):
@@ -940,5 +946,10 @@ class VehicleEndpoint:
             self.counters.rx_other_target += 1
             return
         self.counters.lockstep_acks += 1
+        if msg.step == LOCKSTEP_GOODBYE:
+            self.client_gone = True            # the clock stops waiting for this client at once
+            self.counters.lockstep_goodbyes += 1
+            return
+        self.client_gone = False               # (back after a goodbye or a silence)
         if msg.step >= self.lockstep_step >= 0:
             self.lockstep_ready = True

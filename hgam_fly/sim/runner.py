@@ -193,7 +193,14 @@ class Simulator:
             self._by_fd[sock.fileno()].poll()
 
     def all_ready(self) -> bool:
-        return all(ep.lockstep_ready for ep in self._waited)
+        return all(ep.lockstep_ready or ep.client_gone for ep in self._waited)
+
+    def timed_out(self) -> None:
+        """A lockstep wait ran out: the clients that did not answer are gone (until they answer
+        again), so the clock does not wait a whole timeout for them at every later step."""
+        for ep in self._waited:
+            if not ep.lockstep_ready:
+                ep.client_gone = True
 
     def release(self, i: int) -> None:
         """Lockstep no longer waits for vehicle ``i``'s client (it is gone; thread-safe): the

@@ -27,7 +27,7 @@ def test_generated_module_matches_the_xml():
     xml = mavparse.MAVXML(str(DIALECT_XML), "2.0")
     m = load_dialect()
     assert {msg.name for msg in xml.message} == {"HGAM_MISSION_STATUS", "HGAM_POIS_IN_VIEW", "HGAM_TEAM_STATE",
-                                                 "HGAM_LOCKSTEP"}
+                                                 "HGAM_LOCKSTEP", "HGAM_TEAM_STEP"}
     for msg in xml.message:
         cls = m.mavlink_map[msg.id]
         assert cls.msgname == msg.name

@@ -44,13 +44,48 @@ def test_time_advances_only_when_every_client_is_done():
     assert sim.result.steps == 2 and sim.result.lockstep_timeouts == 0
 
 
-def test_a_silent_client_is_skipped_after_the_timeout_and_counted():
+def test_a_silent_client_is_skipped_after_one_timeout_and_counted():
     base = free_base_port(1)
     cfg = SimConfig(realtime=False, base_port=base, bind_base_port=base + 2000, lockstep_timeout_s=0.2)
     with Simulator(FakeFleet(1), cfg) as sim:
         report = sim.run(duration_s=0.06, max_wall_s=5.0)      # 3 steps, nobody answers
-    assert report.steps == 3 and report.lockstep_timeouts == 3
-    assert 0.55 < report.wall_s < 2.0
+    # one timeout, then the silent client is no longer waited for: no crawl of 0.2 s a step
+    assert report.steps == 3 and report.lockstep_timeouts == 1
+    assert 0.15 < report.wall_s < 0.5
+
+
+def test_the_clock_keeps_its_pace_when_a_client_leaves_or_falls_silent():
+    """The crawl: one client says goodbye, another stops answering; the clock keeps the remaining
+    client's pace (steps per second before and after), and a client that answers again is waited for."""
+    base = free_base_port(3)
+    cfg = SimConfig(realtime=False, base_port=base, bind_base_port=base + 2000, lockstep_timeout_s=0.5,
+                    lockstep_beacon_s=0.1)
+    with Simulator(FakeFleet(3), cfg) as sim, VehicleLink(base) as a, VehicleLink(base + 1) as b, \
+            VehicleLink(base + 2) as c:
+        thread = sim.start_background(max_wall_s=30.0)
+        links = [a, b, c]
+
+        def steps(active, n, start):
+            t0 = time.perf_counter()
+            for k in range(start, start + n):
+                for link in active:
+                    _wait_step(link, k)
+                    link.lockstep_done(k)
+            return n / (time.perf_counter() - t0)
+
+        try:
+            before = steps(links, 100, 0)
+            b.lockstep_goodbye()                               # b leaves, saying so
+            after_goodbye = steps([a, c], 100, 100)
+            after_silence = steps([a], 100, 200)                # c stops answering: one timeout, then a's pace
+            rejoined = steps([a, c], 20, 300)                   # c answers again: waited for again
+        finally:
+            sim.stop()
+            thread.join(5.0)
+    assert sim.result.lockstep_timeouts == 1
+    assert sim.endpoints[1].counters.lockstep_goodbyes == 1
+    assert after_goodbye > 0.5 * before and after_silence > 100 / (0.5 + 100 / before) * 0.5
+    assert rejoined > 0 and not sim.endpoints[2].client_gone
 
 
 def _scripted_run(tmp_path, fleet_factory, steps: int = 400) -> tuple[dict, list]:

@@ -41,6 +41,15 @@
         <description>A MUAV being charged by charge_partner.</description>
       </entry>
     </enum>
+    <enum name="HGAM_TEAM_STEP_FLAGS" bitmask="true">
+      <description>What an HGAM_TEAM_STEP record also says.</description>
+      <entry value="1" name="HGAM_TEAM_STEP_START">
+        <description>The leader starts the mission: this is step 0, members lists who flies it.</description>
+      </entry>
+      <entry value="2" name="HGAM_TEAM_STEP_GOODBYE">
+        <description>The sender leaves the mission after this step; the others count it lost from the next one.</description>
+      </entry>
+    </enum>
   </enums>
   <messages>
     <message id="43100" name="HGAM_MISSION_STATUS">
@@ -92,6 +101,20 @@
       <field type="uint32_t" name="step">Step index, from 0.</field>
       <field type="uint32_t" name="period_us" units="us">Length of one step (the control period).</field>
       <field type="uint8_t" name="target_system">Vehicle to client: 0. Client to vehicle: the vehicle's system id.</field>
+    </message>
+    <message id="43104" name="HGAM_TEAM_STEP">
+      <description>One team member's record of one mission step, sent over the team link between companion computers: where it was when the step ended and how far it flew during it. Every member's shadow mission world steps on the same records, so that the worlds agree; each record carries the sender's digest of its world, so that members detect when they do not. Step 0 from the team's leader (flag START) starts the mission for every member.</description>
+      <field type="uint64_t" name="time_usec" units="us">Sender's vehicle time at the step.</field>
+      <field type="uint64_t" name="members">START: bit i set for every member i that flies the mission. Otherwise 0.</field>
+      <field type="uint32_t" name="step">Mission step this record is of, from 0 (the start positions).</field>
+      <field type="uint32_t" name="digest_step">Mission step of the sender's world that digest describes.</field>
+      <field type="uint32_t" name="digest">CRC-32 of the sender's shadow world after step digest_step: PoI data, energies, charging, who is in the mission.</field>
+      <field type="float" name="x">Sender's position at the end of the step, mission frame, mission units.</field>
+      <field type="float" name="y">Sender's position at the end of the step, mission frame, mission units.</field>
+      <field type="float" name="moved">Distance the sender flew during the step, mission units.</field>
+      <field type="uint8_t" name="member">Sender's index in the team (system id minus one).</field>
+      <field type="uint8_t" name="alive">1 while the sender flies the mission.</field>
+      <field type="uint8_t" name="flags" enum="HGAM_TEAM_STEP_FLAGS" display="bitmask">START, GOODBYE.</field>
     </message>
   </messages>
 </mavlink>
