@@ -15,6 +15,8 @@ from pathlib import Path
 
 import hgam_fly
 
+CODE_PATHS = ("hgam_fly", "benchmarks", "policies", "mission_profiles", "sim", "pyproject.toml")
+
 
 @lru_cache(maxsize=1)
 def _git() -> dict:
@@ -24,8 +26,9 @@ def _git() -> dict:
     try:
         commit, date = subprocess.run(["git", "-C", str(root), "log", "-1", "--format=%H %cs"], capture_output=True,
                                       text=True, timeout=5, check=True).stdout.split()
-        dirty = bool(subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                    capture_output=True, text=True, timeout=5).stdout.strip())
+        # the code that makes figures, not the figures and documents a run writes
+        dirty = bool(subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--",
+                                     *CODE_PATHS], capture_output=True, text=True, timeout=5).stdout.strip())
         return {"commit": commit, "code_date": date, "dirty": dirty}
     except (OSError, subprocess.SubprocessError, ValueError):
         return {"commit": None, "code_date": None, "dirty": None}
