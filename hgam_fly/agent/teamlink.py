@@ -49,6 +49,10 @@ RESEND = 2                     # own records sent again with each new one
 LOCKSTEP_WAIT_WALL_S = 0.02    # lockstep: wall time to wait inside a period for the mates' records
 
 
+def _f32(value: float) -> float:
+    return float(np.float32(value))
+
+
 class TeamFlyAgent(FlyAgent):
     """A :class:`FlyAgent` in a team of external autopilots (see the module docstring)."""
 
@@ -129,9 +133,10 @@ class TeamFlyAgent(FlyAgent):
         per, ts = self.perception, self.team_shadow
         d_step, d = ts.digest
         alive = bool(self.shadow.env.state.alive[0, self.config.index]) if ts.applied >= 0 else True
-        rec = StepRecord(member=self.config.index, step=step, time_s=now_s, x=float(per.pos[0]),
-                         y=float(per.pos[1]), moved=self._path if step > 0 else 0.0, alive=alive, flags=flags,
-                         members=members, digest_step=d_step, digest=d)
+        # as the mates receive it: MAVLink carries float32, and every world must step on the same numbers
+        rec = StepRecord(member=self.config.index, step=step, time_s=now_s, x=_f32(per.pos[0]), y=_f32(per.pos[1]),
+                         moved=_f32(self._path) if step > 0 else 0.0, alive=alive, flags=flags, members=members,
+                         digest_step=d_step, digest=d)
         self.team.send("HGAM_TEAM_STEP", *rec.fields())
         return rec
 
@@ -220,7 +225,7 @@ class TeamFlyAgent(FlyAgent):
             if self.config.lockstep and self._blocked_for != k:
                 self._blocked_for = k
                 self._wait_for(k, now_s)
-            if not ts.complete(k) and now_s - self._own_sent_s < self.config.team_wait_s and k > 0:
+            if not ts.complete(k) and now_s - self._own_sent_s < self.config.team_wait_s:
                 return None
         if not ts.apply(k, self._estimate(now_s)):
             return None

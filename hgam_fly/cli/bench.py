@@ -86,6 +86,28 @@ def cmd_bench_relay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _kill(text: str) -> tuple[int, int]:
+    agent, sep, step = text.partition("@")
+    try:
+        if not sep:
+            raise ValueError
+        return int(agent), int(step)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not AGENT@STEP, e.g. 2@200 (kill agent 2 at step 200)") from None
+
+
+def cmd_bench_team(args: argparse.Namespace) -> int:
+    from hgam_fly.bench.team_bench import format_team_bench, run_team_bench
+
+    result = run_team_bench(policy=args.policy, profile=args.profile, episodes=args.episodes, seed=args.seed,
+                            loss=args.loss, latency_s=args.latency, kill=dict(args.kill) or None,
+                            with_sim=not args.no_sim, progress=_progress)
+    out.print(format_team_bench(result), highlight=False, markup=False, soft_wrap=True)
+    if args.json:
+        save_json(args.json, result)
+    return 0
+
+
 def cmd_bench_sim(args: argparse.Namespace) -> int:
     from hgam_fly.bench.link_bench import format_link_bench, run_link_bench
     from hgam_fly.bench.sim_bench import format_sim_bench, run_fleet_bench, step_response
@@ -169,6 +191,19 @@ def add_commands(sub) -> None:
     br.add_argument("--latency", type=nonneg_float, default=0.3, help="relay latency, seconds")
     br.add_argument("--json", default=None, metavar="FILE")
     br.set_defaults(func=cmd_bench_relay)
+
+    bt = bsub.add_parser("team", help="fly --team against the vehicles alone vs the same agents beside the simulator")
+    bt.add_argument("--policy", default="hgam")
+    bt.add_argument("--profile", default="paper-2m1c")
+    bt.add_argument("--episodes", type=positive_int, default=20)
+    bt.add_argument("--seed", type=nonneg_int, default=0, help="first episode seed")
+    bt.add_argument("--loss", type=fraction, default=0.0, help="fraction of team-link reports lost")
+    bt.add_argument("--latency", type=nonneg_float, default=0.0, help="team-link latency, vehicle seconds")
+    bt.add_argument("--kill", type=_kill, action="append", default=[], metavar="AGENT@STEP",
+                    help="SIGKILL that agent once the team reaches that step (a multiple of 50)")
+    bt.add_argument("--no-sim", action="store_true", help="skip the hgam-fly sim runs beside them")
+    bt.add_argument("--json", default=None, metavar="FILE")
+    bt.set_defaults(func=cmd_bench_team)
 
     bs = bsub.add_parser("sim", help="simulator figures: step response, fleet speed, lockstep, jitter, fuzz")
     bs.add_argument("--vehicles", type=positive_int, default=64)

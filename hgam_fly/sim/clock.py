@@ -25,7 +25,8 @@ can speak (the hgam dialect's HGAM_LOCKSTEP, id 43103):
 
 While it waits, each vehicle repeats its HGAM_LOCKSTEP (and so stays discoverable) every
 ``beacon_s`` of wall time. A client that has not answered after ``timeout_s`` of wall time is
-skipped for that step (counted in ``timeouts``) and is not waited for again until it answers: the
+skipped for that step (counted in ``timeouts``); one that had been answering is then not waited
+for again until it answers (one still starting up, never heard, is waited for at every step): the
 run goes on at full speed with the others, but it is no longer deterministic, so determinism
 claims should check ``timeouts == 0``. A client that leaves says so
 (``HGAM_LOCKSTEP(step=0xFFFFFFFF)``): the clock stops waiting for it at once. MAVSDK cannot send custom

@@ -196,10 +196,12 @@ class Simulator:
         return all(ep.lockstep_ready or ep.client_gone for ep in self._waited)
 
     def timed_out(self) -> None:
-        """A lockstep wait ran out: the clients that did not answer are gone (until they answer
-        again), so the clock does not wait a whole timeout for them at every later step."""
+        """A lockstep wait ran out: the clients that had been answering and did not answer now are
+        gone (until they answer again), so the clock does not wait a whole timeout for them at every
+        later step. A vehicle whose client has never answered is still waited for: its client may
+        be starting up."""
         for ep in self._waited:
-            if not ep.lockstep_ready:
+            if not ep.lockstep_ready and ep.counters.lockstep_acks > 0:
                 ep.client_gone = True
 
     def release(self, i: int) -> None:

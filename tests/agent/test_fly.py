@@ -132,7 +132,9 @@ def test_with_arm_it_flies_the_shadow_mission(vehicle, tmp_path, capsys):
     s = vehicle.fleet.snapshot(0)
     xy, _ = scale.from_ned_m(s.pos_ned_m + offset)
     last = np.array([float(rows[-1]["x"]), float(rows[-1]["y"])])
-    assert np.linalg.norm(xy - last) < 0.3                             # moved on since, by under one step
+    # moved on since by under one step, plus Hold's stopping distance from the mission speed (5.2 m/s
+    # at MPC_ACC_HOR 3 m/s2: 4.5 m, 0.23 units): the clock runs on once the agent has said goodbye
+    assert np.linalg.norm(xy - last) < 0.13 + 0.23 + 0.05
     start = MissionWorld(str(profile), 0).start_xy[0]
     assert np.linalg.norm(last - start) > 0.5                          # it did fly: 11 steps of up to 0.13
     assert s.armed and mode_name(s.main_mode, s.sub_mode) in ("AUTO.LOITER", "AUTO.LAND")   # Hold, then Land

@@ -94,3 +94,25 @@ def test_advance_refuses_non_finite_positions(profile, bad):
     xy[1, 0] = bad
     with pytest.raises(ValueError, match="finite"):
         w.advance(xy, np.zeros(w.n_uav))
+
+
+def test_a_mate_lost_to_silence_stays_out_of_the_mission_when_it_returns(profile):
+    """Lost UAVs do not come back: its later records neither revive it nor hold the others up."""
+    a, b = _team(profile, 2)
+    for shadow in (a, b):
+        shadow.lost_after = 2
+    rng = np.random.default_rng(4)
+    for step in range(12):
+        recs = _records(a.world, step, rng)
+        for shadow in (a, b):
+            for r in recs:
+                if r.member == 2 and 3 <= step < 6:      # silent for three steps, then back
+                    continue
+                shadow.take(r)
+            assert shadow.apply(step, estimate=lambda j: (2.0, 2.0))
+            if step >= 6:
+                assert 2 not in shadow.missing(step + 1)        # nobody waits for a lost mate
+    for shadow in (a, b):
+        assert not shadow.world.env.state.alive[0, 2] and shadow.in_mission()[2] == np.False_
+        assert shadow.missed[2] == 0                     # its records came again ...
+    assert a.digest == b.digest                          # ... and both worlds agree it stays lost

@@ -44,14 +44,14 @@ def test_time_advances_only_when_every_client_is_done():
     assert sim.result.steps == 2 and sim.result.lockstep_timeouts == 0
 
 
-def test_a_silent_client_is_skipped_after_one_timeout_and_counted():
+def test_a_client_that_never_answered_is_waited_for_at_every_step_and_counted():
     base = free_base_port(1)
     cfg = SimConfig(realtime=False, base_port=base, bind_base_port=base + 2000, lockstep_timeout_s=0.2)
     with Simulator(FakeFleet(1), cfg) as sim:
         report = sim.run(duration_s=0.06, max_wall_s=5.0)      # 3 steps, nobody answers
-    # one timeout, then the silent client is no longer waited for: no crawl of 0.2 s a step
-    assert report.steps == 3 and report.lockstep_timeouts == 1
-    assert 0.15 < report.wall_s < 0.5
+    # nobody has answered yet: the client may be starting up, so every step waits its timeout
+    assert report.steps == 3 and report.lockstep_timeouts == 3
+    assert 0.55 < report.wall_s < 2.0
 
 
 def test_the_clock_keeps_its_pace_when_a_client_leaves_or_falls_silent():
