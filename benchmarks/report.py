@@ -171,6 +171,34 @@ def claim_mission(d):
         f"the whole mission over MAVLink, policy {d['policy']}, lockstep, one agent process per UAV.")
 
 
+def claim_team(d):
+    t, sm = d["tables"]["team"], d["tables"].get("sim")
+    header = ["metric", "fly --team (team link)"] + (["sim (simulator's relay)", "paired difference, 95%",
+                                                     "gap of the means"] if sm else [])
+    rows = []
+    for key, label in METRICS:
+        row = [label, stat(t[key])]
+        if sm:
+            pr = d["paired"][key]
+            row += [stat(sm[key]), f"{pr['mean_diff']:+.3f} ± {pr['ci95']:.3f}", f"{100 * pr['relative']:+.1f}%"]
+        rows.append(row)
+    ends = ", ".join(f"{side} {e['collision']} / {e['depleted']}" for side, e in d["endings"].items())
+    link = (f"team link with {100 * d['loss']:.0f}% loss and {1000 * d['latency_s']:.0f} ms latency"
+            if d["loss"] or d["latency_s"] else "nominal team link")
+    return table(header, rows), (
+        f"policy {d['policy']}, {d['profile']}, seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}, lockstep, {link}; "
+        f"collisions / depletions: {ends}; the members' worlds agreed in {d['worlds_agreed']} of {d['episodes']} "
+        "missions.")
+
+
+def claim_team_kill(d):
+    rows = [[str(k["seed"]), ", ".join(f"agent {a} at step {s}" for a, s in k["killed"].items()),
+             f"{k['steps_per_s_before']:.0f}", f"{k['steps_per_s_after']:.0f}", str(k["lost_in_worlds"]),
+             d["team"][i]["cause"], num(d["team"][i]["C"])] for i, k in enumerate(d["kills"])]
+    return table(["seed", "killed", "clock steps/s before", "after", "lost in the others' worlds", "ended", "C"],
+                 rows), "one agent of a team on external autopilots killed mid-mission (SIGKILL), lockstep."
+
+
 CLAIMS: list[tuple[str, str, Callable, bool]] = [
     # (title, file, renderer, headline in the README)
     ("The paper's Table 2: HGAM in local view", "table2-local.json", claim_table2, True),
@@ -184,6 +212,9 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("The batched env against VMAS", "bench-env.json", claim_env, False),
     ("Learner speed", "bench-learner.json", claim_learner, False),
     ("A degraded team relay", "relay-hgam.json", claim_relay, False),
+    ("A team on external autopilots, over the team link", "team-lockstep.json", claim_team, True),
+    ("The team link degraded", "team-degraded.json", claim_team, False),
+    ("A team member killed mid-mission", "team-kill.json", claim_team_kill, False),
     ("The safety layer", "bench-safety.json", claim_safety, False),
 ]
 

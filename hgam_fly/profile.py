@@ -40,9 +40,18 @@ def _check_range(name: str, lo: float, hi: float) -> None:
         raise ValueError(f"{name} must be [low, high] with low <= high, got [{lo}, {hi}]")
 
 
+MAX_TEAM = 254   # MAVLink system ids 1..254 (255 is the ground station's): UAV i flies as system i + 1
+
+
 class Team(_Strict):
-    muavs: Annotated[int, Field(ge=1, le=64)]
-    cuavs: Annotated[int, Field(ge=0, le=64)]
+    muavs: Annotated[int, Field(ge=1, le=MAX_TEAM)]
+    cuavs: Annotated[int, Field(ge=0, le=MAX_TEAM - 1)]
+
+    @model_validator(mode="after")
+    def _fits_mavlink(self) -> Team:
+        if self.muavs + self.cuavs > MAX_TEAM:
+            raise ValueError(f"{self.muavs + self.cuavs} UAVs: at most {MAX_TEAM} fit MAVLink's system ids")
+        return self
 
     @property
     def size(self) -> int:
@@ -67,7 +76,8 @@ def parse_team(text: str) -> Team:
         return Team(muavs=muavs, cuavs=cuavs)
     except ValidationError as err:
         raise TeamSpecError(
-            f"Team {text!r} is out of range: it needs 1 to 64 MUAVs and 0 to 64 CUAVs ({err.errors()[0]['msg']})."
+            f"Team {text!r} is out of range: it needs at least 1 MUAV and at most {MAX_TEAM} UAVs in all "
+            f"({err.errors()[0]['msg']})."
         ) from None
 
 

@@ -73,11 +73,15 @@ def test_team_strings_are_muavs_then_cuavs(text, muavs, cuavs):
 
 
 @pytest.mark.parametrize("text", ["", "2m", "m1c", "2c1m", "2x1c", "-1m1c", "2m1c3", "two m one c",
-                                  "0m1c", "65m1c", "2m65c"])
+                                  "0m1c", "255m0c", "200m55c"])
 def test_bad_team_strings_raise_team_spec_error_quoting_them(text):
     with pytest.raises(TeamSpecError, match="Team") as err:
         parse_team(text)
     assert repr(text) in str(err.value)
+
+
+def test_teams_fill_mavlinks_system_ids_and_no_more():
+    assert parse_team("200m54c").size == 254 and parse_team("254m0c").size == 254
 
 
 def test_a_team_override_replaces_the_profile_team():

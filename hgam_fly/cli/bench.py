@@ -111,6 +111,13 @@ def cmd_bench_team(args: argparse.Namespace) -> int:
 def cmd_bench_sim(args: argparse.Namespace) -> int:
     from hgam_fly.bench.link_bench import format_link_bench, run_link_bench
     from hgam_fly.bench.sim_bench import format_sim_bench, run_fleet_bench, step_response
+    from hgam_fly.errors import SimConfigError
+    from hgam_fly.sim.runner import MAX_VEHICLES
+
+    if args.vehicles > MAX_VEHICLES:
+        raise SimConfigError(f"--vehicles {args.vehicles}: MAVLink system ids are 1..255 and 255 is the ground "
+                             f"station's, so at most {MAX_VEHICLES} vehicles fly; give --vehicles {MAX_VEHICLES} "
+                             "or fewer.")
 
     fleet = run_fleet_bench(n_vehicles=args.vehicles, seconds=args.seconds)
     step = step_response()

@@ -40,7 +40,8 @@ from hgam_fly.link.framing import IFLAG_SIGNED, FrameDecoder, FramePacker, split
 from hgam_fly.link.signing import setup_signing
 
 COMPONENT_ONBOARD_COMPUTER = 191
-DEFAULT_TEAM_LINK = "udp://127.0.0.1:15640"   # one host: member i at 15640 + i, clear of 14540+ and 14550
+DEFAULT_TEAM_LINK = "udp://127.0.0.1:15640"
+MAX_MEMBERS = 64   # one host: member i at 15640 + i, clear of 14540+ and 14550
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,9 @@ def _host_port(text: str, url: str) -> tuple[str, int]:
 
 def parse_team_link(url: str, team_size: int) -> TeamLinkPlan:
     """The plan of a ``--team-link`` URL for a team of ``team_size`` (see the module docstring)."""
+    if not 1 <= team_size <= MAX_MEMBERS:
+        raise LinkConfigError(f"the team link carries teams of 1 to {MAX_MEMBERS} members (its START record "
+                              f"lists them in 64 bits), not {team_size}.")
     parts = urlsplit(url)
     if parts.scheme not in ("udp", "udpm") or not parts.netloc:
         raise LinkConfigError(f"--team-link {url!r}: give udp://HOST:PORT (member i at PORT+i), "

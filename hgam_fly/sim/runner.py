@@ -52,6 +52,7 @@ if TYPE_CHECKING:
     from hgam_fly.profile import Profile
 
 DEFAULT_TLOG_DIR = Path("runs") / "sim"
+MAX_VEHICLES = 254         # system ids 1..254; 255 is the ground station's
 REALTIME_PERIOD_S = 0.01   # 100 Hz loop: commands answered within 10 ms, streams up to 100 Hz
 LOCKSTEP_PERIOD_S = 0.02   # 50 Hz: the control period agents decide at
 
@@ -137,6 +138,10 @@ class Simulator:
         self.fleet = fleet
         self.config = cfg = config or SimConfig()
         n = fleet.n_vehicles
+        if not 1 <= n <= MAX_VEHICLES:
+            raise SimConfigError(
+                f"a fleet of {n} vehicles cannot fly: MAVLink system ids are 1..255 and 255 is the ground "
+                f"station's, so vehicle i is system i + 1 for at most {MAX_VEHICLES} vehicles.")
         self.mission = mission
         if mission is not None:
             if mission.n_uav != n:
