@@ -206,7 +206,7 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("A world that changes mid-mission", "eval-paper-2m1c-dynamic.json", claim_dynamic, True),
     ("The front door: a whole mission over MAVLink", "sim-2m1c.json", claim_mission, False),
     ("The first run after an install", "first-run.json", claim_first_run, True),
-    ("The loop flies as the batched world does", "gap-hgam.json", claim_gap, True),
+    ("The loop flies as the batched world does", "gap-hgam.json", claim_gap, False),
     ("Agent decision latency", "bench-agent.json", claim_agent, False),
     ("The simulator", "bench-sim.json", claim_sim, False),
     ("The batched env against VMAS", "bench-env.json", claim_env, False),

@@ -213,9 +213,14 @@ class FlyAgent(Agent):
             self._start_shadow(now_s)
         else:
             self._sync_shadow(now_s)
-        step = w.step
+        return self._shadow_step(now_s, w.step)
+
+    def _shadow_step(self, now_s: float, step: int) -> int | None:
+        """After the shadow world has moved: stop at its end; on a new step hand the world's payload
+        and laser scan to the perception and return the step; else None."""
+        w = self.shadow
         if w.episode_done:
-            self.report.last_mission_step = step
+            self.report.last_mission_step = w.step
             self.cmd_ne_m_s[:] = 0.0
             self._enter("ended", now_s)
             cause = w.record.cause if w.record is not None else ""

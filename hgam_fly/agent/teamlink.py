@@ -36,7 +36,6 @@ from typing import Any
 
 import numpy as np
 
-from hgam_fly.agent.agent import _Stop
 from hgam_fly.agent.fly import FlyAgent, FlyConfig
 from hgam_fly.jsonio import write_json
 from hgam_fly.link.signing import load_signing_key
@@ -70,6 +69,9 @@ class TeamFlyAgent(FlyAgent):
         self._own_sent_s = 0.0             # vehicle time it was sent
         self._sent: list[StepRecord] = []  # own records sent last (resent with the next ones)
         self._blocked_for = -1             # lockstep: the step this member last waited inside a period for
+        self._flown = 0.0                  # units flown, as its records say (path at the control rate)
+        self._straight = 0.0               # units between its records' positions (straight lines)
+        self._last_rec_xy: tuple[float, float] | None = None
         self._path = 0.0                   # own horizontal distance flown since the last record, units
         self._prev_xy: np.ndarray | None = None
         self._mission_since_s = math.nan
@@ -209,6 +211,10 @@ class TeamFlyAgent(FlyAgent):
             self._own_sent += 1
             self._own_sent_s, self._path = now_s, 0.0
             self._sent.append(rec)
+            self._flown += rec.moved
+            if self._last_rec_xy is not None:
+                self._straight += math.hypot(rec.x - self._last_rec_xy[0], rec.y - self._last_rec_xy[1])
+            self._last_rec_xy = (rec.x, rec.y)
             for old in self._sent[-1 - RESEND:-1]:
                 self.team.send("HGAM_TEAM_STEP", *old.fields())
             del self._sent[:-RESEND - 1]
@@ -227,19 +233,8 @@ class TeamFlyAgent(FlyAgent):
                 self._wait_for(k, now_s)
             if not ts.complete(k) and now_s - self._own_sent_s < self.config.team_wait_s:
                 return None
-        if not ts.apply(k, self._estimate(now_s)):
+        if not ts.apply(k, self._estimate(now_s)) or self._shadow_step(now_s, k) is None:
             return None
-        if w.episode_done:
-            self.report.last_mission_step = w.step
-            self.cmd_ne_m_s[:] = 0.0
-            self._enter("ended", now_s)
-            cause = w.record.cause if w.record is not None else ""
-            raise _Stop("mission ended" if cause == "time limit" else f"the shadow mission ended ({cause})")
-        if k <= self.report.last_mission_step:
-            return None
-        i = self.config.index
-        self.perception.take_payload(w.payload(i))
-        self.perception.take_laser_scan(w.laser_scan(i), now_s)
         if k % PROGRESS_EVERY_STEPS == 0:
             print(f"team step {k}/{self.profile.world.max_steps} | {w.status()} | digests: {ts.checked} compared, "
                   f"{len(ts.disagreements)} differ, {ts.estimated} estimates", file=sys.stderr, flush=True)
@@ -268,4 +263,5 @@ class TeamFlyAgent(FlyAgent):
     def team_summary(self) -> dict[str, Any]:
         out = self.shadow.outcome()
         return {"member": self.config.index, "link": vars(self.team.counters), **self.team_shadow.summary(),
+                "flown": self._flown, "flown_straight": self._straight,
                 "steps": out.steps, "ended": out.ended, "cause": out.cause, "metrics": out.metrics}

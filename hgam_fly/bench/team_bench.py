@@ -55,12 +55,13 @@ def paired(team: list[float], sim: list[float]) -> dict[str, float]:
 class _Vehicles:
     """The vehicles alone, lockstep, no mission: what the PX4 SITL instances would be."""
 
-    def __init__(self, team: str, airframe: str, world: str):
+    def __init__(self, team: str, airframe: str, world: str, base_port: int | None = None):
         from hgam_fly.sim.runner import SimConfig, Simulator, make_fleet
         from hgam_fly.sim.team import FLY_PERIOD_S
 
         self.sim = Simulator(make_fleet(team, airframe=airframe, world=world),
-                             SimConfig(realtime=False, period_s=FLY_PERIOD_S, tlog_dir=None))
+                             SimConfig(realtime=False, period_s=FLY_PERIOD_S, tlog_dir=None, base_port=base_port,
+                                       bind_base_port=None if base_port is None else base_port + 2000))
         self.port = self.sim.endpoints[0].remote[1]
         self.steps: list[tuple[float, int]] = []          # (wall s, clock step), sampled
         self._stop = threading.Event()

@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except HgamFlyError as err:
-        console.print(f"[red]error:[/red] {err}", highlight=False)
+        console.print(f"[red]error:[/red] {err}", highlight=False, soft_wrap=True)   # one line, unwrapped
         return 2
     except KeyboardInterrupt:
         console.print("interrupted")

@@ -25,7 +25,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     AgentLauncher().prepare()   # the agents' fork server loads their modules while this process loads its own
     from hgam_fly.compiling import compile_notes
     from hgam_fly.profile import load_profile
-    from hgam_fly.registry import default_policy
+    from hgam_fly.registry import default_policy, resolve
     from hgam_fly.sim.team import fly_mission
 
     profile_name = args.profile or "paper-2m1c"
@@ -34,6 +34,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         raise HgamFlyError(f"--uavs {args.uavs}: profile {profile.name!r} flies {profile.team}; flying agents for "
                            "another team needs a profile of that team (pass --profile FILE).")
     policy = args.policy or default_policy(profile)
+    resolve(policy, profile)       # an unknown name fails here, before any vehicle or agent starts
     if args.policy is None:
         console.print(f"policy: {policy} (the default: the shipped HGAM for {profile.name}, else greedy)")
     summaries = []

@@ -58,7 +58,14 @@ from hgam_fly.errors import SimConfigError
 from hgam_fly.link.client import LOCKSTEP_GOODBYE
 from hgam_fly.link.dialect import load_dialect
 from hgam_fly.link.framing import IFLAG_SIGNED, MAGIC_V2, FrameDecoder, FramePacker, split_frames
-from hgam_fly.link.px4 import encode_custom_mode
+from hgam_fly.link.px4 import (
+    MAV_CMD_DO_REPOSITION,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    encode_custom_mode,
+)
 from hgam_fly.link.signing import ALLOW_UNSIGNED, setup_signing
 from hgam_fly.link.tlog import TlogWriter
 from hgam_fly.mission.payload import MISSION_STEP_MESSAGES, LaserProvider, PayloadProvider, SharedState
@@ -597,6 +604,33 @@ class VehicleEndpoint:
         lon = c.home_lon_deg + math.degrees(float(ned[1]) / (EARTH_RADIUS_M * math.cos(math.radians(c.home_lat_deg))))
         return lat, lon, self.origin_alt_m - float(ned[2])
 
+    def geodetic_to_ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
+        """The inverse of :meth:`ned_to_geodetic` (alt_m AMSL); NaN in, NaN out, per coordinate."""
+        c = self.config
+        n = math.radians(lat_deg - c.home_lat_deg) * EARTH_RADIUS_M
+        e = math.radians(lon_deg - c.home_lon_deg) * EARTH_RADIUS_M * math.cos(math.radians(c.home_lat_deg))
+        return np.array([n, e, self.origin_alt_m - alt_m])
+
+    def _reposition(self, msg: Any, params: tuple[float, ...]) -> int:
+        """MAV_CMD_DO_REPOSITION as COMMAND_INT (x, y degE7, frame global or global relative-altitude)
+        or COMMAND_LONG (params 5, 6 degrees, altitude AMSL): Hold at that point."""
+        lat, lon, alt = params[4], params[5], params[6]
+        if msg.get_type() == "COMMAND_INT":
+            frame = int(msg.frame)
+            if frame not in (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                             MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+                return self._m.MAV_RESULT_UNSUPPORTED
+            # INT32_MAX: "keep the current coordinate", as NaN does in COMMAND_LONG
+            lat, lon = (lat / 1e7 if lat != INT32_MAX else math.nan), (lon / 1e7 if lon != INT32_MAX else math.nan)
+            if frame in (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) and math.isfinite(alt):
+                alt = self.origin_alt_m - float(self.fleet.snapshot(self.index).home_ned_m[2]) + alt
+        if not all(math.isnan(v) or (math.isfinite(v) and lo <= v <= hi)
+                   for v, lo, hi in ((lat, -90.0, 90.0), (lon, -180.0, 180.0), (alt, -1000.0, 1e5))):
+            return self._m.MAV_RESULT_DENIED
+        target = self.geodetic_to_ned(lat, lon, alt)
+        yaw = math.radians(params[3]) if math.isfinite(params[3]) else math.nan
+        return int(self.fleet.reposition(self.index, target, yaw))
+
     def _global_position(self, s: VehicleSnapshot, now: float) -> list[Any]:
         lat, lon, alt = self.ned_to_geodetic(s.pos_ned_m)
         rel = float(s.home_ned_m[2]) - float(s.pos_ned_m[2])
@@ -806,6 +840,9 @@ class VehicleEndpoint:
                 after = lambda: self.send(self._pack("MESSAGE_INTERVAL", self._stream_ids[name], us), addr)  # noqa: E731
         elif command == m.MAV_CMD_REQUEST_MESSAGE:
             result, after = self._request_message(params[0], addr)
+        elif command == MAV_CMD_DO_REPOSITION:
+            self._state_dirty = True
+            result = self._reposition(msg, params)
         elif command == m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             ok = math.isfinite(params[0]) and int(params[0]) == 1
             result = m.MAV_RESULT_ACCEPTED if ok else m.MAV_RESULT_DENIED

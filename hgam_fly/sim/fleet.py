@@ -489,6 +489,26 @@ class Fleet:
             self._enter_return(np.array([i]))
         return self._accepted(i)
 
+    def reposition(self, i: int, target_ned_m: np.ndarray, yaw_rad: float) -> int:
+        """Goto: Hold at a target (see :meth:`FleetApi.reposition`); refused on the ground, as PX4
+        refuses a reposition before take-off."""
+        self._check_index(i)
+        if not self.armed[i] or self.landed[i]:
+            return MAV_RESULT_DENIED
+        target = np.asarray(target_ned_m, dtype=np.float64).reshape(3)
+        f = self._fence
+        if f is not None and np.isfinite(target).all() and not (
+                f[0] <= target[0] <= f[1] and f[2] <= target[1] <= f[3] and target[2] >= f[4]):
+            return MAV_RESULT_DENIED       # PX4 refuses a goto outside its geofence
+        self._enter_hold(np.array([i]))
+        for k in range(3):
+            if math.isfinite(target[k]):
+                self._target[i, k] = min(target[k], 0.0) if k == 2 else target[k]
+        if math.isfinite(yaw_rad):
+            self._target_yaw[i] = yaw_rad
+        self.failsafe_code[i] = FS_NONE
+        return self._accepted(i)
+
     def _cmd_set_mode(self, i: int, base: float, main: float, sub: float) -> int:
         if not (math.isfinite(base) and math.isfinite(main)):
             return MAV_RESULT_DENIED

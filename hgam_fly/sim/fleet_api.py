@@ -57,6 +57,10 @@ class FleetApi(Protocol):
         False, changing nothing, for NaN/inf in a used field, an out-of-range value or an
         unsupported frame; the caller counts those rejections."""
 
+    def reposition(self, i: int, target_ned_m: np.ndarray, yaw_rad: float) -> int:
+        """MAV_CMD_DO_REPOSITION: Hold (AUTO.LOITER) at ``target_ned_m`` (3,); a NaN component keeps
+        that coordinate of where the vehicle would stop, a NaN yaw its heading. A MAV_RESULT."""
+
     def get_param(self, i: int, name: str) -> float | None: ...
 
     def set_param(self, i: int, name: str, value: float) -> bool: ...

@@ -4,6 +4,7 @@ velocity flight, battery, and offboard.stop() leaves the vehicle in Hold."""
 
 from __future__ import annotations
 
+import math
 import time
 
 import pytest
@@ -85,3 +86,47 @@ def test_mavsdk_flies_a_simulated_vehicle_in_offboard_velocity():
             thread.join(10.0)
     counters = sim.result.counters[0]
     assert counters["setpoints_accepted"] > 40 and counters["dropped"] == 0 and counters["handler_errors"] == 0
+
+
+@pytest.mark.slow
+def test_mavsdk_goto_location_flies_there_and_hold_stays():
+    """``action.goto_location`` (MAV_CMD_DO_REPOSITION as COMMAND_INT): the vehicle flies to the point
+    and holds there (AUTO.LOITER); ``action.hold`` afterwards keeps it; refused on the ground."""
+    from mavsdk.plugins.action import ActionError
+
+    from hgam_fly.sim.fleet import Fleet
+
+    base = free_base_port(1)
+    cfg = SimConfig(realtime=True, base_port=base, bind_base_port=base + 2000)
+    drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    with Simulator(Fleet(1), cfg) as sim:
+        thread = sim.start_background(max_wall_s=90.0)
+        try:
+            drone.add_any_connection(f"udpin://127.0.0.1:{base}")
+            system = drone.first_autopilot(10.0)
+            telemetry, action = Telemetry(system), Action(system)
+            _until(lambda: telemetry.health().is_global_position_ok and telemetry.health().is_armable, 10.0,
+                   "healthy")
+            home = _until(telemetry.home, 5.0, "home position")
+            with pytest.raises(ActionError):
+                action.goto_location(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m + 10, 0.0)
+            action.arm()
+            action.takeoff()
+            _until(lambda: telemetry.flight_mode() == FlightMode.HOLD and
+                   telemetry.position_velocity_ned().position.down_m < -2.0, 20.0, "take-off to Hold")
+            # 30 m north, 20 m east, 15 m above home (the simulator's flat earth, radius 6371 km)
+            lat = home.latitude_deg + math.degrees(30.0 / 6_371_000)
+            lon = home.longitude_deg + math.degrees(20.0 / (6_371_000 * math.cos(math.radians(home.latitude_deg))))
+            action.goto_location(lat, lon, home.absolute_altitude_m + 15.0, 90.0)
+            _until(lambda: telemetry.flight_mode() == FlightMode.HOLD, 5.0, "Hold while going there")
+            pos = _until(lambda: (p := telemetry.position_velocity_ned().position) and
+                         math.hypot(p.north_m - 30.0, p.east_m - 20.0) < 1.0 and abs(p.down_m + 15.0) < 1.0 and p,
+                         30.0, "arrival at the goto target")
+            action.hold()
+            time.sleep(2.0)
+            p = telemetry.position_velocity_ned().position
+            assert telemetry.flight_mode() == FlightMode.HOLD
+            assert math.hypot(p.north_m - pos.north_m, p.east_m - pos.east_m) < 1.0     # holds where it arrived
+        finally:
+            sim.stop()
+            thread.join(10.0)
