@@ -15,7 +15,7 @@ from hgam_fly.link.tlog import read_tlog
 from hgam_fly.mission.payload import SharedState
 from hgam_fly.mission.relay import TeamRelay
 from hgam_fly.sim.clock import LockstepClock, RealTimeClock
-from hgam_fly.sim.runner import run_sim
+from hgam_fly.sim.runner import SimConfig, Simulator, run_sim
 from tests.sim.fakes import FakeFleet, free_base_port
 
 
@@ -117,3 +117,8 @@ def test_relay_settings_are_checked():
         TeamRelay(2, loss=1.5)
     with pytest.raises(MissionError, match="latency_s"):
         TeamRelay(2, latency_s=-1.0)
+
+
+def test_a_fleet_past_mavlinks_system_ids_is_refused_with_the_reason():
+    with pytest.raises(SimConfigError, match="at most 254 vehicles"):
+        Simulator(FakeFleet(255), SimConfig(realtime=False))

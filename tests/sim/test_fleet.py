@@ -495,3 +495,21 @@ def test_fleet_bench_reports_its_figures():
     assert r["n_vehicles"] == 4 and r["sim_seconds"] == pytest.approx(0.5) and r["physics_hz"] == 250
     assert r["real_time_factor"] > 1.0 and r["vehicle_steps_per_s"] == pytest.approx(4 * r["physics_steps_per_s"])
     assert "x real time" in format_sim_bench(bench=r)
+
+
+def test_reposition_holds_at_the_target_and_is_refused_on_the_ground():
+    f = Fleet(1)
+    assert f.reposition(0, np.array([10.0, 0.0, -5.0]), NAN) == MAV_RESULT_DENIED      # disarmed, landed
+    assert arm(f) == MAV_RESULT_ACCEPTED
+    f.command_long(0, MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, 5.0))
+    for _ in range(200):
+        f.step(0.05)
+    assert f.reposition(0, np.array([8.0, -6.0, NAN]), math.pi / 2) == MAV_RESULT_ACCEPTED
+    assert in_mode(f, AUTO, HOLD)
+    alt = f.snapshot(0).pos_ned_m[2]
+    for _ in range(400):                                   # 20 s: 10 m at up to 12 m/s, then settled
+        f.step(0.05)
+    s = f.snapshot(0)
+    np.testing.assert_allclose(s.pos_ned_m[:2], [8.0, -6.0], atol=0.3)
+    assert s.pos_ned_m[2] == pytest.approx(alt, abs=0.5)             # NaN altitude: kept
+    assert s.att_rpy_rad[2] == pytest.approx(math.pi / 2, abs=0.05)  # the yaw asked for
