@@ -122,3 +122,20 @@ def test_a_second_agent_of_the_same_index_is_told_why_it_cannot_bind():
             TeamLink(plan, 0)
     finally:
         first.close()
+
+
+def test_a_multicast_team_link_reaches_the_others_and_not_the_sender():
+    plan = parse_team_link(f"udpm://239.255.76.67:{free_base_port(1)}", 2)
+    try:
+        a, b = TeamLink(plan, 0), TeamLink(plan, 1)
+    except (OSError, LinkConfigError) as err:          # a host without a multicast route
+        pytest.skip(f"no IPv4 multicast here: {err}")
+    try:
+        _state(a)
+        (msg,) = _collect(b, 1)
+        assert msg.mate_system == 1
+        time.sleep(0.05)
+        assert a.receive() == [] and a.counters.foreign == 1       # its own copy, looped back, is not delivered
+    finally:
+        a.close()
+        b.close()
