@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Every figure in docs/results.md and the README, measured again on the code as it is, one command
 # after another (never beside another heavy job: the timings would say so), then the report.
-# About 25 minutes on a 2-core machine. Run from the repository root with hgam-fly installed.
+# About 25 minutes on a 2-core machine, and 45 more for the team figures (SKIP_TEAM=1 leaves those
+# as they are). Run from the repository root with hgam-fly installed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 F=docs/figures
@@ -24,4 +25,9 @@ hgam-fly bench env --num-envs 1024 --steps 200 --json $F/bench-env.json
 hgam-fly bench learner --algo all --json $F/bench-learner.json
 hgam-fly bench relay --policy hgam --seeds 6 --json $F/relay-hgam.json
 hgam-fly bench safety --episodes 200 --json $F/bench-safety.json
+if [ -z "${SKIP_TEAM:-}" ]; then
+    hgam-fly bench team --episodes 60 --json $F/team-lockstep.json
+    hgam-fly bench team --episodes 60 --loss 0.3 --latency 0.3 --no-sim --json $F/team-degraded.json
+    hgam-fly bench team --episodes 1 --kill 2@200 --no-sim --json $F/team-kill.json
+fi
 python benchmarks/report.py

@@ -41,11 +41,13 @@ from hgam_fly.jsonio import write_json
 from hgam_fly.link.signing import load_signing_key
 from hgam_fly.link.team import TeamLink, pack_members, parse_team_link
 from hgam_fly.mission.team import GOODBYE, START, StepRecord, TeamShadow
+from hgam_fly.world.geometry import clearance
 
 _TIME_EPS_S = 1e-6
 PROGRESS_EVERY_STEPS = 50
 RESEND = 2                     # own records sent again with each new one
 LOCKSTEP_WAIT_WALL_S = 0.02    # lockstep: wall time to wait inside a period for the mates' records
+ESTIMATE_CLEARANCE = 2.0       # UAV radii an estimated position keeps from obstacles and walls
 
 
 def _f32(value: float) -> float:
@@ -66,7 +68,7 @@ class TeamFlyAgent(FlyAgent):
         self.same_clock = cfg.lockstep if cfg.team_same_clock is None else cfg.team_same_clock
         self._t_start = math.nan           # this member's vehicle time of step 0
         self._own_sent = -1                # the last step this member has sent its record of
-        self._own_sent_s = 0.0             # vehicle time it was sent
+        self._sent_at: dict[int, float] = {}   # step -> vehicle time this member sent its record of it
         self._sent: list[StepRecord] = []  # own records sent last (resent with the next ones)
         self._blocked_for = -1             # lockstep: the step this member last waited inside a period for
         self._flown = 0.0                  # units flown, as its records say (path at the control rate)
@@ -84,6 +86,10 @@ class TeamFlyAgent(FlyAgent):
         if self.perception.has_position and self._prev_xy is not None and self.team_shadow.applied >= 0:
             self._path += float(np.hypot(*(self.perception.pos - self._prev_xy)))
         self._prev_xy = self.perception.pos.copy() if self.perception.has_position else None
+        if self.team_shadow.applied >= 0 and self.perception.has_position:
+            # the world's latest position of this UAV, where its PoIs in view and lasers are taken (as
+            # beside the simulator): now, not at the last step it applied, which a slow link delays
+            self.shadow.pos_xy[self.config.index] = self.perception.pos
         super()._tick(now_s)
         self._tell(now_s)
 
@@ -168,7 +174,8 @@ class TeamFlyAgent(FlyAgent):
             rec = self._record(0, now_s)
         ts.take(rec)
         self._t_start = ts.start.time_s if self.same_clock else now_s
-        self._own_sent, self._own_sent_s, self._path = 0, now_s, 0.0
+        self._own_sent, self._path = 0, 0.0
+        self._sent_at = {0: now_s}
         self._sent = [rec]
         return True
 
@@ -181,11 +188,23 @@ class TeamFlyAgent(FlyAgent):
         self._prev_xy = per.pos.copy()
 
     def _estimate(self, now_s: float):
+        """Where a member whose record is missing is taken to be: its Kalman prediction to now, unless
+        that comes within ``ESTIMATE_CLEARANCE`` UAV radii of an obstacle or wall (a prediction from a
+        late report can run through one, and a collision in the shadow world ends the mission for
+        everyone): then where its last record put it, a position it really flew."""
         pos, _vel = self.perception.tracker.predict(now_s)
         known = self.perception.tracker.known
+        s, rules = self.shadow.env.state, self.shadow.env.world.rules
+        last = self.team_shadow.last_xy
 
         def estimate(j: int):
-            return (float(pos[j, 0]), float(pos[j, 1])) if known[j] else None
+            if not known[j]:
+                return None
+            x, y = float(pos[j, 0]), float(pos[j, 1])
+            gap = clearance(x, y, s.cyl[0], s.cyl_on[0], s.box[0], s.box_on[0], rules.width, rules.height)
+            if not gap > ESTIMATE_CLEARANCE * rules.uav_radius:
+                return float(last[j, 0]), float(last[j, 1])
+            return x, y
         return estimate
 
     def _wait_for(self, step: int, now_s: float) -> None:
@@ -209,7 +228,8 @@ class TeamFlyAgent(FlyAgent):
             rec = self._record(self._own_sent + 1, now_s)
             ts.take(rec)
             self._own_sent += 1
-            self._own_sent_s, self._path = now_s, 0.0
+            self._sent_at[self._own_sent], self._path = now_s, 0.0
+            self._sent_at.pop(self._own_sent - 64, None)
             self._sent.append(rec)
             self._flown += rec.moved
             if self._last_rec_xy is not None:
@@ -231,7 +251,8 @@ class TeamFlyAgent(FlyAgent):
             if self.config.lockstep and self._blocked_for != k:
                 self._blocked_for = k
                 self._wait_for(k, now_s)
-            if not ts.complete(k) and now_s - self._own_sent_s < self.config.team_wait_s:
+            # (waited for since this member recorded step k: the steps after it do not restart the wait)
+            if not ts.complete(k) and now_s - self._sent_at.get(k, -math.inf) < self.config.team_wait_s:
                 return None
         if not ts.apply(k, self._estimate(now_s)) or self._shadow_step(now_s, k) is None:
             return None

@@ -51,6 +51,7 @@ import numpy as np
 from hgam_fly.mission.world import MissionWorld
 
 START, GOODBYE = 1, 2
+NO_DIGEST = 0xFFFFFFFF       # digest_step of a record sent before its world applied a step
 DIGESTS_KEPT = 256
 
 
@@ -74,12 +75,14 @@ class StepRecord:
     def from_message(cls, msg) -> StepRecord:
         return cls(member=int(msg.member), step=int(msg.step), time_s=msg.time_usec / 1e6, x=float(msg.x),
                    y=float(msg.y), moved=float(msg.moved), alive=bool(msg.alive), flags=int(msg.flags),
-                   members=int(msg.members), digest_step=int(msg.digest_step), digest=int(msg.digest))
+                   members=int(msg.members), digest=int(msg.digest),
+                   digest_step=-1 if int(msg.digest_step) == NO_DIGEST else int(msg.digest_step))
 
     def fields(self) -> tuple:
         """The HGAM_TEAM_STEP fields, in ``MAVLink.hgam_team_step_encode`` order."""
-        return (max(round(self.time_s * 1e6), 0), self.members, self.step, max(self.digest_step, 0),
-                self.digest & 0xFFFFFFFF, self.x, self.y, self.moved, self.member, int(self.alive), self.flags)
+        return (max(round(self.time_s * 1e6), 0), self.members, self.step,
+                NO_DIGEST if self.digest_step < 0 else self.digest_step, self.digest & 0xFFFFFFFF, self.x, self.y,
+                self.moved, self.member, int(self.alive), self.flags)
 
 
 @dataclass
@@ -111,7 +114,8 @@ class TeamShadow:
     def __post_init__(self) -> None:
         u = self.world.n_uav
         self.missed = np.zeros(u, np.int64)
-        self.last_xy = np.zeros((u, 2))
+        # where a member is taken to be until its first record: its start position in the layout
+        self.last_xy = self.world.start_xy.copy()
         self.applied = -1                     # the last step applied (0: begun)
         self._pending_digests: list[tuple[int, int, int]] = []   # (member, step, digest) not yet checkable
 
