@@ -199,6 +199,17 @@ def claim_team_kill(d):
                  rows), "one agent of a team on external autopilots killed mid-mission (SIGKILL), lockstep."
 
 
+def claim_team_realtime(d):
+    rows = [[f"agent {i}", str(n), num(p50, 2), num(p99, 2)]
+            for i, (n, p50, p99) in enumerate(zip(d["decisions"], d["decision_p50_ms"], d["decision_p99_ms"],
+                                                 strict=True))]
+    return table(["agent", "decisions", "p50 ms", "p99 ms"], rows), (
+        f"the vehicles alone in real time and `hgam-fly fly --team 2m1c` against them, episode seed "
+        f"{d['episode_seed']}: {d['steps']} steps, {d['cause']}, C {num(d['metrics']['C'])}, D "
+        f"{num(d['metrics']['D'])}; the members' worlds {'agreed' if d['agree'] else 'differed'}; "
+        f"{d['wall_s']:.0f} s wall. Decision latency (perception, policy, safety QP) of each agent:")
+
+
 CLAIMS: list[tuple[str, str, Callable, bool]] = [
     # (title, file, renderer, headline in the README)
     ("The paper's Table 2: HGAM in local view", "table2-local.json", claim_table2, True),
@@ -215,6 +226,7 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("A team on external autopilots, over the team link", "team-lockstep.json", claim_team, True),
     ("The team link degraded", "team-degraded.json", claim_team, False),
     ("A team member killed mid-mission", "team-kill.json", claim_team_kill, False),
+    ("A team in real time", "team-realtime.json", claim_team_realtime, False),
     ("The safety layer", "bench-safety.json", claim_safety, False),
 ]
 

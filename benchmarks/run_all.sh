@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Every figure in docs/results.md and the README, measured again on the code as it is, one command
 # after another (never beside another heavy job: the timings would say so), then the report.
-# About 25 minutes on a 2-core machine, and 45 more for the team figures (SKIP_TEAM=1 leaves those
+# About 25 minutes on a 2-core machine, and 50 more for the team figures (SKIP_TEAM=1 leaves those
 # as they are). Run from the repository root with hgam-fly installed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,5 +29,6 @@ if [ -z "${SKIP_TEAM:-}" ]; then
     hgam-fly bench team --episodes 60 --json $F/team-lockstep.json
     hgam-fly bench team --episodes 60 --loss 0.3 --latency 0.3 --no-sim --json $F/team-degraded.json
     hgam-fly bench team --episodes 1 --kill 2@200 --no-sim --json $F/team-kill.json
+    python benchmarks/team_realtime.py --json $F/team-realtime.json
 fi
 python benchmarks/report.py
