@@ -5,56 +5,42 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 
 
-def _number(text: str, kind: type, what: str):
+def _number(text: str, kind: type, what: str, ok: Callable[[float], bool], need: str):
     try:
         value = kind(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
-    if kind is float and not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
+    if (kind is float and not math.isfinite(value)) or not ok(value):
+        raise argparse.ArgumentTypeError(f"{text!r} {need}")
     return value
 
 
 def positive_int(text: str) -> int:
     """An integer >= 1 (a count of episodes, worlds, steps ...)."""
-    value = _number(text, int, "a whole number")
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
-    return value
+    return _number(text, int, "a whole number", lambda v: v >= 1, "must be at least 1")
 
 
 def nonneg_int(text: str) -> int:
     """An integer >= 0 (a seed, a count that may be zero)."""
-    value = _number(text, int, "a whole number")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must be 0 or more")
-    return value
+    return _number(text, int, "a whole number", lambda v: v >= 0, "must be 0 or more")
 
 
 def positive_float(text: str) -> float:
     """A finite number > 0 (seconds, rates)."""
-    value = _number(text, float, "a finite number")
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"{value:g} must be greater than 0")
-    return value
+    return _number(text, float, "a finite number", lambda v: v > 0, "must be a finite number greater than 0")
 
 
 def nonneg_float(text: str) -> float:
     """A finite number >= 0 (latencies, margins)."""
-    value = _number(text, float, "a finite number")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value:g} must be 0 or more")
-    return value
+    return _number(text, float, "a finite number", lambda v: v >= 0, "must be a finite number, 0 or more")
 
 
 def fraction(text: str) -> float:
     """A probability in [0, 1]."""
-    value = _number(text, float, "a number in [0, 1]")
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{value:g} is not in [0, 1]")
-    return value
+    return _number(text, float, "a number in [0, 1]", lambda v: 0.0 <= v <= 1.0, "is not in [0, 1]")
 
 
 def team(text: str) -> str:
