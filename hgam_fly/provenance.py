@@ -19,7 +19,9 @@ CODE_PATHS = ("hgam_fly", "benchmarks", "policies", "mission_profiles", "sim", "
 
 
 @lru_cache(maxsize=1)
-def _git() -> dict:
+def code_version() -> dict:
+    """The git commit (and its date, and whether code has uncommitted changes) this process runs,
+    read once: a long run reports the code it started on."""
     root = Path(hgam_fly.__file__).resolve().parents[1]
     if not (root / ".git").exists():
         return {"commit": None, "code_date": None, "dirty": None}
@@ -47,6 +49,6 @@ def _cpu() -> str:
 def provenance(argv: list[str] | None = None) -> dict:
     """The ``"run"`` block: command, version, commit, code date, time, machine."""
     args = sys.argv[1:] if argv is None else argv
-    return {"command": "hgam-fly " + shlex.join(args), "version": hgam_fly.__version__, **_git(),
+    return {"command": "hgam-fly " + shlex.join(args), "version": hgam_fly.__version__, **code_version(),
             "at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "python": platform.python_version()}}

@@ -44,7 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from hgam_fly.cli.common import console
+    from hgam_fly.provenance import code_version
 
+    code_version()     # the commit this run starts on, kept for its --json files (the tree may move on)
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
