@@ -28,7 +28,7 @@ hgam-fly bench safety --episodes 200 --json $F/bench-safety.json
 if [ -z "${SKIP_TEAM:-}" ]; then
     hgam-fly bench team --episodes 60 --json $F/team-lockstep.json
     hgam-fly bench team --episodes 60 --loss 0.3 --latency 0.3 --no-sim --json $F/team-degraded.json
-    hgam-fly bench team --episodes 1 --kill 2@200 --no-sim --json $F/team-kill.json
+    hgam-fly bench team --episodes 1 --kill 1@200 --no-sim --json $F/team-kill.json
     python benchmarks/team_realtime.py --json $F/team-realtime.json
 fi
 python benchmarks/report.py

@@ -151,7 +151,7 @@ def fly_team(args: argparse.Namespace, progress=print, kill_at_step: dict[int, i
     finals = {(t["applied"], t["digest"]) for t in done}
     summary = {"profile": profile.name, "team": str(profile.team), "episode_seed": args.episode_seed,
                "steps": lead["steps"], "cause": lead["cause"], "metrics": lead["metrics"],
-               "agree": len(finals) == 1 and len(done) == len(members),
+               "agree": len(finals) == 1, "finished": len(done),    # (agree: every member that finished)
                "disagreements": sum(t["disagreements"] for t in done),
                "estimated": sum(t["estimated"] for t in done), "exit_codes": codes, "killed": killed,
                "wall_s": round(time.perf_counter() - wall0, 3), "run_dir": str(run_dir), "members": members}
@@ -171,8 +171,8 @@ def cmd_fly_team(args: argparse.Namespace) -> int:
     s = fly_team(args)
     values = "  ".join(f"{k} {s['metrics'][k]:.3f}" for k in METRICS if isinstance(s["metrics"].get(k), float)
                        and math.isfinite(s["metrics"][k]))
-    agree = "the members' worlds agree" if s["agree"] else \
-        f"the members' worlds DISAGREE ({s['disagreements']} digest differences, {s['estimated']} estimates)"
+    agree = (f"the worlds of the {s['finished']} members that finished agree" if s["agree"] else
+             f"the members' worlds DISAGREE ({s['disagreements']} digest differences, {s['estimated']} estimates)")
     print(f"team mission: {s['steps']} steps, {s['cause'] or 'stopped'}; {values}; {agree} "
           f"({s['wall_s']:.1f} s wall); run folder {s['run_dir']}", flush=True)
     if args.json:

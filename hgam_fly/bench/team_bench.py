@@ -107,10 +107,12 @@ def run_team_bench(policy: str = "hgam", profile: str = "paper-2m1c", episodes: 
                    loss: float = 0.0, latency_s: float = 0.0, kill: dict[int, int] | None = None,
                    with_sim: bool = True, out_dir: str = "runs/bench-team", progress=None) -> dict[str, Any]:
     from hgam_fly.agent.squad import fly_team
+    from hgam_fly.link.tlog import new_run_dir
     from hgam_fly.profile import load_profile
     from hgam_fly.sim.team import fly_mission
 
     prof = load_profile(profile)
+    out = new_run_dir(out_dir)          # a fresh folder: no member's file of an earlier run is read back
     team_rows, sim_rows, kills = [], [], []
     for k in range(episodes):
         s = seed + k
@@ -123,7 +125,7 @@ def run_team_bench(policy: str = "hgam", profile: str = "paper-2m1c", episodes: 
                 if kill and not mark and any(f"team step {at}/" in line for at in kill.values()):
                     mark.append(time.perf_counter())
 
-            summary = fly_team(_fly_args(policy, profile, s, vehicles.port, Path(out_dir) / f"team-{s}", loss,
+            summary = fly_team(_fly_args(policy, profile, s, vehicles.port, out / f"team-{s}", loss,
                                          latency_s, str(prof.team)), progress=note, kill_at_step=kill)
             t1 = time.perf_counter()
         finally:
@@ -139,7 +141,7 @@ def run_team_bench(policy: str = "hgam", profile: str = "paper-2m1c", episodes: 
                           "steps_per_s_after": vehicles.rate(at, t1) if killed_at else math.nan,
                           "lost_in_worlds": [mm["lost"] for mm in summary["members"] if mm]})
         if with_sim:
-            res = fly_mission(profile, policy=policy, seed=s, lockstep=True, tlog_dir=Path(out_dir) / "sim")
+            res = fly_mission(profile, policy=policy, seed=s, lockstep=True, tlog_dir=out / "sim")
             sim_rows.append({"seed": s, "steps": res.steps, "cause": res.cause, **res.metrics, "wall_s": res.wall_s})
         if progress is not None:
             line = f"seed {s}: team C {m['C']:.3f} D {m['D']:.3f} ({summary['cause']}, worlds " \
@@ -147,18 +149,19 @@ def run_team_bench(policy: str = "hgam", profile: str = "paper-2m1c", episodes: 
             if with_sim:
                 line += f"; sim C {sim_rows[-1]['C']:.3f} D {sim_rows[-1]['D']:.3f}"
             progress(line)
-    out: dict[str, Any] = {"policy": policy, "profile": profile, "episodes": episodes, "seed": seed, "loss": loss,
-                           "latency_s": latency_s, "team": team_rows, "sim": sim_rows, "kills": kills,
-                           "tables": {"team": summarize(team_rows)}}
+    result: dict[str, Any] = {"policy": policy, "profile": profile, "episodes": episodes, "seed": seed,
+                              "loss": loss, "latency_s": latency_s, "team": team_rows, "sim": sim_rows,
+                              "kills": kills, "tables": {"team": summarize(team_rows)}}
     ended = {"team": team_rows}
     if with_sim:
-        out["tables"]["sim"] = summarize(sim_rows)
-        out["paired"] = {k: paired([r[k] for r in team_rows], [r[k] for r in sim_rows]) for k in METRICS}
+        result["tables"]["sim"] = summarize(sim_rows)
+        result["paired"] = {k: paired([r[k] for r in team_rows], [r[k] for r in sim_rows]) for k in METRICS}
         ended["sim"] = sim_rows
-    out["endings"] = {side: {"collision": sum(r["cause"] == "collision" for r in rows),
-                             "depleted": sum(r["cause"] == "depleted" for r in rows)} for side, rows in ended.items()}
-    out["worlds_agreed"] = sum(bool(r["agree"]) for r in team_rows)
-    return out
+    result["endings"] = {side: {"collision": sum(r["cause"] == "collision" for r in rows),
+                                "depleted": sum(r["cause"] == "depleted" for r in rows)}
+                         for side, rows in ended.items()}
+    result["worlds_agreed"] = sum(bool(r["agree"]) for r in team_rows)
+    return result
 
 
 def format_team_bench(r: dict[str, Any]) -> str:

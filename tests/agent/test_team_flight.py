@@ -116,7 +116,7 @@ def test_a_mate_that_falls_silent_is_lost_in_every_world_and_the_others_fly_on(t
     """The CUAV's agent is killed mid-mission: the MUAVs' worlds lose it at the same step and agree."""
     profile = _profile_copy(tmp_path, max_steps=80)
     summary = fly_team(_team_args(tmp_path, vehicles, profile), progress=lambda line: None, kill_at_step={2: 50})
-    assert summary["killed"] == {2: 50}
+    assert summary["killed"] == {2: 50} and summary["agree"] and summary["finished"] == 2
     muavs = summary["members"][:2]
     assert summary["members"][2] is None and all(m is not None for m in muavs)
     assert all(m["lost"] == [2] for m in muavs) and summary["steps"] == 80
