@@ -33,6 +33,7 @@ class PolicySource:
     kind: Literal["baseline", "actors", "checkpoint"]
     name: str
     path: Path | None = None
+    shipped: bool = False          # a shipped policy's name: runs under that name, not its manifest's algo
 
 
 def policy_names() -> tuple[str, ...]:
@@ -49,7 +50,7 @@ def resolve(name: str, profile) -> PolicySource:
         return PolicySource("baseline", name)
     shipped = shipped_policy_dir(name, profile)
     if shipped is not None:
-        return PolicySource("actors", name, shipped)
+        return PolicySource("actors", name, shipped, shipped=True)
     path = Path(name)
     if (path / "manifest.json").is_file():
         return PolicySource("actors", name, path)
@@ -77,8 +78,7 @@ def make_policy(name: str, profile):
     if source.kind == "actors":
         from hgam_fly.runtime.actors import ActorPolicy
 
-        shipped = source.path != Path(name)
-        return ActorPolicy(source.path, profile, name=name if shipped else None)
+        return ActorPolicy(source.path, profile, name=name if source.shipped else None)
     from hgam_fly.learning.policy import CheckpointPolicy
 
     return CheckpointPolicy(source.path, profile)

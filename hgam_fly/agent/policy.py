@@ -232,8 +232,7 @@ def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0,
 
         return OneWorldPolicy(RandomPolicy(profile, seed=seed), profile, index)
     if source.kind == "actors":
-        shipped = source.path != Path(spec)
-        return ExportedActorPolicy(source.path, profile, index, name=spec if shipped else None)
+        return ExportedActorPolicy(source.path, profile, index, name=spec if source.shipped else None)
     raise PolicyError(
         f"{spec}: a training run or checkpoint cannot fly on a companion computer; export its actors first "
         "(`hgam-fly export --checkpoint RUN --out FOLDER`) and fly FOLDER.")
