@@ -160,6 +160,7 @@ class MissionWorld:
         self._laser = np.zeros(p.sensors.laser_beams)
         n = p.sensors.laser_beams
         self._beam_order = (-np.arange(n)) % n      # OBSTACLE_DISTANCE entry j <- world beam -j mod N
+        self.laser_scan(0)     # the laser kernel's first call (its compile on a first run) here too, not in the loop
 
     # ------------------------------------------------------------------ geometry the vehicles need
 
