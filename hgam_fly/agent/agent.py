@@ -59,6 +59,7 @@ from typing import Any
 
 import numpy as np
 
+from hgam_fly.agent.collector import IdleCollector
 from hgam_fly.agent.perception import Perception, TrackingNoise
 from hgam_fly.agent.policy import load_agent_policy
 from hgam_fly.dynamics.airframe import load_airframe, load_world_scale
@@ -301,9 +302,12 @@ class Agent:
         """Connect, start up, fly the mission; always ends with Hold and Land (see the module docstring)."""
         wall0 = self._wall0 = time.monotonic()
         reason = "mission ended"
+        collector = IdleCollector()
+        self._collector = collector
         try:
             self.open()
             self._rx_wall = time.monotonic()
+            collector.start()        # from here Python's collector runs between decisions only
             if self.config.lockstep:
                 self._run_lockstep()
             else:
@@ -318,6 +322,7 @@ class Agent:
         except LinkTimeoutError as err:
             reason = f"link lost ({err})"
         finally:
+            collector.stop()
             if reason != "mission ended" and self.report.last_mission_step >= self.profile.world.max_steps - 1:
                 # the last step was decided: the simulator stopping (silence, or the runner's
                 # SIGTERM) is the mission's end, not a failure
@@ -354,6 +359,7 @@ class Agent:
             self._tick(now_s)
             self._answered = step
             self.report.steps_answered += 1
+            self._collector.idle()
 
     def _run_realtime(self) -> None:
         link = self.link
@@ -372,6 +378,7 @@ class Agent:
                 continue                              # the vehicle clock comes with its position
             self._tick(self._vehicle_now_s())
             self.report.steps_answered += 1
+            self._collector.idle()
 
     def _vehicle_now_s(self) -> float:
         t = self.perception.position_time_s

@@ -12,8 +12,9 @@ holds to the certified velocity: the world's encoder, the policy, the CBF-QP):
   and no simulator: every step each agent's perception takes what its vehicle would send
   (LOCAL_POSITION_NED, the mission payload and laser scan, its mates' HGAM_TEAM_STATE) from a
   :class:`~hgam_fly.mission.world.MissionWorld`, the agent decides, and each UAV moves by its
-  certified velocity for one step (kinematic). This is the figure the issue sets (p99 on one
+  certified velocity for one step (kinematic). This is the figure the latency target is set on (p99 on one
   core); it is the decision alone, nothing else runs on that core but what the machine runs.
+  Python's collector runs between decisions, as in flight (:mod:`hgam_fly.agent.collector`).
 - **mission** (``mission=True``): ``hgam-fly sim``'s whole mission, one agent process per UAV
   beside the simulator, lockstep; each agent's own report (decisions timed in flight, sharing
   the cores with the simulator and the other agents).
@@ -151,6 +152,7 @@ def run_one_core_bench(policy: str = "greedy", profile: str = "paper-2m1c", seed
 
 def _fly_in_process(spec: str, profile: str, seed: int, steps: int, idle_s: float) -> dict[str, Any]:
     from hgam_fly.agent.agent import Agent, AgentConfig
+    from hgam_fly.agent.collector import IdleCollector
     from hgam_fly.mission.world import MissionWorld
 
     load0 = os.getloadavg()[0]
@@ -168,6 +170,8 @@ def _fly_in_process(spec: str, profile: str, seed: int, steps: int, idle_s: floa
     lat: list[list[float]] = [[] for _ in agents]
     parts: list[list[tuple]] = [[] for _ in agents]
     solves = [0] * len(agents)
+    collector = IdleCollector()      # as a flying agent runs Python's collector: between decisions
+    collector.start()
     wall0 = time.perf_counter()
     for k in range(1, steps + 1):
         now_s = k * step_s
@@ -186,11 +190,13 @@ def _fly_in_process(spec: str, profile: str, seed: int, steps: int, idle_s: floa
                 parts[i].append(a._latency_parts[n_before])
                 solves[i] += a.safety.solves - solved0
             vel[i, :2] = v_ne
+            collector.idle()
         ned[:, :2] += vel[:, :2] * step_s
         world.update(now_s, ned, vel)
         if world.episode_done:
             break
     wall = time.perf_counter() - wall0
+    collector.stop()
     rows = []
     for i, a in enumerate(agents):
         if not lat[i]:

@@ -171,6 +171,21 @@ def braking_speed(h: float, a_brake: float, dt: float, gamma: float) -> float:
 
 
 @njit(cache=True)
+def _ascending(x):
+    """The indices that sort ``x`` (m,) ascending, ties in index order: an insertion sort, for
+    the few mates a UAV has (numba's np.argsort costs seconds of compile on a first run)."""
+    m = x.shape[0]
+    order = np.empty(m, np.int64)
+    for j in range(m):
+        i = j
+        while i > 0 and x[order[i - 1]] > x[j]:
+            order[i] = order[i - 1]
+            i -= 1
+        order[i] = j
+    return order
+
+
+@njit(cache=True)
 def _fill_rows(a, lb, ub, beams, ranges, beam_range, pos, walls, width, height, r_safe, a_brake, dt, gamma,
                others_pos, others_vel, d_sep, mate_row, n_mate_rows, poly, accel_row, dv_max, v_prev, v_cmd):
     """Fill the rows that depend on the state (beams, walls, mates, acceleration) and return
@@ -194,7 +209,7 @@ def _fill_rows(a, lb, ub, beams, ranges, beam_range, pos, walls, width, height, 
         dist = np.empty(m)
         for j in range(m):
             dist[j] = math.hypot(pos[0] - others_pos[j, 0], pos[1] - others_pos[j, 1])
-        order = np.argsort(dist)
+        order = _ascending(dist)
         for r in range(min(m, n_mate_rows)):
             j = order[r]
             d = max(dist[j], 1e-9)
