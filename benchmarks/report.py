@@ -200,14 +200,18 @@ def claim_team_kill(d):
 
 
 def claim_team_realtime(d):
-    rows = [[f"agent {i}", str(n), num(p50, 2), num(p99, 2)]
-            for i, (n, p50, p99) in enumerate(zip(d["decisions"], d["decision_p50_ms"], d["decision_p99_ms"],
-                                                 strict=True))]
-    return table(["agent", "decisions", "p50 ms", "p99 ms"], rows), (
+    n_agents = len(d["decisions"])
+    cpu50 = d.get("decision_cpu_p50_ms") or [None] * n_agents
+    cpu99 = d.get("decision_cpu_p99_ms") or [None] * n_agents
+    rows = [[f"agent {i}", str(d["decisions"][i]), num(d["decision_p50_ms"][i], 2), num(d["decision_p99_ms"][i], 2),
+             num(cpu50[i], 2), num(cpu99[i], 2)] for i in range(n_agents)]
+    return table(["agent", "decisions", "p50 ms", "p99 ms", "CPU p50 ms", "CPU p99 ms"], rows), (
         f"the vehicles alone in real time and `hgam-fly fly --team 2m1c` against them, episode seed "
         f"{d['episode_seed']}: {d['steps']} steps, {d['cause']}, C {num(d['metrics']['C'])}, D "
         f"{num(d['metrics']['D'])}; the members' worlds {'agreed' if d['agree'] else 'differed'}; "
-        f"{d['wall_s']:.0f} s wall. Decision latency (perception, policy, safety QP) of each agent:")
+        f"{d['wall_s']:.0f} s wall. Decision latency (perception, policy, safety QP) of each agent, in wall "
+        "time and in the agent's own CPU time (wall less the waits for a core: the simulator and three agents "
+        "share two cores, and every mission step wakes all four at once):")
 
 
 CLAIMS: list[tuple[str, str, Callable, bool]] = [

@@ -59,6 +59,9 @@ def main() -> int:
               "decisions": [a["decisions"] for a in agents],
               "decision_p50_ms": [a["latency_p50_ms"] for a in agents],
               "decision_p99_ms": [a["latency_p99_ms"] for a in agents],
+              "decision_cpu_p50_ms": [a.get("latency_cpu_p50_ms") for a in agents],
+              "decision_cpu_p99_ms": [a.get("latency_cpu_p99_ms") for a in agents],
+              "decision_parts_ms": [a.get("latency_parts_ms") for a in agents],
               "exit_reasons": [a["exit_reason"] for a in agents]}
     print(json.dumps(result, indent=2))
     if args.json:

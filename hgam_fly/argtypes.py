@@ -52,3 +52,18 @@ def team(text: str) -> str:
         return str(parse_team(text.replace(" ", "").lower()))
     except TeamSpecError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def seed_list(text: str) -> list[int]:
+    """Distinct run seeds, comma-separated (``0,1,2``) or a range (``0-4``)."""
+    seeds: list[int] = []
+    for part in text.replace(" ", "").split(","):
+        lo, dash, hi = part.partition("-")
+        try:
+            span = range(int(lo), int(hi) + 1) if dash else [int(lo)]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a list of seeds, e.g. 0,1,2 or 0-4") from None
+        seeds.extend(span)
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"{text!r}: seeds are distinct integers >= 0, e.g. 0,1,2")
+    return seeds

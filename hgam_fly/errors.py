@@ -13,8 +13,11 @@
     │   ├── DialectError         the hgam MAVLink dialect cannot be generated or loaded
     │   └── LinkError            a MAVLink client exchange failed
     │       └── LinkTimeoutError a wait (message, COMMAND_ACK, lockstep) ran past its timeout
-    └── SimError                 the controller-in-the-loop simulator (hgam_fly.sim)
-        └── SimConfigError       a port plan, stream rate, clock or run option is unusable
+    ├── SimError                 the controller-in-the-loop simulator (hgam_fly.sim)
+    │   └── SimConfigError       a port plan, stream rate, clock or run option is unusable
+    └── TrainingError            a training run, its seeds or a sweep cannot be run as asked
+        ├── SeedsError           Ray missing or unreachable, a run folder no node sees
+        └── SweepFileError       a sweep file is missing, not YAML, or has an invalid field
 
 Every message is a full sentence naming what was wrong, where, and what would be accepted. Bad
 input arriving over the network is never raised: the endpoint drops it and counts it.
@@ -81,3 +84,15 @@ class SimError(HgamFlyError):
 
 class SimConfigError(SimError, ValueError):
     """A simulator option (ports, rates, clock, run option) is missing, malformed or out of range."""
+
+
+class TrainingError(HgamFlyError):
+    """A training run, its seeds or a sweep could not be run as asked."""
+
+
+class SeedsError(TrainingError):
+    """Several seeds could not be run (Ray missing or unreachable, an output folder no node sees)."""
+
+
+class SweepFileError(TrainingError, ValueError):
+    """A sweep file is missing, is not YAML, or a field is invalid (the message names it)."""

@@ -182,6 +182,10 @@ class AgentReport:
     latency_p50_ms: float = math.nan
     latency_p99_ms: float = math.nan
     latency_max_ms: float = math.nan
+    # the same decisions in this process's CPU time: the wall figures less any wait for a core
+    # (several processes on fewer cores, all woken by the same mission step)
+    latency_cpu_p50_ms: float = math.nan
+    latency_cpu_p99_ms: float = math.nan
     # p50 and p99 (ms) of each part of a decision: "perception", "policy", "safety"
     latency_parts_ms: dict[str, list[float]] = field(default_factory=dict)
     wall_s: float = 0.0
@@ -250,6 +254,7 @@ class Agent:
         self.safety: SafetyFilter | None = None
         self.phase = _CONNECT
         self._latency: list[float] = []
+        self._latency_cpu: list[float] = []
         self._latency_parts: list[tuple[float, float, float]] = []   # perception, policy, safety (s)
         self._fallback_log: list[dict] = []
         self._decisions: list[tuple] | None = [] if cfg.decision_log is not None else None
@@ -597,6 +602,7 @@ class Agent:
     def decide(self, now_s: float) -> np.ndarray:
         """One decision from the current perception; sets and returns the certified velocity
         ``cmd_ne_m_s`` (2,) north, east m/s."""
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         obs, graph, mask = self.perception.observe(now_s)
         t1 = time.perf_counter()
@@ -647,6 +653,7 @@ class Agent:
             self._decisions.append((self.report.last_mission_step, obs.copy(), graph.copy(), mask.copy(),
                                     (ax, ay), self.policy_ne_m_s.copy(), self.cmd_ne_m_s.copy()))
         self._latency.append(t3 - t0)
+        self._latency_cpu.append(time.thread_time() - c0)
         self._latency_parts.append((t1 - t0, t2 - t1, t3 - t2))
         self.report.decisions += 1
         return self.cmd_ne_m_s
@@ -687,6 +694,8 @@ class Agent:
             lat = np.asarray(self._latency) * 1e3
             r.latency_p50_ms, r.latency_p99_ms = (float(x) for x in np.percentile(lat, [50, 99]))
             r.latency_max_ms = float(lat.max())
+            cpu = np.asarray(self._latency_cpu) * 1e3
+            r.latency_cpu_p50_ms, r.latency_cpu_p99_ms = (float(x) for x in np.percentile(cpu, [50, 99]))
             parts = np.asarray(self._latency_parts) * 1e3
             r.latency_parts_ms = {name: [float(x) for x in np.percentile(parts[:, k], [50, 99])]
                                   for k, name in enumerate(("perception", "policy", "safety"))}

@@ -6,7 +6,7 @@ import argparse
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from hgam_fly.argtypes import nonneg_int, positive_float, positive_int, team
+from hgam_fly.argtypes import nonneg_int, positive_float, positive_int, seed_list, team
 from hgam_fly.cli.common import console, out
 
 
@@ -28,7 +28,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     # and Ctrl-C both end it through the trainer's finally, which writes a last checkpoint.
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    out_dir = args.out or f"runs/{args.profile}-{args.algo}-s{args.seed}"
+    if args.ray is not None and args.seeds is None:
+        console.print("[red]error:[/red] --ray runs several seeds: give them with --seeds, e.g. --seeds 0,1,2")
+        return 2
+    if args.seeds is not None:
+        out_dir = args.out or f"runs/{args.profile}-{args.algo}-seeds"
+    else:
+        out_dir = args.out or f"runs/{args.profile}-{args.algo}-s{args.seed}"
     tuning = {k: v for k, v in (("noise_start", args.noise_start), ("updates_per_step", args.updates_per_step))
               if v is not None}
     recipe = {} if (args.from_scratch or args.demo) else dict(RECIPE)
@@ -43,6 +49,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     except ValueError as exc:
         console.print(f"[red]error:[/red] --set: {exc}")
         return 2
+    if args.seeds is not None:
+        return _train_seeds(cfg, args, out_dir)
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
         task = bar.add_task(f"{args.algo} on {args.profile}", total=budget, status="collecting")
@@ -64,11 +72,45 @@ def cmd_train(args: argparse.Namespace) -> int:
             console.print(f"DAgger round {r}: learner acts in {share:.0%} of steps, C {c_mean:.3f} "
                           f"over {len(row)} episodes, {tr.env_steps} env steps")
 
-        tr = train(cfg, resume=args.resume, progress=show, dagger_log=dagger_round)
+        def started(tr):
+            for note in tr.budget_notes:
+                console.print(f"[dim]budget of {tr.cfg.budget:,} env steps: {note}[/dim]", highlight=False)
+
+        tr = train(cfg, resume=args.resume, progress=show, dagger_log=dagger_round, on_start=started)
         bar.update(task, completed=tr.env_steps)
     console.print(f"run folder: {out_dir} (progress.csv, checkpoint.pt); {tr.episodes} episodes, "
                   f"{tr.updates} updates, {tr.wall:.0f} s")
     return 0
+
+
+def _train_seeds(cfg, args: argparse.Namespace, out_dir: str) -> int:
+    """``--seeds``: one run per seed (Ray tasks with ``--ray``), one progress line each, a summary."""
+    from hgam_fly.learning.seeds import run_seeds
+
+    where = "one after another in this process" if args.ray is None else f"as Ray tasks ({args.ray})"
+    console.print(f"{len(args.seeds)} seeds of {args.algo} on {args.profile}, {cfg.budget:,} env steps each, {where}; "
+                  f"run folders {out_dir}/seed-<s>/")
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
+        tasks = {s: bar.add_task(f"seed {s}", total=cfg.budget, status="waiting") for s in args.seeds}
+
+        def show(statuses: dict[int, dict]) -> None:
+            for s, st in statuses.items():
+                c = st.get("C")
+                status = st.get("phase", "waiting") + (f"  C {c:.3f}" if isinstance(c, float) else "")
+                bar.update(tasks[s], completed=st.get("env_steps", 0), status=status)
+
+        summary = run_seeds(cfg, args.seeds, out_dir, ray=args.ray, resume=args.resume, show=show,
+                            cpus_per_seed=args.cpus_per_seed)
+    for s, rec in summary["seeds"].items():
+        out.print(f"seed {s}: validation C {rec['C']:.3f}  ω {rec['omega']:.3f}  υ {rec['upsilon']:.3f}  "
+                  f"D {_num(rec['D'])}  F {rec['F']:.3f}  ({rec['env_steps']:,} env steps, {rec['wall_s']:.0f} s)")
+    console.print(f"summary: {out_dir}/summary.json")
+    return 0
+
+
+def _num(value) -> str:
+    return "n/a" if value is None or value != value else f"{value:.3f}"
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -94,13 +136,23 @@ def add_commands(sub) -> None:
     tr.add_argument("--profile", default="paper-2m1c")
     tr.add_argument("--algo", choices=("hgam", "maddpg", "maac"), default="hgam")
     tr.add_argument("--seed", type=nonneg_int, default=0)
+    tr.add_argument("--seeds", type=seed_list, default=None, metavar="S,S,...",
+                    help="several runs of the same recipe, one per seed (0,1,2 or 0-4), in OUT/seed-<s>/, with "
+                         "OUT/summary.json; one after another, or as Ray tasks with --ray")
+    tr.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                    help="run --seeds as Ray tasks: local (default: a Ray instance on this machine), auto (the "
+                         "cluster of RAY_ADDRESS) or HOST:PORT; needs pip install 'hgam-fly[ray]'")
+    tr.add_argument("--cpus-per-seed", type=positive_float, default=None,
+                    help="cores each seed's Ray task asks for (default: 1, or a share of this machine's cores "
+                         "when --ray local has fewer than seeds)")
     tr.add_argument("--budget", type=positive_int, default=None,
                     help="env steps to collect (worlds x steps); default 450k (the recipe), 2M --from-scratch")
     tr.add_argument("--out", default=None, help="run folder (default runs/PROFILE-ALGO-sSEED)")
     tr.add_argument("--view", choices=("local", "global"), default=None)
     tr.add_argument("--uavs", type=team, default=None, metavar="TEAM")
     tr.add_argument("--num-envs", type=positive_int, default=16)
-    tr.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
+    tr.add_argument("--resume", action="store_true",
+                    help="continue from the run folder's last checkpoint (with --seeds: every unfinished seed)")
     tr.add_argument("--noise-start", type=positive_float, default=None,
                     help="exploration noise (std of the Gaussian on the heading) at the start, decaying to 0.05 "
                          "(default 0.5)")

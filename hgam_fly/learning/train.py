@@ -25,6 +25,7 @@ from hgam_fly.baselines.steering import Shield
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.jsonio import write_json
 from hgam_fly.learning.algos import explores_by_sampling, make_learner
+from hgam_fly.learning.budget import RECIPE_BUDGET, fit_budget, imitation_limit
 from hgam_fly.learning.ddpg import DdpgSettings
 from hgam_fly.learning.maac import MaacSettings
 from hgam_fly.learning.replay import OBS_KEYS, NStepAssembler, PrioritizedReplay, obs_bundle
@@ -99,10 +100,16 @@ class TrainConfig:
 # The recipe that trains the shipped policies (docs/learning.md): DAgger from the stateless
 # greedy-cover teacher behind the action shield, then CTDE fine-tuning with a decaying imitation
 # term; 450k env steps in all. `hgam-fly train` uses it unless --from-scratch.
-RECIPE = {"teacher": "greedy-cover", "budget": 450_000, "dagger_rounds": 6, "dagger_episodes": 64,
+RECIPE = {"teacher": "greedy-cover", "budget": RECIPE_BUDGET, "dagger_rounds": 6, "dagger_episodes": 64,
           "dagger_updates": 3000, "critic_warmup": 3000, "noise_start": 0.2, "noise_decay_steps": 150_000,
           "bc_weight": 1.0, "bc_floor": 0.1, "bc_decay_steps": 150_000}
 SCRATCH_BUDGET = 2_000_000
+
+
+def config_from_dict(d: dict) -> TrainConfig:
+    """A :class:`TrainConfig` from its ``asdict`` form (``config.json``, or a Ray task's argument)."""
+    d = dict(d)
+    return TrainConfig(**{**d, "ddpg": DdpgSettings(**d.get("ddpg", {})), "maac": MaacSettings(**d.get("maac", {}))})
 
 
 def imitation_weight(cfg: TrainConfig, steps: int) -> float | tuple[float, float]:
@@ -196,10 +203,13 @@ def _atomic_torch_save(obj, path: Path) -> None:
 
 class Trainer:
     def __init__(self, cfg: TrainConfig):
-        self.cfg = cfg
         self.out = Path(cfg.out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.profile = load_profile(cfg.profile, team=cfg.team, view=cfg.view)
+        # the budget bounds the whole run: the imitation phase and the schedules scaled into it
+        self.episode_steps = self.profile.world.max_steps
+        cfg, self.budget_notes = fit_budget(cfg, self.episode_steps)
+        self.cfg = cfg
         torch.manual_seed(cfg.seed)
         self.env = BatchedEnv(self.profile, num_envs=cfg.num_envs, seed=cfg.seed)
         self.agent = make_learner(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg, cfg.maac)
@@ -212,6 +222,9 @@ class Trainer:
         self.episodes = 0
         self.wall = 0.0
         self.demo_steps = 0
+        # the imitation phase (demonstrations or DAgger) resumes by round: a kill in it loses one round at most
+        self.dagger_rounds_done = 0
+        self.imitation_done = False
         self.best_validation = float("-inf")
         self.recent: list[dict] = []
         self.shield = Shield.from_profile(self.profile) if cfg.shield else None
@@ -310,20 +323,22 @@ class Trainer:
         return {"bc_weight": imitation_weight(c, self.env_steps - self.demo_steps)}
 
     # --- a queryable teacher: DAgger ------------------------------------------------------
-    def dagger(self, log=None) -> None:
+    def dagger(self, log=None, checkpoint=None) -> None:
         """Imitation before RL (Ross et al., 2011): round r acts with the learner's deterministic
         actor in a share ``1 - 2^-r`` of the worlds' steps and with the teacher elsewhere, labels
         every visited observation with the teacher's action, then clones all labels so far
         (``dagger_updates`` steps, uniform over the replay) while the critics evaluate; ends with
-        ``critic_warmup`` critic-only updates on the learner's own behaviour."""
+        ``critic_warmup`` critic-only updates on the learner's own behaviour. ``checkpoint()`` is
+        called after each round; a resumed run starts at the round after the last one done."""
         c = self.cfg
+        limit = self._imitation_limit()
         obs = self.env.reset()
         self.teacher.reset(self.env, np.arange(self.env.num_envs))
         wall0, t0 = self.wall, time.perf_counter()
-        for r in range(c.dagger_rounds + 1):
+        for r in range(self.dagger_rounds_done, c.dagger_rounds + 1):
             share = 1.0 - 0.5**r
             done = 0
-            while done < c.dagger_episodes:
+            while done < c.dagger_episodes and self.env_steps < limit:
                 label = self.teacher_label(obs)
                 student = self._deterministic(obs)
                 use = self.rng.random(self.env.num_envs) < share
@@ -338,14 +353,17 @@ class Trainer:
             self.wall = wall0 + time.perf_counter() - t0
             if log is not None and self.recent:
                 log(self, r, share)
-            if r == c.dagger_rounds:
-                break
-            for _ in range(c.dagger_updates):
-                idx = self.replay.rng.integers(0, len(self.replay), c.batch)
-                batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
-                self.agent.clone_step(batch, lr=c.bc_lr)
-                self.agent.update(batch, torch.ones(c.batch), train_actor=False)
-                self.agent.soft_update()
+            if r < c.dagger_rounds:
+                for _ in range(c.dagger_updates):
+                    idx = self.replay.rng.integers(0, len(self.replay), c.batch)
+                    batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
+                    self.agent.clone_step(batch, lr=c.bc_lr)
+                    self.agent.update(batch, torch.ones(c.batch), train_actor=False)
+                    self.agent.soft_update()
+            self.dagger_rounds_done = r + 1
+            self.wall = wall0 + time.perf_counter() - t0
+            if checkpoint is not None:
+                checkpoint()
         for i in range(c.critic_warmup):
             idx, w = self.replay.sample(c.batch, i % len(self.agent.roles), c.beta0)
             batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
@@ -357,6 +375,9 @@ class Trainer:
         self.demo_steps = self.env_steps
         self.nstep = self._nstep()   # the RL phase starts fresh episodes
         self.wall = wall0 + time.perf_counter() - t0
+
+    def _imitation_limit(self) -> int:
+        return imitation_limit(self.cfg, self.episode_steps)
 
     def validate(self) -> dict[str, float]:
         """Metrics of the deterministic, shielded actors on the validation episodes."""
@@ -383,7 +404,8 @@ class Trainer:
         obs = self.env.reset()
         teacher.reset(self.env, np.arange(self.env.num_envs))
         done = 0
-        while done < c.demo_episodes:
+        limit = self._imitation_limit()
+        while done < c.demo_episodes and self.env_steps < limit:
             action = teacher.act(self.env, obs)
             moving = np.linalg.norm(action, axis=-1, keepdims=True) > 0
             action = np.clip(action + moving * self.rng.normal(0.0, c.demo_noise, action.shape), -1.0, 1.0)
@@ -415,6 +437,7 @@ class Trainer:
             "critic_opt": [o.state_dict() for o in self.agent.critic_opt],
             "counters": {"env_steps": self.env_steps, "updates": self.updates, "episodes": self.episodes,
                          "wall": self.wall, "env_started": self.env._started, "demo_steps": self.demo_steps,
+                         "dagger_rounds_done": self.dagger_rounds_done, "imitation_done": self.imitation_done,
                          "best_validation": self.best_validation},
             "recent": self.recent[-100:],
             "rng": {"np": self.rng.bit_generator.state, "torch": torch.get_rng_state(),
@@ -439,6 +462,9 @@ class Trainer:
         self.env_steps, self.updates = cnt["env_steps"], cnt["updates"]
         self.episodes, self.wall = cnt["episodes"], cnt["wall"]
         self.demo_steps = cnt.get("demo_steps", 0)
+        self.dagger_rounds_done = cnt.get("dagger_rounds_done", 0)
+        # a checkpoint from before the phase was resumable: any progress meant it was over
+        self.imitation_done = cnt.get("imitation_done", self.env_steps > 0)
         self.best_validation = cnt.get("best_validation", float("-inf"))
         self.rng.bit_generator.state = state["rng"]["np"]
         torch.set_rng_state(state["rng"]["torch"])
@@ -466,13 +492,17 @@ class Trainer:
         self.env._started = cnt["env_started"]
 
 
-def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None) -> Trainer:
-    """Run (or resume) a training run; ``progress(trainer, row)`` is called at each log and
-    ``dagger_log(trainer, round, share)`` after each DAgger round."""
+def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None, on_start=None) -> Trainer:
+    """Run (or resume) a training run; ``on_start(trainer)`` is called once it is built (its
+    ``cfg`` fitted into the budget, ``budget_notes`` saying how), ``progress(trainer, row)`` at
+    each log and ``dagger_log(trainer, round, share)`` after each DAgger round."""
     # One intra-op thread: these small networks gain nothing from two, and two spin against the
     # env's numba workers for the same cores.
     torch.set_num_threads(1)
     tr = Trainer(cfg)
+    cfg = tr.cfg           # as fitted into its budget
+    if on_start is not None:
+        on_start(tr)
     if resume and (tr.out / "checkpoint.pt").exists():
         tr.load()
     write_json(tr.out / "config.json", asdict(cfg))
@@ -510,31 +540,36 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
         if cfg.keep_validated:   # candidates to choose from on more validation episodes afterwards
             shutil.copyfile(tr.out / "checkpoint.pt", tr.out / f"checkpoint-{tr.env_steps}.pt")
 
-    if cfg.demo_policy and tr.env_steps == 0:
-        tr.collect_demonstrations()
-        tr.save()
-    if cfg.teacher and tr.env_steps == 0:
-        def round_done(t, r, share):
-            t.recent = t.recent[-cfg.dagger_episodes:]       # this round's episodes only
-            log.writerow(_row(t, {}))
-            fh.flush()
-            if dagger_log is not None:
-                dagger_log(t, r, share)
-        tr.dagger(log=round_done)
-        # tr.recent keeps the last round's episodes (the learner's, 98% of steps): cleared, the first
-        # rows of the RL phase would average only the episodes that ended first, the short ones.
-        if cfg.validate_every:
-            validate_now({})
-        tr.save()
-        # The imitation-only actors, kept to compare with what RL makes of them.
-        shutil.copyfile(tr.out / "checkpoint.pt", tr.out / "checkpoint-dagger.pt")
-    obs = tr.env.reset()
-    last_ckpt = last_log = time.perf_counter()
-    start_wall = time.perf_counter() - tr.wall
-    losses: dict[str, float] = {}
-    debt = 0.0
-    next_validation = (tr.env_steps // cfg.validate_every + 1) * cfg.validate_every if cfg.validate_every else None
+    def round_done(t, r, share):
+        t.recent = t.recent[-cfg.dagger_episodes:]       # this round's episodes only
+        log.writerow(_row(t, {}))
+        fh.flush()
+        if dagger_log is not None:
+            dagger_log(t, r, share)
+
     try:
+        # everything inside: a kill (Ctrl-C, SIGTERM) anywhere ends in the finally's checkpoint
+        if cfg.demo_policy and not tr.imitation_done:
+            tr.collect_demonstrations()
+            tr.imitation_done = True
+            tr.save()
+        if cfg.teacher and not tr.imitation_done:
+            tr.dagger(log=round_done, checkpoint=tr.save)
+            tr.imitation_done = True
+            # tr.recent keeps the last round's episodes (the learner's, 98% of steps): cleared, the first
+            # rows of the RL phase would average only the episodes that ended first, the short ones.
+            if cfg.validate_every:
+                validate_now({})
+            tr.save()
+            # The imitation-only actors, kept to compare with what RL makes of them.
+            shutil.copyfile(tr.out / "checkpoint.pt", tr.out / "checkpoint-dagger.pt")
+        obs = tr.env.reset()
+        last_ckpt = last_log = time.perf_counter()
+        start_wall = time.perf_counter() - tr.wall
+        losses: dict[str, float] = {}
+        debt = 0.0
+        next_validation = ((tr.env_steps // cfg.validate_every + 1) * cfg.validate_every
+                           if cfg.validate_every else None)
         while tr.env_steps < cfg.budget:
             action = tr.act(obs)
             res = tr.collect_step(obs, action, demo=tr.teacher is not None, label=tr.teacher_label(obs))

@@ -121,7 +121,8 @@ def _demonstrated(tmp_path, seed: int, **kw) -> tuple[Trainer, TrainConfig]:
     """A small trainer whose replay holds greedy's demonstrations (one episode per world unless
     ``demo_episodes`` says otherwise); no cloning updates unless ``bc_updates``."""
     settings = {"num_envs": 4, "batch": 32, "buffer": 5000, "demo_episodes": 1, "bc_updates": 0, **kw}
-    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=seed, budget=8 * 20, out=str(tmp_path / "run"),
+    # the recipe's budget: nothing fitted, the demonstrations asked for are collected whole
+    cfg = TrainConfig(profile="paper-2m1c", algo="hgam", seed=seed, budget=450_000, out=str(tmp_path / "run"),
                       demo_policy="greedy", start_episodes=0, checkpoint_every_s=1e9, log_every_s=1e9, **settings)
     tr = Trainer(cfg)
     tr.collect_demonstrations()
