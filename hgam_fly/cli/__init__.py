@@ -3,6 +3,8 @@
     hgam-fly sim --uavs 2m1c                 # the whole mission over MAVLink, one agent per UAV
     hgam-fly eval --profile paper-2m1c --policy greedy,planner --episodes 100 --seed 0
     hgam-fly train --profile paper-2m1c --algo hgam --seed 0
+    hgam-fly train --profile paper-2m1c --seeds 0,1,2 --ray   # three seeds as Ray tasks, a summary
+    hgam-fly sweep benchmarks/sweep-recipe.yaml --ray         # a search over settings on Ray Tune
     hgam-fly export --checkpoint runs/RUN --out policies/paper-2m1c-hgam
     hgam-fly sim --no-agents --uavs 2m1c     # the vehicles alone, for any MAVLink client
     hgam-fly fly --connect udpin://0.0.0.0:14540 --role muav --index 0 --arm   # PX4 SITL or a real vehicle
@@ -34,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     from hgam_fly.cli import bench, evaluate, fly, profiles, sim, train
 
     lines = __doc__.split("\n")
-    parser = _Parser(prog="hgam-fly", description=lines[0], epilog="\n".join(lines[2:10]),
+    parser = _Parser(prog="hgam-fly", description=lines[0], epilog="\n".join(lines[2:12]),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     for group in (evaluate, train, bench, sim, fly, profiles):

@@ -1,8 +1,10 @@
-"""``hgam-fly train``, ``export`` and ``curves``: learning a team, exporting its actors, its curves."""
+"""``hgam-fly train``, ``sweep``, ``export`` and ``curves``: learning a team (one seed, several, a
+search over settings), exporting its actors, its curves."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -113,6 +115,26 @@ def _num(value) -> str:
     return "n/a" if value is None or value != value else f"{value:.3f}"
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from hgam_fly.learning.sweep import load_sweep, run_sweep, verdict
+
+    sweep = load_sweep(args.file)           # a bad file fails here, before Ray starts
+    out_dir = args.out or f"runs/sweep-{Path(args.file).stem}"
+    console.print(f"sweep {args.file}: {sweep.trials} trials of {sweep.algo} on {sweep.profile}, "
+                  f"{sweep.budget:,} env steps each, {len(sweep.space)} settings searched "
+                  f"({', '.join(sweep.space)}), {sweep.search} search, on Ray ({args.ray}); {out_dir}/")
+    rows = run_sweep(sweep, out_dir, ray=args.ray,
+                     show=lambda line: console.print(f"  {line}", highlight=False))
+    for k, r in enumerate(rows[:10], 1):
+        settings = ", ".join(f"{n} {r[f'set:{n}']}" for n in sweep.space)
+        score = r["best_validation_C"]
+        out.print(f"{k:2d}. {'n/a' if score != score else f'{score:.3f}'}  {settings}"
+                  f"{'  (default)' if r['default'] else ''}{'  (stopped early)' if r['stopped_early'] else ''}")
+    out.print(verdict(rows))
+    console.print(f"leaderboard: {out_dir}/leaderboard.md and .csv; best trial's run folder: {out_dir}/best/")
+    return 0
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     from hgam_fly.learning.export import export_actors
 
@@ -167,6 +189,14 @@ def add_commands(sub) -> None:
                     help="any other training setting, e.g. --set bc_floor=0.1 --set ddpg.lr_actor=5e-5 "
                          "(fields of hgam_fly.learning.train.TrainConfig; repeatable)")
     tr.set_defaults(func=cmd_train)
+
+    sw = sub.add_parser("sweep", help="search training settings on Ray Tune, scored on validation seeds")
+    sw.add_argument("file", help="sweep file (YAML: profile, budget, trials, space; see hgam_fly.learning.sweep)")
+    sw.add_argument("--ray", nargs="?", const="local", default="local", metavar="ADDRESS",
+                    help="local (default: a Ray instance on this machine), auto (the cluster of RAY_ADDRESS) or "
+                         "HOST:PORT; needs pip install 'hgam-fly[ray]'")
+    sw.add_argument("--out", default=None, help="output folder (default runs/sweep-<file name>)")
+    sw.set_defaults(func=cmd_sweep)
 
     ex = sub.add_parser("export", help="turn a training run's actors into TorchScript files and a manifest")
     ex.add_argument("--checkpoint", required=True, help="run folder or checkpoint.pt")

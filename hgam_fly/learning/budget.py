@@ -12,7 +12,7 @@ its 450k env steps, imitating (DAgger); a smaller budget gets the same shape in 
   fewer than one batch), then fewer rounds;
 - the cloning and critic warm-up updates shrink with the imitation phase's env steps (the same
   updates per env step);
-- a schedule as long as the whole run or longer (the exploration noise's and the imitation
+- a schedule longer than the whole run (the exploration noise's and the imitation
   weight's decays, the validation interval: the recipe's are made for 450k) and the episodes
   before learning starts shrink with the budget, so they span the same part of the run; a
   schedule shorter than the budget is a choice and is kept.
@@ -29,7 +29,7 @@ from dataclasses import replace
 RECIPE_BUDGET = 450_000        # the env steps the recipe's settings were made for
 IMITATION_SHARE = 0.7          # the recipe's: 7 DAgger rounds x 64 episodes x 700 steps of 450k
 MIN_UPDATES = 50               # cloning / warm-up updates kept however small the budget
-SCHEDULES = ("noise_decay_steps", "bc_decay_steps", "validate_every")   # env steps, scaled when >= the budget
+SCHEDULES = ("noise_decay_steps", "bc_decay_steps", "validate_every")   # env steps, scaled when > the budget
 
 
 def imitation_steps(cfg, episode_steps: int) -> int:
@@ -90,7 +90,7 @@ def fit_budget(cfg, episode_steps: int):
     scaled = []
     for name in SCHEDULES:
         old = getattr(cfg, name)
-        if old >= cfg.budget:     # a schedule longer than the whole run: the recipe's, made for a larger one
+        if old > cfg.budget:      # a schedule longer than the whole run: the recipe's, made for a larger one
             changes[name] = max(1, round(old * f))
             scaled.append(f"{name} {changes[name]}")
     start = min(cfg.start_episodes, max(1, round(cfg.start_episodes * f)))   # 0 (learn at once) stays 0

@@ -248,11 +248,17 @@ def run_sweep(sweep: Sweep, out: str | Path, ray: str = "local", show=None) -> l
                                    reduction_factor=es.reduction_factor) if es is not None else FIFOScheduler())
 
         class _Lines(tune.Callback):
+            def __init__(self, show):
+                self.show = show
+
+            def __getstate__(self):     # Tune saves its callbacks with the experiment; a console is no state
+                return {"show": None}
+
             def on_trial_result(self, iteration, trials, trial, result, **info):
-                if show is not None:
+                if self.show is not None:
                     settings = ", ".join(f"{k} {_fmt(v)}" for k, v in trial.config.items())
-                    show(f"{trial.trial_id} ({settings}): validation C {result[METRIC]:.3f} at "
-                         f"{result['env_steps']:,} env steps")
+                    self.show(f"{trial.trial_id} ({settings}): validation C {result[METRIC]:.3f} at "
+                              f"{result['env_steps']:,} env steps")
 
         tuner = tune.Tuner(
             tune.with_resources(_trainable(sweep.model_dump(), str(out)), {"cpu": sweep.cpus_per_trial}),
@@ -260,7 +266,7 @@ def run_sweep(sweep: Sweep, out: str | Path, ray: str = "local", show=None) -> l
             tune_config=tune.TuneConfig(search_alg=search, scheduler=scheduler, num_samples=sweep.trials,
                                         metric=None if es is not None else METRIC,
                                         mode=None if es is not None else "max"),
-            run_config=tune.RunConfig(name="tune", storage_path=str(out), verbose=0, callbacks=[_Lines()]))
+            run_config=tune.RunConfig(name="tune", storage_path=str(out), verbose=0, callbacks=[_Lines(show)]))
         grid = tuner.fit()
         rows = _leaderboard(grid, default, sweep)
     finally:
