@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from hgam_fly.argtypes import fraction, nonneg_float, nonneg_int, positive_float, positive_int
+from hgam_fly.argtypes import fraction, nonneg_float, nonneg_int, positive_float, positive_int, seed_list
 from hgam_fly.cli.common import console, out, save_json
 
 
@@ -29,6 +29,17 @@ def cmd_bench_learner(args: argparse.Namespace) -> int:
         out.print(format_learner_bench(results[algo]))
     if args.json:
         save_json(args.json, results)
+    return 0
+
+
+def cmd_bench_rollouts(args: argparse.Namespace) -> int:
+    from hgam_fly.bench.rollout_bench import format_rollout_bench, run_rollout_bench
+
+    result = run_rollout_bench(workers=tuple(args.workers), seconds=args.seconds, profile=args.profile,
+                               num_envs=args.num_envs)
+    out.print(format_rollout_bench(result))
+    if args.json:
+        save_json(args.json, result)
     return 0
 
 
@@ -166,6 +177,15 @@ def add_commands(sub) -> None:
                     help="time the decisions inside one whole mission over MAVLink (agents beside the simulator)")
     ba.add_argument("--json", default=None, metavar="FILE")
     ba.set_defaults(func=cmd_bench_agent)
+
+    bro = bsub.add_parser("rollouts", help="env steps per second of 1, 2, 4 Ray rollout workers against one process")
+    bro.add_argument("--workers", type=seed_list, default=[1, 2, 4], metavar="N,N,...",
+                     help="worker counts to time (default 1,2,4)")
+    bro.add_argument("--seconds", type=positive_float, default=20.0, help="collection timed per figure")
+    bro.add_argument("--profile", default="paper-2m1c")
+    bro.add_argument("--num-envs", type=positive_int, default=16, help="worlds per worker and in the one process")
+    bro.add_argument("--json", default=None, metavar="FILE")
+    bro.set_defaults(func=cmd_bench_rollouts)
 
     bsf = bsub.add_parser("safety", help="collisions of random flyers with the safety layer off and on (batched world)")
     bsf.add_argument("--episodes", type=positive_int, default=200)

@@ -30,8 +30,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     # and Ctrl-C both end it through the trainer's finally, which writes a last checkpoint.
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    if args.ray is not None and args.seeds is None:
-        console.print("[red]error:[/red] --ray runs several seeds: give them with --seeds, e.g. --seeds 0,1,2")
+    if args.ray is not None and args.seeds is None and not args.rollout_workers:
+        console.print("[red]error:[/red] --ray runs several seeds (--seeds 0,1,2) or rollout workers "
+                      "(--rollout-workers N); give one of them")
         return 2
     if args.seeds is not None:
         out_dir = args.out or f"runs/{args.profile}-{args.algo}-seeds"
@@ -45,6 +46,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=budget, out=out_dir,
                       view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo,
                       **{**recipe, **tuning})
+    if args.rollout_workers:
+        cfg.rollout_workers = args.rollout_workers
+        cfg.ray_address = args.ray or "local"
     try:
         for item in args.set:
             apply_setting(cfg, item)
@@ -164,6 +168,9 @@ def add_commands(sub) -> None:
     tr.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                     help="run --seeds as Ray tasks: local (default: a Ray instance on this machine), auto (the "
                          "cluster of RAY_ADDRESS) or HOST:PORT; needs pip install 'hgam-fly[ray]'")
+    tr.add_argument("--rollout-workers", type=nonneg_int, default=0, metavar="N",
+                    help="collect the RL phase on N Ray rollout actors of --num-envs worlds each, feeding this "
+                         "process's learner (on Ray at --ray, default local); see hgam-fly bench rollouts")
     tr.add_argument("--cpus-per-seed", type=positive_float, default=None,
                     help="cores each seed's Ray task asks for (default: 1, or a share of this machine's cores "
                          "when --ray local has fewer than seeds)")

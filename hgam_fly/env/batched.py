@@ -86,7 +86,7 @@ class BatchedEnv:
     """B worlds of one profile, stepped together."""
 
     def __init__(self, profile: Profile, num_envs: int = 1, seed: int = 0,
-                 motion: str = "kinematic", auto_reset: bool = True, observe: bool = True):
+                 motion: str = "kinematic", auto_reset: bool = True, observe: bool = True, first_episode: int = 0):
         if num_envs < 1:
             raise EnvUsageError(f"num_envs must be at least 1, got {num_envs}.")
         if not 0 <= int(seed) < 2**20:
@@ -110,7 +110,10 @@ class BatchedEnv:
                           else np.array([profile.world.altitude[0]]))
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         self.episode_seed = np.zeros(num_envs, np.int64)
-        self._started = 0
+        # the run's training episodes this env draws start at its first_episode-th (a rollout
+        # worker of a run takes its own block, see hgam_fly.learning.rollouts)
+        self._started = int(first_episode)
+        self._was_reset = False
         self._done = np.ones(num_envs, bool)
         self._returns = np.zeros((num_envs, self.n_uav))
         self._all = np.arange(num_envs, dtype=np.int64)
@@ -129,11 +132,12 @@ class BatchedEnv:
             self._reset_world(b, None if seeds is None else int(seeds[b]))
         self._observe(self._all)
         self._done[:] = False
+        self._was_reset = True
         return self._observation()
 
     def step(self, actions: np.ndarray) -> StepResult:
         """Advance every running world by one step. actions (B, U, 2), finite, in [-1, 1]."""
-        if self._started == 0:
+        if not self._was_reset:
             raise EnvUsageError("step() was called before reset(); call env.reset() first.")
         actions = check_actions(actions, (self.num_envs, self.n_uav, 2))
         envs = self._all[~self._done]

@@ -93,6 +93,11 @@ class TrainConfig:
     p_depleted_cuav: float = 0.0
     checkpoint_every_s: float = 300.0
     log_every_s: float = 20.0
+    # the RL phase on this many Ray rollout actors of num_envs worlds each (0: the learner's own
+    # env), each round rollout_steps batched steps; ray_address as --ray (hgam_fly.learning.rollouts)
+    rollout_workers: int = 0
+    rollout_steps: int = 25
+    ray_address: str = "local"
     ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
     maac: MaacSettings = field(default_factory=MaacSettings)
 
@@ -171,6 +176,64 @@ def apply_setting(cfg: TrainConfig, item: str) -> None:
     setattr(target, name, value)
 
 
+def make_teacher(cfg: TrainConfig, profile):
+    """The stateless policy ``cfg.teacher`` names (None without one), for DAgger and the labels."""
+    if not cfg.teacher:
+        return None
+    from hgam_fly.registry import make_policy
+
+    if cfg.teacher_rescue_battery:
+        from hgam_fly.baselines.cover import CoverPolicy
+
+        if cfg.teacher != CoverPolicy.name:
+            raise ValueError(f"teacher_rescue_battery is a setting of the {CoverPolicy.name} teacher, "
+                             f"not of {cfg.teacher!r}; drop it or use --set teacher={CoverPolicy.name}.")
+        return CoverPolicy(profile, rescue_battery=cfg.teacher_rescue_battery)
+    return make_policy(cfg.teacher, profile)
+
+
+def exploring_action(agent, obs, rng: np.random.Generator, noise_std: float) -> np.ndarray:
+    """The actors' actions (B, U, 2) at ``obs`` with exploration: Gaussian noise of ``noise_std``
+    on the deterministic actors (DDPG), or MAAC's own sampling."""
+    bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
+    with torch.no_grad():
+        if explores_by_sampling(agent):       # MAAC samples its own stochastic policy
+            return agent.explore(bundle).numpy().astype(np.float64)
+        a = agent.act(bundle).numpy().astype(np.float64)
+    a += rng.normal(0.0, noise_std, a.shape)
+    return np.clip(a, -1.0, 1.0)
+
+
+def step_and_assemble(c, obs, action: np.ndarray, demo: bool, label: np.ndarray | None):
+    """One batched step of ``c.env`` with ``action`` (behind ``c.shield``), the N-step transitions it
+    completed (``c.nstep``), flattened for the replay (None if none); ``c`` is a Trainer or a
+    rollout worker (``cfg``, ``env``, ``shield``, ``teacher``, ``nstep``). Returns (StepResult, flat)."""
+    before = obs_bundle(obs)
+    # The replay keeps the actor's own action; the shield is part of the world it acts on.
+    res = c.env.step(action if c.shield is None or (demo and c.teacher is None) else c.shield.team(obs, action))
+    after = obs_bundle(res.obs)
+    if res.final is not None:
+        # Where an episode ended, the transition's next observation is its last one.
+        after = tuple(a.copy() for a in after)
+        for a, f in zip(after, obs_bundle(res.final), strict=True):
+            a[res.final_envs] = f
+    lab = None if label is None else label.astype(np.float32)
+    reward = res.reward
+    if c.cfg.p_depleted or c.cfg.p_depleted_cuav:
+        reward = shaped_reward(reward, res.info["depleted"], c.cfg.p_depleted, c.cfg.p_depleted_cuav)
+    ready = c.nstep.push(before, action.astype(np.float32), reward, res.terminated, res.truncated, after, label=lab)
+    if c.teacher is not None and res.final is not None:
+        c.teacher.reset(c.env, res.final_envs)
+    return res, (_flatten(ready, demo=demo) if ready else None)
+
+
+def discounts(cfg: TrainConfig, n_muav: int, n_cuav: int) -> np.ndarray:
+    """Each UAV's discount (U,): ``ddpg.gamma``, the CUAVs' ``ddpg.gamma_cuav`` when set."""
+    d = cfg.ddpg
+    cuav = d.gamma if d.gamma_cuav is None else d.gamma_cuav
+    return np.array([d.gamma] * n_muav + [cuav] * n_cuav)
+
+
 def _bundle_shapes(env: BatchedEnv) -> dict:
     m, c, u = env.n_muav, env.n_cuav, env.n_uav
     dm, dc = env.obs_sizes["muav"], env.obs_sizes["cuav"]
@@ -228,19 +291,8 @@ class Trainer:
         self.best_validation = float("-inf")
         self.recent: list[dict] = []
         self.shield = Shield.from_profile(self.profile) if cfg.shield else None
-        self.teacher = None
-        if cfg.teacher:
-            from hgam_fly.registry import make_policy
-
-            if cfg.teacher_rescue_battery:
-                from hgam_fly.baselines.cover import CoverPolicy
-
-                if cfg.teacher != CoverPolicy.name:
-                    raise ValueError(f"teacher_rescue_battery is a setting of the {CoverPolicy.name} teacher, "
-                                     f"not of {cfg.teacher!r}; drop it or use --set teacher={CoverPolicy.name}.")
-                self.teacher = CoverPolicy(self.profile, rescue_battery=cfg.teacher_rescue_battery)
-            else:
-                self.teacher = make_policy(cfg.teacher, self.profile)
+        self.teacher = make_teacher(cfg, self.profile)
+        if self.teacher is not None:
             self.teacher.reset(self.env, np.arange(self.env.num_envs))
 
     # --- acting ------------------------------------------------------------------------
@@ -250,46 +302,20 @@ class Trainer:
         return c.noise_start + (c.noise_end - c.noise_start) * frac
 
     def act(self, obs) -> np.ndarray:
-        bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
-        with torch.no_grad():
-            if explores_by_sampling(self.agent):       # MAAC samples its own stochastic policy
-                return self.agent.explore(bundle).numpy().astype(np.float64)
-            a = self.agent.act(bundle).numpy().astype(np.float64)
-        a += self.rng.normal(0.0, self.noise_std(), a.shape)
-        return np.clip(a, -1.0, 1.0)
+        return exploring_action(self.agent, obs, self.rng, self.noise_std())
 
     def collect_step(self, obs, action: np.ndarray, demo: bool = False, label: np.ndarray | None = None):
         """Step the env with ``action``, store the N-step transitions that became complete (flagged
         ``demo`` or not, with ``label`` (B, U, 2), a teacher's action at ``obs``, when given), count
         the env steps; returns the StepResult."""
-        before = obs_bundle(obs)
-        # The replay keeps the actor's own action; the shield is part of the world it acts on.
-        res = self.env.step(action if self.shield is None or (demo and self.teacher is None)
-                            else self.shield.team(obs, action))
-        after = obs_bundle(res.obs)
-        if res.final is not None:
-            # Where an episode ended, the transition's next observation is its last one.
-            after = tuple(a.copy() for a in after)
-            for a, f in zip(after, obs_bundle(res.final), strict=True):
-                a[res.final_envs] = f
-        lab = None if label is None else label.astype(np.float32)
-        reward = res.reward
-        if self.cfg.p_depleted or self.cfg.p_depleted_cuav:
-            reward = shaped_reward(reward, res.info["depleted"], self.cfg.p_depleted, self.cfg.p_depleted_cuav)
-        ready = self.nstep.push(before, action.astype(np.float32), reward, res.terminated, res.truncated, after,
-                                label=lab)
-        if ready:
-            self.replay.add(_flatten(ready, demo=demo))
+        res, ready = step_and_assemble(self, obs, action, demo, label)
+        if ready is not None:
+            self.replay.add(ready)
         self.env_steps += self.cfg.num_envs
-        if self.teacher is not None and res.final is not None:
-            self.teacher.reset(self.env, res.final_envs)
         return res
 
     def discounts(self) -> np.ndarray:
-        """Each UAV's discount (U,): ``ddpg.gamma``, the CUAVs' ``ddpg.gamma_cuav`` when set."""
-        d = self.cfg.ddpg
-        cuav = d.gamma if d.gamma_cuav is None else d.gamma_cuav
-        return np.array([d.gamma] * self.env.n_muav + [cuav] * self.env.n_cuav)
+        return discounts(self.cfg, self.env.n_muav, self.env.n_cuav)
 
     def _nstep(self) -> NStepAssembler:
         return NStepAssembler(self.cfg.n_step, self.discounts())
@@ -349,7 +375,7 @@ class Trainer:
                 done += len(res.episodes)
                 for ep in res.episodes:
                     self.episodes += 1
-                    self.recent.append(_episode_row(ep, self.env.n_muav, self.env.n_cuav))
+                    self.recent.append(episode_row(ep, self.env.n_muav, self.env.n_cuav))
             self.wall = wall0 + time.perf_counter() - t0
             if log is not None and self.recent:
                 log(self, r, share)
@@ -416,7 +442,7 @@ class Trainer:
             done += len(res.episodes)
             for ep in res.episodes:
                 self.episodes += 1
-                self.recent.append(_episode_row(ep, self.env.n_muav, self.env.n_cuav))
+                self.recent.append(episode_row(ep, self.env.n_muav, self.env.n_cuav))
         self.demo_steps = self.env_steps
         self.nstep = self._nstep()   # the RL phase starts fresh episodes
         for i in range(c.bc_updates):
@@ -547,6 +573,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
         if dagger_log is not None:
             dagger_log(t, r, share)
 
+    pool = None
     try:
         # everything inside: a kill (Ctrl-C, SIGTERM) anywhere ends in the finally's checkpoint
         if cfg.demo_policy and not tr.imitation_done:
@@ -563,7 +590,12 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
             tr.save()
             # The imitation-only actors, kept to compare with what RL makes of them.
             shutil.copyfile(tr.out / "checkpoint.pt", tr.out / "checkpoint-dagger.pt")
-        obs = tr.env.reset()
+        if cfg.rollout_workers:
+            from hgam_fly.learning.rollouts import RolloutPool
+
+            pool = RolloutPool(tr, cfg.rollout_workers, cfg.rollout_steps, cfg.ray_address)
+        else:
+            obs = tr.env.reset()
         last_ckpt = last_log = time.perf_counter()
         start_wall = time.perf_counter() - tr.wall
         losses: dict[str, float] = {}
@@ -571,14 +603,18 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
         next_validation = ((tr.env_steps // cfg.validate_every + 1) * cfg.validate_every
                            if cfg.validate_every else None)
         while tr.env_steps < cfg.budget:
-            action = tr.act(obs)
-            res = tr.collect_step(obs, action, demo=tr.teacher is not None, label=tr.teacher_label(obs))
-            obs = res.obs
-            for ep in res.episodes:
+            if pool is None:
+                action = tr.act(obs)
+                res = tr.collect_step(obs, action, demo=tr.teacher is not None, label=tr.teacher_label(obs))
+                obs = res.obs
+                rows, batched = [episode_row(ep, tr.env.n_muav, tr.env.n_cuav) for ep in res.episodes], 1.0
+            else:
+                rows, batched = pool.collect(tr)
+            for row in rows:
                 tr.episodes += 1
-                tr.recent.append(_episode_row(ep, tr.env.n_muav, tr.env.n_cuav))
+                tr.recent.append(row)
             if tr.episodes >= cfg.start_episodes and len(tr.replay) >= cfg.batch:
-                debt += cfg.updates_per_step
+                debt += cfg.updates_per_step * batched
                 while debt >= 1.0:
                     losses = tr.learn()
                     debt -= 1.0
@@ -607,6 +643,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress=None, dagger_log=None
                 last_ckpt = now
     finally:
         tr.save()
+        if pool is not None:
+            pool.close()
         fh.close()
         if writer is not None:
             writer.close()
@@ -629,7 +667,8 @@ class _LivePolicy:
         return a if self.tr.shield is None else self.tr.shield.team(obs, a)
 
 
-def _episode_row(ep, n_muav: int, n_cuav: int) -> dict:
+def episode_row(ep, n_muav: int, n_cuav: int) -> dict:
+    """One ended episode's row for the progress log: its metrics, length and mean returns by role."""
     return {**ep.metrics, "length": ep.length, "ret_m": float(ep.returns[:n_muav].mean()),
             "ret_c": float(ep.returns[n_muav:].mean()) if n_cuav else 0.0}
 
