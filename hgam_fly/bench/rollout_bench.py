@@ -84,7 +84,7 @@ def run_rollout_bench(workers: tuple[int, ...] = (1, 2, 4), seconds: float = 20.
     ray = import_ray()
     cfg = _config(profile, num_envs, out)
     single = _single_process(cfg, seconds)
-    ray.init(**ray_init_args("local", max(workers)))
+    ray.init(**ray_init_args("local", max(workers), threads_per_task=1))
     try:
         rows = []
         for n in workers:

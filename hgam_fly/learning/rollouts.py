@@ -90,7 +90,7 @@ class RolloutPool:
         self.ray = ray = import_ray()
         self.started_here = not ray.is_initialized()
         if self.started_here:
-            ray.init(**ray_init_args(address, workers))
+            ray.init(**ray_init_args(address, workers, threads_per_task=1))
         total = float(ray.cluster_resources().get("CPU", 1.0))
         cpus = min(1.0, total / (workers + 1)) if address == "local" else 1.0
         actor = ray.remote(RolloutWorker).options(num_cpus=cpus)

@@ -149,14 +149,19 @@ def run_seeds(cfg, seeds: list[int], out: str | Path, ray: str | None = None, re
     return summary
 
 
-def ray_init_args(address: str, n_seeds: int) -> dict:
+def ray_init_args(address: str, n_tasks: int, threads_per_task: int = 1) -> dict:
     """``ray.init`` arguments for ``--ray ADDRESS``: ``local`` starts an instance here, ``auto``
-    joins ``RAY_ADDRESS``'s cluster, anything else is a cluster's address."""
+    joins ``RAY_ADDRESS``'s cluster, anything else is a cluster's address. Every task's numba
+    runs ``threads_per_task`` threads: a run's env parallelises over the cores it sees, and
+    several runs each spinning up a thread per core on the same cores spend half their time in
+    the kernel, taking turns (numba's threads spin while they wait)."""
+    job = {"log_to_driver": False, "runtime_env": {"env_vars": {"NUMBA_NUM_THREADS": str(max(1, threads_per_task)),
+                                                               "OMP_NUM_THREADS": str(max(1, threads_per_task))}}}
     if address == "local":
-        return {"num_cpus": max(os.cpu_count() or 1, 1), "include_dashboard": False, "log_to_driver": False}
+        return {"num_cpus": max(os.cpu_count() or 1, 1), "include_dashboard": False, **job}
     if address == "auto":
-        return {"address": "auto", "log_to_driver": False}
-    return {"address": address, "log_to_driver": False}
+        return {"address": "auto", **job}
+    return {"address": address, **job}
 
 
 def import_ray():
@@ -174,8 +179,9 @@ def _run_on_ray(configs: dict[int, dict], resume: bool, address: str, out: Path,
         return {}
     started_here = not ray.is_initialized()
     if started_here:
+        per_task = (os.cpu_count() or 1) // len(configs) if address == "local" else int(cpus_per_seed or 1)
         try:
-            ray.init(**ray_init_args(address, len(configs)))
+            ray.init(**ray_init_args(address, len(configs), threads_per_task=max(1, per_task)))
         except Exception as exc:         # ConnectionError, RuntimeError: which address, and why
             raise SeedsError(f"could not start or join Ray at {address!r}: {exc}") from exc
     try:

@@ -232,7 +232,7 @@ def run_sweep(sweep: Sweep, out: str | Path, ray: str = "local", show=None) -> l
     (out / "trials").mkdir(parents=True, exist_ok=True)
     started_here = not ray_mod.is_initialized()
     if started_here:
-        ray_mod.init(**ray_init_args(ray, sweep.trials))
+        ray_mod.init(**ray_init_args(ray, sweep.trials, threads_per_task=max(1, int(sweep.cpus_per_trial))))
     try:
         default = default_settings(sweep)
         if sweep.search == "optuna":
