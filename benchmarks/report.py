@@ -214,6 +214,45 @@ def claim_team_realtime(d):
         "share two cores, and every mission step wakes all four at once):")
 
 
+def claim_seeds_ray(d):
+    rows = [["by hand: three `hgam-fly train` side by side", f"{d['hand_wall_s']:.0f} s", "1.00"]]
+    if d.get("hand_one_thread_wall_s"):
+        rows.append(["by hand, `NUMBA_NUM_THREADS=1` each", f"{d['hand_one_thread_wall_s']:.0f} s",
+                     f"{d['hand_one_thread_wall_s'] / d['hand_wall_s']:.2f}"])
+    rows.append([f"`hgam-fly train --seeds {','.join(map(str, d['seeds']))} --ray local`", f"{d['ray_wall_s']:.0f} s",
+                 f"{d['ray_over_hand']:.2f} (target ≤ {d['target_ray_over_hand']})"])
+    same = all(d["same_metrics"].values())
+    metrics = "; ".join(f"seed {s}: C {num(r['C'])}" for s, r in d["ray"].items())
+    return table(["three seeds of the recipe", "wall", "against by hand"], rows), (
+        f"{d['budget']:,} env steps each, on this machine; the final validation metrics "
+        f"{'are the same' if same else 'differ'} seed by seed ({metrics}).")
+
+
+def claim_rollouts(d):
+    s = d["single_process"]
+    rows = [["one process", str(d["num_envs_per_worker"]), f"{s['env_steps_per_s']:,.0f}", "1.00"]]
+    rows += [[f"{r['workers']} Ray workers", str(r["worlds"]), f"{r['env_steps_per_s']:,.0f}", f"{r['speedup']:.2f}"]
+             for r in d["workers"]]
+    return table(["collection", "worlds", "env steps/s", "speed-up"], rows), (
+        f"the RL phase's collection (actors, shield, teacher labels, env step, N-step assembly), "
+        f"{d['seconds']:.0f} s each, on {d['cores']} cores.")
+
+
+def claim_sweep(d):
+    sw = d["sweep"]
+    names = list(sw["space"])
+    rows = []
+    for k, r in enumerate(d["leaderboard"], 1):
+        note = "default" if r["default"] else ("stopped early" if r["stopped_early"] else "")
+        rows.append([str(k), *[num(r[f"set:{n}"], 3) if isinstance(r[f"set:{n}"], float) else str(r[f"set:{n}"])
+                               for n in names], num(r["best_validation_C"]), str(r["validations"]),
+                     f"{r['env_steps']:,}", note])
+    return table(["rank", *names, "best validation C", "validations", "env steps", ""], rows), (
+        f"{sw['trials']} trials of {sw['algo']} on {sw['profile']}, {sw['budget']:,} env steps each, "
+        f"{sw['search']} search with ASHA, validation seeds 10000.. ({sw['validation_episodes']} episodes per "
+        f"validation). {d['verdict'][0].upper()}{d['verdict'][1:]}")
+
+
 CLAIMS: list[tuple[str, str, Callable, bool]] = [
     # (title, file, renderer, headline in the README)
     ("The paper's Table 2: HGAM in local view", "table2-local.json", claim_table2, True),
@@ -232,6 +271,9 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("A team member killed mid-mission", "team-kill.json", claim_team_kill, False),
     ("A team in real time", "team-realtime.json", claim_team_realtime, False),
     ("The safety layer", "bench-safety.json", claim_safety, False),
+    ("Three seeds as one command on Ray", "seeds-ray.json", claim_seeds_ray, False),
+    ("Rollout workers", "bench-rollouts.json", claim_rollouts, False),
+    ("A sweep over two recipe settings", "sweep-recipe.json", claim_sweep, False),
 ]
 
 

@@ -7,8 +7,10 @@ file, each bad field's dotted path and what was wrong.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
+import yaml
 from pydantic import ValidationError
 
 
@@ -36,3 +38,14 @@ def describe_validation_error(err: ValidationError, source: str, what: str) -> s
                 msg += f" (got {problem['input']!r})"
         lines.append(f"  - field '{loc}': {msg}")
     return "\n".join(lines)
+
+
+def read_yaml_mapping(path: Path, error: type[Exception], what: str) -> dict:
+    """The YAML mapping in ``path``; ``error("<path>: ...")`` if it is not YAML or not a mapping."""
+    try:
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as err:
+        raise error(f"{path}: is not valid YAML ({err}).") from None
+    if not isinstance(raw, dict):
+        raise error(f"{path}: a {what} is a YAML mapping of fields, got {type(raw).__name__}.")
+    return raw

@@ -19,10 +19,9 @@ import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from hgam_fly.config_files import describe_validation_error, lists_to_tuples
+from hgam_fly.config_files import describe_validation_error, lists_to_tuples, read_yaml_mapping
 from hgam_fly.errors import ProfileError, TeamSpecError
 from hgam_fly.resources import resource_dir, shipped_profiles
 
@@ -348,12 +347,7 @@ def load_profile(name_or_path: str | Path, team: str | None = None, view: str | 
     ``team`` (``"4m2c"``) and ``view`` (``"local"``/``"global"``) override the file's values.
     """
     path = _resolve(name_or_path)
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as err:
-        raise ProfileError(f"{path}: is not valid YAML ({err}).") from None
-    if not isinstance(raw, dict):
-        raise ProfileError(f"{path}: a profile is a YAML mapping of fields, got {type(raw).__name__}.")
+    raw = read_yaml_mapping(path, ProfileError, "profile")
     if "team" in raw:
         raw["team"] = _team_from_yaml(raw["team"], str(path))
     profile = _validate(raw, source=str(path))

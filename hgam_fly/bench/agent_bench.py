@@ -83,7 +83,8 @@ def resolve_policy(policy: str, profile_name: str, out_dir: Path = BENCH_DIR) ->
         export_actors(CHECKPOINT, folder, parity_samples=200)
         return str(folder), (f"HGAM actors exported from {CHECKPOINT} (an unfinished training run, not a trained "
                              "policy: the architecture's cost)")
-    from hgam_fly.learning.train import TrainConfig, train
+    from hgam_fly.learning.config import TrainConfig
+    from hgam_fly.learning.train import train
 
     run = out_dir / f"{profile.name}-hgam-tiny-run"
     train(TrainConfig(profile=profile_name, algo="hgam", seed=0, budget=8 * 40, out=str(run), num_envs=8,

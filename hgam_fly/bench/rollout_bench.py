@@ -26,7 +26,7 @@ from typing import Any
 
 
 def _config(profile: str, num_envs: int, out: str):
-    from hgam_fly.learning.train import RECIPE, TrainConfig
+    from hgam_fly.learning.config import RECIPE, TrainConfig
 
     recipe = {k: v for k, v in RECIPE.items() if k != "budget"}
     return TrainConfig(profile=profile, num_envs=num_envs, out=out, buffer=20_000, **recipe)
@@ -76,9 +76,9 @@ def _workers(cfg, n: int, seconds: float, rollout_steps: int) -> dict[str, float
 def run_rollout_bench(workers: tuple[int, ...] = (1, 2, 4), seconds: float = 20.0, profile: str = "paper-2m1c",
                       num_envs: int = 16, rollout_steps: int = 25, out: str = "runs/bench-rollouts") -> dict[str, Any]:
     """The single-process figure, then each worker count's, in one command (module docstring)."""
-    from hgam_fly.learning.seeds import import_ray, ray_init_args
-
     import torch
+
+    from hgam_fly.learning.seeds import import_ray, ray_init_args
 
     torch.set_num_threads(1)
     ray = import_ray()

@@ -9,7 +9,7 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from hgam_fly.argtypes import nonneg_int, positive_float, positive_int, seed_list, team
-from hgam_fly.cli.common import console, out
+from hgam_fly.cli.common import console, out, save_json
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -21,7 +21,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         return 2
     import signal
 
-    from hgam_fly.learning.train import RECIPE, SCRATCH_BUDGET, TrainConfig, apply_setting, train
+    from hgam_fly.learning.config import RECIPE, SCRATCH_BUDGET, TrainConfig, apply_setting
+    from hgam_fly.learning.train import train
 
     def stop(signum, frame):
         raise KeyboardInterrupt
@@ -136,6 +137,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                   f"{'  (default)' if r['default'] else ''}{'  (stopped early)' if r['stopped_early'] else ''}")
     out.print(verdict(rows))
     console.print(f"leaderboard: {out_dir}/leaderboard.md and .csv; best trial's run folder: {out_dir}/best/")
+    if args.json:
+        save_json(args.json, {"sweep": sweep.model_dump(), "verdict": verdict(rows), "leaderboard": rows})
     return 0
 
 
@@ -194,7 +197,7 @@ def add_commands(sub) -> None:
                          "teacher and its imitation term (see docs/learning.md)")
     tr.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="any other training setting, e.g. --set bc_floor=0.1 --set ddpg.lr_actor=5e-5 "
-                         "(fields of hgam_fly.learning.train.TrainConfig; repeatable)")
+                         "(fields of hgam_fly.learning.config.TrainConfig; repeatable)")
     tr.set_defaults(func=cmd_train)
 
     sw = sub.add_parser("sweep", help="search training settings on Ray Tune, scored on validation seeds")
@@ -203,6 +206,7 @@ def add_commands(sub) -> None:
                     help="local (default: a Ray instance on this machine), auto (the cluster of RAY_ADDRESS) or "
                          "HOST:PORT; needs pip install 'hgam-fly[ray]'")
     sw.add_argument("--out", default=None, help="output folder (default runs/sweep-<file name>)")
+    sw.add_argument("--json", default=None, metavar="FILE", help="also write the leaderboard and verdict here")
     sw.set_defaults(func=cmd_sweep)
 
     ex = sub.add_parser("export", help="turn a training run's actors into TorchScript files and a manifest")

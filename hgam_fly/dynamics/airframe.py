@@ -22,10 +22,9 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from hgam_fly.config_files import describe_validation_error, lists_to_tuples
+from hgam_fly.config_files import describe_validation_error, lists_to_tuples, read_yaml_mapping
 from hgam_fly.errors import AirframeError
 from hgam_fly.resources import resource_dir
 
@@ -255,12 +254,7 @@ def shipped_airframes() -> list[str]:
 
 
 def _load(path: Path, model: type[_Strict], what: str) -> Any:
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as err:
-        raise AirframeError(f"{path}: is not valid YAML ({err}).") from None
-    if not isinstance(raw, dict):
-        raise AirframeError(f"{path}: a {what} file is a YAML mapping of fields, got {type(raw).__name__}.")
+    raw = read_yaml_mapping(path, AirframeError, f"{what} file")
     try:
         return model.model_validate(lists_to_tuples(raw))
     except ValidationError as err:

@@ -3,7 +3,7 @@
     cfg, notes = fit_budget(cfg, episode_steps=700)   # a new TrainConfig; notes say what was scaled
 
 ``budget`` (env steps: worlds x steps) bounds the whole run, not only its RL phase. The recipe
-(:data:`hgam_fly.learning.train.RECIPE`) spends its first 7 x 64 episodes of 700 steps, 314k of
+(:data:`hgam_fly.learning.config.RECIPE`) spends its first 7 x 64 episodes of 700 steps, 314k of
 its 450k env steps, imitating (DAgger); a smaller budget gets the same shape in small:
 
 - the imitation phase (DAgger, or the demonstrations of ``--demo``) gets at most
@@ -69,7 +69,8 @@ def fit_budget(cfg, episode_steps: int):
     before = imitation_steps(cfg, episode_steps)
     if before > cap:
         if cfg.teacher:
-            batches = max(1, min(math.ceil(cfg.dagger_episodes / cfg.num_envs), cap // ((cfg.dagger_rounds + 1) * per_batch)))
+            asked = math.ceil(cfg.dagger_episodes / cfg.num_envs)        # batches of episodes per round
+            batches = max(1, min(asked, cap // ((cfg.dagger_rounds + 1) * per_batch)))
             rounds = cfg.dagger_rounds if (cfg.dagger_rounds + 1) * batches * per_batch <= cap \
                 else max(0, cap // per_batch - 1)
             changes.update(dagger_rounds=rounds, dagger_episodes=batches * cfg.num_envs)

@@ -35,8 +35,9 @@ class RolloutWorker:
         from hgam_fly.baselines.steering import Shield
         from hgam_fly.env.batched import BatchedEnv
         from hgam_fly.learning.algos import make_learner
+        from hgam_fly.learning.collect import discounts, make_teacher
+        from hgam_fly.learning.config import config_from_dict
         from hgam_fly.learning.replay import NStepAssembler
-        from hgam_fly.learning.train import config_from_dict, discounts, make_teacher
         from hgam_fly.profile import load_profile
 
         torch.set_num_threads(1)
@@ -59,7 +60,7 @@ class RolloutWorker:
         ``state_dict``; None: the ones it holds) and ``noise_std`` exploration; returns the
         transitions completed (flattened for the replay, or None), the episodes ended (their
         rows) and the env steps flown."""
-        from hgam_fly.learning.train import episode_row, exploring_action, step_and_assemble
+        from hgam_fly.learning.collect import episode_row, exploring_action, step_and_assemble
 
         t0 = time.perf_counter()
         if agent_state is not None:

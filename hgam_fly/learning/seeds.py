@@ -58,7 +58,8 @@ def train_seed(cfg_dict: dict, resume: bool, probe: str | None = None,
     """Train one seed from its config (a dict, as it travels to a Ray worker) to its budget, then
     validate its final actors and write ``final.json``; returns that record. ``on_status()`` is
     called after each status the seed writes (in this process)."""
-    from hgam_fly.learning.train import TrainConfig, config_from_dict, train
+    from hgam_fly.learning.config import TrainConfig, config_from_dict
+    from hgam_fly.learning.train import train
 
     cfg: TrainConfig = config_from_dict(cfg_dict)
     run_dir = Path(cfg.out)

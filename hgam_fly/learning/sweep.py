@@ -39,10 +39,9 @@ import time
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from hgam_fly.config_files import describe_validation_error
+from hgam_fly.config_files import describe_validation_error, read_yaml_mapping
 from hgam_fly.errors import SweepFileError
 from hgam_fly.jsonio import write_json
 
@@ -58,7 +57,7 @@ class Range(_Strict):
 
     uniform: tuple[float, float] | None = None
     loguniform: tuple[float, float] | None = None
-    int: tuple[int, int] | None = None     # noqa: A003  (the YAML key)
+    int: tuple[int, int] | None = None
     choice: tuple[Any, ...] | None = None
 
     @model_validator(mode="after")
@@ -122,7 +121,7 @@ class Sweep(_Strict):
 
 def _setting_problem(name: str, value: Any) -> str | None:
     """Why ``name`` (``value``, when given) is no TrainConfig setting, or None."""
-    from hgam_fly.learning.train import TrainConfig, apply_setting
+    from hgam_fly.learning.config import TrainConfig, apply_setting
 
     if name in ("profile", "algo", "seed", "budget", "out"):
         return "is set by the sweep itself (its top-level fields), not per trial"
@@ -138,12 +137,7 @@ def load_sweep(path: str | Path) -> Sweep:
     path = Path(path)
     if not path.is_file():
         raise SweepFileError(f"{path}: no such sweep file.")
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as err:
-        raise SweepFileError(f"{path}: is not valid YAML ({err}).") from None
-    if not isinstance(raw, dict):
-        raise SweepFileError(f"{path}: a sweep is a YAML mapping of fields, got {type(raw).__name__}.")
+    raw = read_yaml_mapping(path, SweepFileError, "sweep")
     try:
         sweep = Sweep.model_validate(raw)
     except ValidationError as err:
@@ -159,7 +153,7 @@ def load_sweep(path: str | Path) -> Sweep:
 
 def trial_config(sweep: Sweep, settings: dict[str, Any], out: str):
     """The TrainConfig of one trial: the recipe, the sweep's base settings, then the trial's."""
-    from hgam_fly.learning.train import RECIPE, TrainConfig, apply_setting
+    from hgam_fly.learning.config import RECIPE, TrainConfig, apply_setting
 
     recipe = dict(RECIPE)
     recipe.pop("budget")
@@ -213,9 +207,15 @@ def _search_space(sweep: Sweep) -> dict:
 
     space = {}
     for name, r in sweep.space.items():
-        kind, v = r.kind, getattr(r, r.kind)
-        space[name] = {"uniform": lambda: tune.uniform(*v), "loguniform": lambda: tune.loguniform(*v),
-                       "int": lambda: tune.randint(v[0], v[1] + 1), "choice": lambda: tune.choice(list(v))}[kind]()
+        v = getattr(r, r.kind)
+        if r.kind == "uniform":
+            space[name] = tune.uniform(*v)
+        elif r.kind == "loguniform":
+            space[name] = tune.loguniform(*v)
+        elif r.kind == "int":
+            space[name] = tune.randint(v[0], v[1] + 1)      # randint's upper bound is exclusive
+        else:
+            space[name] = tune.choice(list(v))
     return space
 
 
@@ -317,7 +317,8 @@ def verdict(rows: list[dict]) -> str:
         return "no trial reported a validation."
     best = scored[0]
     if default is None:
-        return f"the default trial reported no validation; the best trial scored validation C {best['best_validation_C']:.3f}."
+        return ("the default trial reported no validation; the best trial scored validation C "
+                f"{best['best_validation_C']:.3f}.")
     if best is default:
         return (f"the default settings scored best (validation C {default['best_validation_C']:.3f}): no trial beat "
                 "the default.")

@@ -15,7 +15,7 @@ import math
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -24,97 +24,20 @@ import torch
 from hgam_fly.baselines.steering import Shield
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.jsonio import write_json
-from hgam_fly.learning.algos import explores_by_sampling, make_learner
-from hgam_fly.learning.budget import RECIPE_BUDGET, fit_budget, imitation_limit
-from hgam_fly.learning.ddpg import DdpgSettings
-from hgam_fly.learning.maac import MaacSettings
+from hgam_fly.learning.algos import make_learner
+from hgam_fly.learning.budget import fit_budget, imitation_limit
+from hgam_fly.learning.collect import (
+    discounts,
+    episode_row,
+    exploring_action,
+    make_teacher,
+    step_and_assemble,
+)
+from hgam_fly.learning.config import TrainConfig
 from hgam_fly.learning.replay import OBS_KEYS, NStepAssembler, PrioritizedReplay, obs_bundle
 from hgam_fly.profile import load_profile
 from hgam_fly.world.layout import VALIDATION_SEED_BASE
 from hgam_fly.world.observation import N_NBR
-
-
-@dataclass
-class TrainConfig:
-    profile: str = "paper-2m1c"
-    algo: str = "hgam"
-    seed: int = 0
-    budget: int = 2_000_000            # env steps (worlds x steps) to collect
-    out: str = "runs/hgam"
-    view: str | None = None
-    team: str | None = None
-    num_envs: int = 16
-    n_step: int = 3                    # (paper)
-    buffer: int = 100_000              # (paper)
-    batch: int = 128                   # (paper)
-    alpha: float = 0.6                 # (paper) PER priority exponent
-    beta0: float = 0.4                 # PER importance exponent, annealed to 1 over the budget
-    start_episodes: int = 50           # (paper) learning starts after this many episodes
-    updates_per_step: float = 1.0      # learner updates (each role) per batched env step
-    noise_start: float = 0.5           # Gaussian exploration noise on the heading
-    noise_end: float = 0.05
-    noise_decay_steps: int = 1_000_000
-    target_every_episodes: int = 0     # 0: soft update after every learner update (§5.3)
-    demo_policy: str | None = None     # "greedy"/"planner": demonstrations to start from (see docs/learning.md)
-    demo_episodes: int = 128           # episodes of the demonstrator collected into the replay first
-    demo_noise: float = 0.1            # Gaussian noise on the demonstrator's headings, for coverage
-    bc_updates: int = 3000             # behaviour-cloning (actor) + policy-evaluation (critic) warm-up updates
-    bc_lr: float = 1e-3                # actor learning rate of the cloning warm-up (supervised, so faster)
-    bc_weight: float = 0.5             # weight of the BC term in the actor loss once RL starts...
-    bc_decay_steps: int = 1_000_000    # ...decaying linearly to bc_floor over these env steps
-    bc_floor: float = 0.0
-    # the CUAVs' own floor (None: bc_floor): the CUAV's critic, with gamma 0.98, values charging
-    # the MUAV beside it over flying to one about to run dry (docs/learning.md, "Where F falls
-    # short"); a higher floor keeps it nearer a teacher that does fly there
-    bc_floor_cuav: float | None = None
-    teacher: str | None = None         # a stateless policy queried at every observation ("greedy-cover"):
-    # greedy-cover's CUAV leaves the MUAV it charges for one out of range below this battery
-    # fraction (0: never, the rule of the greedy-cover rows in the tables)
-    teacher_rescue_battery: float = 0.0
-    dagger_rounds: int = 4             # DAgger rounds (round r acts with the learner in a share 1 - 2^-r)...
-    dagger_episodes: int = 64          # ...of this many episodes each...
-    dagger_updates: int = 2000         # ...then this many cloning updates on every label so far
-    critic_warmup: int = 2000          # critic-only updates on the learner's own data before RL starts
-    shield: bool = True                # the learned actors' headings pass through the obstacle steering
-                                       # shield (hgam_fly.baselines.steering.Shield) before the env
-    validate_every: int = 100_000      # env steps between validations of the deterministic actors...
-    validate_episodes: int = 32        # ...on this many validation episodes (seeds 10000..); the best
-                                       # C so far is kept as checkpoint-best.pt
-    keep_validated: bool = False       # also keep each validated checkpoint as checkpoint-<env steps>.pt
-    # Learning signal only (the env's reward and every metric are unchanged): subtracted from the
-    # reward of a MUAV on the step it runs dry. The paper's MUAV reward is mostly idle penalties,
-    # so an episode ended early costs a MUAV nothing, or even saves it penalties: with p_idle
-    # 0.05 and gamma 0.98, idling forever is worth -0.05 / 0.02 = -2.5, and any penalty above
-    # that makes running dry worse than hovering on. 0: off.
-    p_depleted: float = 0.0
-    # ...and from every CUAV of a world in which a MUAV ran dry: a CUAV earns ~1.4 a step charging
-    # whoever is near, so with gamma 0.98 staying by one MUAV while the other runs dry 60 steps
-    # later beats a 27-step flight to rescue it unless the end costs more than ~30 (docs/learning.md).
-    p_depleted_cuav: float = 0.0
-    checkpoint_every_s: float = 300.0
-    log_every_s: float = 20.0
-    # the RL phase on this many Ray rollout actors of num_envs worlds each (0: the learner's own
-    # env), each round rollout_steps batched steps; ray_address as --ray (hgam_fly.learning.rollouts)
-    rollout_workers: int = 0
-    rollout_steps: int = 25
-    ray_address: str = "local"
-    ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
-    maac: MaacSettings = field(default_factory=MaacSettings)
-
-
-# The recipe that trains the shipped policies (docs/learning.md): DAgger from the stateless
-# greedy-cover teacher behind the action shield, then CTDE fine-tuning with a decaying imitation
-# term; 450k env steps in all. `hgam-fly train` uses it unless --from-scratch.
-RECIPE = {"teacher": "greedy-cover", "budget": RECIPE_BUDGET, "dagger_rounds": 6, "dagger_episodes": 64,
-          "dagger_updates": 3000, "critic_warmup": 3000, "noise_start": 0.2, "noise_decay_steps": 150_000,
-          "bc_weight": 1.0, "bc_floor": 0.1, "bc_decay_steps": 150_000}
-SCRATCH_BUDGET = 2_000_000
-
-
-def config_from_dict(d: dict) -> TrainConfig:
-    """A :class:`TrainConfig` from its ``asdict`` form (``config.json``, or a Ray task's argument)."""
-    d = dict(d)
-    return TrainConfig(**{**d, "ddpg": DdpgSettings(**d.get("ddpg", {})), "maac": MaacSettings(**d.get("maac", {}))})
 
 
 def imitation_weight(cfg: TrainConfig, steps: int) -> float | tuple[float, float]:
@@ -128,112 +51,6 @@ def imitation_weight(cfg: TrainConfig, steps: int) -> float | tuple[float, float
     return muav, cfg.bc_floor_cuav + (cfg.bc_weight - cfg.bc_floor_cuav) * left
 
 
-def shaped_reward(reward: np.ndarray, depleted: np.ndarray, p_depleted: float,
-                  p_depleted_cuav: float = 0.0) -> np.ndarray:
-    """The reward (B, U) the learner stores: the env's, less ``p_depleted`` for each MUAV that
-    ran dry this step (``depleted`` (B, M) bool, MUAVs first) and less ``p_depleted_cuav`` for
-    every CUAV of a world where one did; a new array."""
-    out = reward.copy()
-    m = depleted.shape[1]
-    out[:, :m] -= p_depleted * depleted
-    out[:, m:] -= p_depleted_cuav * depleted.any(1)[:, None]
-    return out
-
-
-def apply_setting(cfg: TrainConfig, item: str) -> None:
-    """Set one ``FIELD=VALUE`` (``ddpg.FIELD`` / ``maac.FIELD`` for the nested settings) on
-    ``cfg``, converting the value to the field's type; ValueError names what is wrong."""
-    import dataclasses
-
-    if "=" not in item:
-        raise ValueError(f"expected FIELD=VALUE, got {item!r}")
-    key, text = item.split("=", 1)
-    target, name = cfg, key.strip()
-    if "." in name:
-        head, name = name.split(".", 1)
-        if head not in ("ddpg", "maac"):
-            raise ValueError(f"unknown settings group {head!r} in {key!r}; groups: ddpg, maac")
-        target = getattr(cfg, head)
-    fields = {f.name: f for f in dataclasses.fields(target)}
-    if name not in fields:
-        raise ValueError(f"unknown setting {key!r}; known: {', '.join(sorted(fields))}")
-    current = getattr(target, name)
-    annotation = str(fields[name].type)           # "float | None": an optional number
-    kind = type(current) if current is not None else (float if "float" in annotation else str)
-    if "None" in annotation and text.lower() == "none":
-        value = None
-    elif kind is bool:
-        value = text.lower() in ("1", "true", "yes", "on")
-    elif kind in (int, float):
-        try:
-            value = kind(float(text)) if kind is int else kind(text)
-        except ValueError:
-            raise ValueError(f"{key} takes a number, got {text!r}") from None
-    elif kind is str:
-        value = None if text.lower() == "none" else text
-    else:
-        raise ValueError(f"{key} cannot be set from the command line")
-    setattr(target, name, value)
-
-
-def make_teacher(cfg: TrainConfig, profile):
-    """The stateless policy ``cfg.teacher`` names (None without one), for DAgger and the labels."""
-    if not cfg.teacher:
-        return None
-    from hgam_fly.registry import make_policy
-
-    if cfg.teacher_rescue_battery:
-        from hgam_fly.baselines.cover import CoverPolicy
-
-        if cfg.teacher != CoverPolicy.name:
-            raise ValueError(f"teacher_rescue_battery is a setting of the {CoverPolicy.name} teacher, "
-                             f"not of {cfg.teacher!r}; drop it or use --set teacher={CoverPolicy.name}.")
-        return CoverPolicy(profile, rescue_battery=cfg.teacher_rescue_battery)
-    return make_policy(cfg.teacher, profile)
-
-
-def exploring_action(agent, obs, rng: np.random.Generator, noise_std: float) -> np.ndarray:
-    """The actors' actions (B, U, 2) at ``obs`` with exploration: Gaussian noise of ``noise_std``
-    on the deterministic actors (DDPG), or MAAC's own sampling."""
-    bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
-    with torch.no_grad():
-        if explores_by_sampling(agent):       # MAAC samples its own stochastic policy
-            return agent.explore(bundle).numpy().astype(np.float64)
-        a = agent.act(bundle).numpy().astype(np.float64)
-    a += rng.normal(0.0, noise_std, a.shape)
-    return np.clip(a, -1.0, 1.0)
-
-
-def step_and_assemble(c, obs, action: np.ndarray, demo: bool, label: np.ndarray | None):
-    """One batched step of ``c.env`` with ``action`` (behind ``c.shield``), the N-step transitions it
-    completed (``c.nstep``), flattened for the replay (None if none); ``c`` is a Trainer or a
-    rollout worker (``cfg``, ``env``, ``shield``, ``teacher``, ``nstep``). Returns (StepResult, flat)."""
-    before = obs_bundle(obs)
-    # The replay keeps the actor's own action; the shield is part of the world it acts on.
-    res = c.env.step(action if c.shield is None or (demo and c.teacher is None) else c.shield.team(obs, action))
-    after = obs_bundle(res.obs)
-    if res.final is not None:
-        # Where an episode ended, the transition's next observation is its last one.
-        after = tuple(a.copy() for a in after)
-        for a, f in zip(after, obs_bundle(res.final), strict=True):
-            a[res.final_envs] = f
-    lab = None if label is None else label.astype(np.float32)
-    reward = res.reward
-    if c.cfg.p_depleted or c.cfg.p_depleted_cuav:
-        reward = shaped_reward(reward, res.info["depleted"], c.cfg.p_depleted, c.cfg.p_depleted_cuav)
-    ready = c.nstep.push(before, action.astype(np.float32), reward, res.terminated, res.truncated, after, label=lab)
-    if c.teacher is not None and res.final is not None:
-        c.teacher.reset(c.env, res.final_envs)
-    return res, (_flatten(ready, demo=demo) if ready else None)
-
-
-def discounts(cfg: TrainConfig, n_muav: int, n_cuav: int) -> np.ndarray:
-    """Each UAV's discount (U,): ``ddpg.gamma``, the CUAVs' ``ddpg.gamma_cuav`` when set."""
-    d = cfg.ddpg
-    cuav = d.gamma if d.gamma_cuav is None else d.gamma_cuav
-    return np.array([d.gamma] * n_muav + [cuav] * n_cuav)
-
-
 def _bundle_shapes(env: BatchedEnv) -> dict:
     m, c, u = env.n_muav, env.n_cuav, env.n_uav
     dm, dc = env.obs_sizes["muav"], env.obs_sizes["cuav"]
@@ -244,18 +61,6 @@ def _bundle_shapes(env: BatchedEnv) -> dict:
     shapes.update({"act": ((u, 2), np.float32), "label": ((u, 2), np.float32), "ret": ((u,), np.float32),
                    "disc": ((u,), np.float32), "demo": ((), np.bool_)})
     return shapes
-
-
-def _flatten(transitions: list[dict], demo: bool = False) -> dict[str, np.ndarray]:
-    out: dict[str, list] = {}
-    for t in transitions:
-        for key, arrs in (("obs", t["obs"]), ("next", t["next_obs"])):
-            for name, a in zip(OBS_KEYS, arrs, strict=True):
-                out.setdefault(f"{key}_{name}", []).append(a)
-        for name in ("act", "label", "ret", "disc"):
-            out.setdefault(name, []).append(t[name])
-        out.setdefault("demo", []).append(np.full(len(t["disc"]), demo))
-    return {k: np.concatenate(v) for k, v in out.items()}
 
 
 def _atomic_torch_save(obj, path: Path) -> None:
@@ -665,12 +470,6 @@ class _LivePolicy:
     def act(self, env, obs) -> np.ndarray:
         a = self.tr._deterministic(obs)
         return a if self.tr.shield is None else self.tr.shield.team(obs, a)
-
-
-def episode_row(ep, n_muav: int, n_cuav: int) -> dict:
-    """One ended episode's row for the progress log: its metrics, length and mean returns by role."""
-    return {**ep.metrics, "length": ep.length, "ret_m": float(ep.returns[:n_muav].mean()),
-            "ret_c": float(ep.returns[n_muav:].mean()) if n_cuav else 0.0}
 
 
 def _row(tr: Trainer, losses: dict[str, float]) -> dict:

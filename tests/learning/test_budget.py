@@ -3,7 +3,7 @@
 import pytest
 
 from hgam_fly.learning.budget import IMITATION_SHARE, RECIPE_BUDGET, fit_budget, imitation_cap, imitation_steps
-from hgam_fly.learning.train import RECIPE, TrainConfig
+from hgam_fly.learning.config import RECIPE, TrainConfig
 
 EPISODE = 700          # paper-2m1c's time limit, steps
 

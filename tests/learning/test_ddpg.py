@@ -7,8 +7,9 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from hgam_fly.learning.config import TrainConfig  # noqa: E402
 from hgam_fly.learning.ddpg import DdpgSettings, MultiAgentDdpg  # noqa: E402
-from hgam_fly.learning.train import TrainConfig, Trainer, train  # noqa: E402
+from hgam_fly.learning.train import Trainer, train  # noqa: E402
 
 
 def test_soft_update_arithmetic():

@@ -9,9 +9,10 @@ import pytest
 
 pytest.importorskip("torch")
 
-from hgam_fly.learning.rollouts import WORKER_EPISODE_BLOCK, RolloutWorker  # noqa: E402
-from hgam_fly.learning.train import RECIPE, TrainConfig, Trainer  # noqa: E402
-from hgam_fly.world.layout import training_episode_seed  # noqa: E402
+from hgam_fly.learning.config import RECIPE, TrainConfig
+from hgam_fly.learning.rollouts import WORKER_EPISODE_BLOCK, RolloutWorker
+from hgam_fly.learning.train import Trainer
+from hgam_fly.world.layout import training_episode_seed
 
 
 def small(tmp_path, **kw) -> TrainConfig:

@@ -10,9 +10,9 @@ import pytest
 
 pytest.importorskip("torch")
 
-from hgam_fly.errors import SeedsError  # noqa: E402
-from hgam_fly.learning.seeds import FINAL, SUMMARY, import_ray, run_seeds, seed_dir  # noqa: E402
-from hgam_fly.learning.train import RECIPE, TrainConfig  # noqa: E402
+from hgam_fly.errors import SeedsError
+from hgam_fly.learning.config import RECIPE, TrainConfig
+from hgam_fly.learning.seeds import FINAL, SUMMARY, import_ray, run_seeds, seed_dir
 
 
 def tiny(**kw) -> TrainConfig:

@@ -8,7 +8,9 @@ pytest.importorskip("torch")
 
 import numpy as np
 
-from hgam_fly.learning.train import TrainConfig, apply_setting, imitation_weight, shaped_reward
+from hgam_fly.learning.collect import shaped_reward
+from hgam_fly.learning.config import TrainConfig, apply_setting
+from hgam_fly.learning.train import imitation_weight
 
 
 def test_settings_are_converted_to_the_fields_type():

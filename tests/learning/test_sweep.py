@@ -50,7 +50,8 @@ def test_bad_fields_are_named(tmp_path, change, field, words):
 
 
 def test_an_unknown_setting_is_named_with_the_known_ones(tmp_path):
-    with pytest.raises(SweepFileError, match=r"space\.noise_strat: unknown setting 'noise_strat'; known: .*noise_start"):
+    known = r"space\.noise_strat: unknown setting 'noise_strat'; known: .*noise_start"
+    with pytest.raises(SweepFileError, match=known):
         load_sweep(write(tmp_path, GOOD.replace("noise_start:", "noise_strat:")))
 
 

@@ -12,8 +12,9 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from hgam_fly.errors import PolicyError  # noqa: E402
+from hgam_fly.learning.config import TrainConfig  # noqa: E402
 from hgam_fly.learning.export import export_actors  # noqa: E402
-from hgam_fly.learning.train import TrainConfig, train  # noqa: E402
+from hgam_fly.learning.train import train  # noqa: E402
 from hgam_fly.profile import load_profile  # noqa: E402
 from hgam_fly.registry import make_policy  # noqa: E402
 from hgam_fly.runtime.actors import load_actors  # noqa: E402
