@@ -294,7 +294,7 @@ def _leaderboard(grid, default: dict, sweep: Sweep) -> list[dict]:
                      "last_validation_C": scores[-1] if scores else math.nan,
                      "validations": len(scores), "env_steps": int(last.get("env_steps", 0) or 0),
                      "wall_s": round(float(last.get("wall_s", 0.0) or 0.0), 1),
-                     "stopped_early": bool(scores) and len(scores) < sweep.validations + 1,
+                     "stopped_early": int(last.get("env_steps", 0) or 0) < sweep.budget,
                      "error": str(res.error) if res.error else "", "run_dir": last.get("run_dir", "")})
     rows.sort(key=lambda r: -r["best_validation_C"] if r["best_validation_C"] == r["best_validation_C"] else math.inf)
     return rows
