@@ -89,3 +89,26 @@ def test_two_seeds_on_a_local_ray_instance_match_the_same_seeds_in_process(tmp_p
     # deterministic per seed: the same metrics wherever it ran
     for k in ("C", "omega", "upsilon", "D", "F", "env_steps"):
         assert on_ray["seeds"]["0"][k] == pytest.approx(here["seeds"]["0"][k], rel=1e-9, abs=1e-12), k
+
+
+@pytest.mark.slow
+def test_the_command_runs_two_seeds_and_prints_each(tmp_path):
+    import os
+    import subprocess
+
+    out = tmp_path / "runs"
+    res = subprocess.run([sys.executable, "-m", "hgam_fly.cli", "train", "--profile", "paper-2m1c", "--seeds", "0,1",
+                          "--budget", "3000", "--num-envs", "4", "--out", str(out), "--set", "batch=32",
+                          "--set", "validate_episodes=2"], capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "NUMBA_NUM_THREADS": "1"})
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "seed 0: validation C" in res.stdout and "seed 1: validation C" in res.stdout
+    assert set(json.loads((out / SUMMARY).read_text())["seeds"]) == {"0", "1"}
+
+
+def test_ray_without_seeds_or_workers_is_refused(tmp_path):
+    import subprocess
+
+    res = subprocess.run([sys.executable, "-m", "hgam_fly.cli", "train", "--ray", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "--seeds" in res.stderr and "--rollout-workers" in res.stderr
