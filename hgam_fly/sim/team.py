@@ -32,6 +32,7 @@ interventions, fallbacks, decision latency p50/p99) and, with ``log_decisions``,
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import signal
@@ -234,6 +235,10 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                     *(["--decision-log", str(run_dir / f"decisions-{i}.npz")] if log_decisions else []), *agent_args]
             procs.append(launcher.start(argv, logs[i]))
         _wait_ready(procs, logs, agent_start_timeout_s, note)
+        # What start-up left (on a first run: numba's compiler objects, by the hundred thousand)
+        # goes to the permanent generation, so the collections during the flight do not walk it.
+        gc.collect()
+        gc.freeze()
         t_fly = time.perf_counter()
         thread = sim.start_background(max_wall_s=max_wall_s)
         next_progress = time.perf_counter() + progress_every_s
@@ -256,6 +261,7 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 next_progress = time.perf_counter() + progress_every_s
         flight_wall = time.perf_counter() - t_fly
     finally:
+        gc.unfreeze()
         if sim is not None:
             sim.stop()
         if thread is not None:
