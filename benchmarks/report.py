@@ -231,7 +231,7 @@ def claim_seeds_ray(d):
 def claim_rollouts(d):
     s = d["single_process"]
     rows = [["one process", str(d["num_envs_per_worker"]), f"{s['env_steps_per_s']:,.0f}", "1.00"]]
-    rows += [[f"{r['workers']} Ray workers", str(r["worlds"]), f"{r['env_steps_per_s']:,.0f}", f"{r['speedup']:.2f}"]
+    rows += [[f"{r['workers']} Ray worker{'s' if r['workers'] != 1 else ''}", str(r["worlds"]), f"{r['env_steps_per_s']:,.0f}", f"{r['speedup']:.2f}"]
              for r in d["workers"]]
     return table(["collection", "worlds", "env steps/s", "speed-up"], rows), (
         f"the RL phase's collection (actors, shield, teacher labels, env step, N-step assembly), "
