@@ -231,8 +231,9 @@ def claim_seeds_ray(d):
 def claim_rollouts(d):
     s = d["single_process"]
     rows = [["one process", str(d["num_envs_per_worker"]), f"{s['env_steps_per_s']:,.0f}", "1.00"]]
-    rows += [[f"{r['workers']} Ray worker{'s' if r['workers'] != 1 else ''}", str(r["worlds"]), f"{r['env_steps_per_s']:,.0f}", f"{r['speedup']:.2f}"]
-             for r in d["workers"]]
+    for r in d["workers"]:
+        name = f"{r['workers']} Ray worker{'s' if r['workers'] != 1 else ''}"
+        rows.append([name, str(r["worlds"]), f"{r['env_steps_per_s']:,.0f}", f"{r['speedup']:.2f}"])
     return table(["collection", "worlds", "env steps/s", "speed-up"], rows), (
         f"the RL phase's collection (actors, shield, teacher labels, env step, N-step assembly), "
         f"{d['seconds']:.0f} s each, on {d['cores']} cores.")
