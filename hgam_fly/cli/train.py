@@ -178,7 +178,8 @@ def add_commands(sub) -> None:
                     help="cores each seed's Ray task asks for (default: 1, or a share of this machine's cores "
                          "when --ray local has fewer than seeds)")
     tr.add_argument("--budget", type=positive_int, default=None,
-                    help="env steps to collect (worlds x steps); default 450k (the recipe), 2M --from-scratch")
+                    help="env steps of the whole run (worlds x steps; the recipe's phases are fitted into a "
+                         "smaller one); default 450k (the recipe), 2M --from-scratch")
     tr.add_argument("--out", default=None, help="run folder (default runs/PROFILE-ALGO-sSEED)")
     tr.add_argument("--view", choices=("local", "global"), default=None)
     tr.add_argument("--uavs", type=team, default=None, metavar="TEAM")
