@@ -245,7 +245,7 @@ def claim_sweep(d):
     rows = []
     for k, r in enumerate(d["leaderboard"], 1):
         note = "default" if r["default"] else ("stopped early" if r["stopped_early"] else "")
-        rows.append([str(k), *[num(r[f"set:{n}"], 3) if isinstance(r[f"set:{n}"], float) else str(r[f"set:{n}"])
+        rows.append([str(k), *[f"{r[f'set:{n}']:.3g}" if isinstance(r[f"set:{n}"], float) else str(r[f"set:{n}"])
                                for n in names], num(r["best_validation_C"]), str(r["validations"]),
                      f"{r['env_steps']:,}", note])
     return table(["rank", *names, "best validation C", "validations", "env steps", ""], rows), (
