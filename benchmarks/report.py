@@ -254,6 +254,16 @@ def claim_sweep(d):
         f"validation). {d['verdict'][0].upper()}{d['verdict'][1:]}")
 
 
+def claim_sweep_recheck(d):
+    rows = []
+    for name, r in d["results"].items():
+        who = "default" if "1922bee3" in name else "best trial"
+        rows.append([who, stat(r["C"]), stat(r["F"]), f"{r['collisions']:.0f} / {r['depletions']:.0f}"])
+    return table(["checkpoint-best.pt of", "C", "F", "collisions / depletions"], rows), (
+        "the sweep's best trial and its default trial on a fresh block of 100 validation seeds (10100..10199), "
+        "mean ± 95% interval over episodes.")
+
+
 CLAIMS: list[tuple[str, str, Callable, bool]] = [
     # (title, file, renderer, headline in the README)
     ("The paper's Table 2: HGAM in local view", "table2-local.json", claim_table2, True),
@@ -275,6 +285,7 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("Three seeds as one command on Ray", "seeds-ray.json", claim_seeds_ray, False),
     ("Rollout workers", "bench-rollouts.json", claim_rollouts, False),
     ("A sweep over two recipe settings", "sweep-recipe.json", claim_sweep, False),
+    ("The sweep's best on fresh validation seeds", "sweep-recipe-recheck.json", claim_sweep_recheck, False),
 ]
 
 
