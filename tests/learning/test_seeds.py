@@ -22,22 +22,6 @@ def tiny(**kw) -> TrainConfig:
                           "log_every_s": 0.2, **kw})
 
 
-def test_two_seeds_in_process_write_their_folders_and_the_summary(tmp_path):
-    summary = run_seeds(tiny(), [0, 1], tmp_path / "runs")
-    assert set(summary["seeds"]) == {"0", "1"}
-    on_disk = json.loads((tmp_path / "runs" / SUMMARY).read_text())
-    assert on_disk["seeds"] == summary["seeds"]
-    for s in (0, 1):
-        rec = summary["seeds"][str(s)]
-        assert set(rec) >= {"C", "omega", "upsilon", "D", "F", "env_steps", "wall_s"}
-        assert rec["env_steps"] >= 3000 and 0.0 <= rec["C"] <= 1.0
-        folder = seed_dir(tmp_path / "runs", s)
-        assert (folder / "checkpoint.pt").is_file() and (folder / "progress.csv").is_file()
-        assert json.loads((folder / "config.json").read_text())["seed"] == s
-    # each seed is its own run: other networks, other training episodes
-    assert summary["seeds"]["0"]["C"] != summary["seeds"]["1"]["C"]
-
-
 def test_a_killed_seed_resumes_where_it_stopped(tmp_path):
     out = tmp_path / "runs"
     killed = {"done": False}
@@ -92,7 +76,7 @@ def test_two_seeds_on_a_local_ray_instance_match_the_same_seeds_in_process(tmp_p
 
 
 @pytest.mark.slow
-def test_the_command_runs_two_seeds_and_prints_each(tmp_path):
+def test_the_command_runs_two_seeds_into_their_folders_and_the_summary(tmp_path):
     import os
     import subprocess
 
@@ -103,7 +87,18 @@ def test_the_command_runs_two_seeds_and_prints_each(tmp_path):
                          env={**os.environ, "NUMBA_NUM_THREADS": "1"})
     assert res.returncode == 0, res.stderr[-2000:]
     assert "seed 0: validation C" in res.stdout and "seed 1: validation C" in res.stdout
-    assert set(json.loads((out / SUMMARY).read_text())["seeds"]) == {"0", "1"}
+    summary = json.loads((out / SUMMARY).read_text())
+    assert set(summary["seeds"]) == {"0", "1"}
+    for s in (0, 1):
+        rec = summary["seeds"][str(s)]
+        assert set(rec) >= {"C", "omega", "upsilon", "D", "F", "env_steps", "wall_s"}
+        assert rec["env_steps"] >= 3000 and 0.0 <= rec["C"] <= 1.0
+        folder = seed_dir(out, s)
+        assert (folder / "checkpoint.pt").is_file() and (folder / "progress.csv").is_file()
+        assert (folder / FINAL).is_file()
+        assert json.loads((folder / "config.json").read_text())["seed"] == s
+    # each seed is its own run: other networks, other training episodes
+    assert summary["seeds"]["0"]["C"] != summary["seeds"]["1"]["C"]
 
 
 def test_ray_without_seeds_or_workers_is_refused(tmp_path):
