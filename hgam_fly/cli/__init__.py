@@ -8,7 +8,7 @@
     hgam-fly export --checkpoint runs/RUN --out policies/paper-2m1c-hgam
     hgam-fly sim --no-agents --uavs 2m1c     # the vehicles alone, for any MAVLink client
     hgam-fly fly --connect udpin://0.0.0.0:14540 --role muav --index 0 --arm   # PX4 SITL or a real vehicle
-    hgam-fly bench env|sim|learner|agent|safety|gap|relay
+    hgam-fly bench env|sim|learner|agent|safety|gap|relay|team|rollouts
     hgam-fly profiles
 
 One module per command group (``evaluate``, ``train``, ``sim``, ``fly``, ``bench``, ``profiles``),
