@@ -649,11 +649,12 @@ class Agent:
                                                "status": key})
         self.cmd_ne_m_s[0], self.cmd_ne_m_s[1] = vn, ve
         t3 = time.perf_counter()
+        c3 = time.thread_time()
         if self._decisions is not None:
             self._decisions.append((self.report.last_mission_step, obs.copy(), graph.copy(), mask.copy(),
                                     (ax, ay), self.policy_ne_m_s.copy(), self.cmd_ne_m_s.copy()))
         self._latency.append(t3 - t0)
-        self._latency_cpu.append(time.thread_time() - c0)
+        self._latency_cpu.append(c3 - c0)
         self._latency_parts.append((t1 - t0, t2 - t1, t3 - t2))
         self.report.decisions += 1
         return self.cmd_ne_m_s

@@ -26,10 +26,9 @@ from typing import Any
 
 
 def _config(profile: str, num_envs: int, out: str):
-    from hgam_fly.learning.config import RECIPE, TrainConfig
+    from hgam_fly.learning.config import TrainConfig, recipe_settings
 
-    recipe = {k: v for k, v in RECIPE.items() if k != "budget"}
-    return TrainConfig(profile=profile, num_envs=num_envs, out=out, buffer=20_000, **recipe)
+    return TrainConfig(profile=profile, num_envs=num_envs, out=out, buffer=20_000, **recipe_settings())
 
 
 def _single_process(cfg, seconds: float) -> dict[str, float]:
@@ -53,9 +52,9 @@ def _workers(cfg, n: int, seconds: float, rollout_steps: int) -> dict[str, float
     import ray
 
     from hgam_fly.learning.rollouts import RolloutWorker
+    from hgam_fly.learning.seeds import core_share
 
-    total = float(ray.cluster_resources().get("CPU", 1.0))
-    actor = ray.remote(RolloutWorker).options(num_cpus=min(1.0, total / n))
+    actor = ray.remote(RolloutWorker).options(num_cpus=core_share(ray, n, "local"))
     workers = [actor.remote(asdict(cfg), w) for w in range(n)]
     ray.get([w.collect.remote(None, 5, 0.2) for w in workers])    # start-up and first calls untimed
     steps, rounds, t0 = 0, 0, time.perf_counter()
@@ -84,7 +83,7 @@ def run_rollout_bench(workers: tuple[int, ...] = (1, 2, 4), seconds: float = 20.
     ray = import_ray()
     cfg = _config(profile, num_envs, out)
     single = _single_process(cfg, seconds)
-    ray.init(**ray_init_args("local", max(workers), threads_per_task=1))
+    ray.init(**ray_init_args("local", threads_per_task=1))
     try:
         rows = []
         for n in workers:

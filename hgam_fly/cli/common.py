@@ -14,6 +14,11 @@ out = Console()                  # results
 METRIC_LABELS = {"C": "C", "omega": "ω", "upsilon": "υ", "D": "D", "F": "F"}
 
 
+def fmt_metric(value) -> str:
+    """A metric to three decimals; ``n/a`` for an undefined one (None or NaN)."""
+    return "n/a" if value is None or value != value else f"{value:.3f}"
+
+
 def fmt_stat(stat: dict) -> str:
     """``mean ± ci95``; ``n/a`` for an undefined figure (None or NaN)."""
     mean, ci = stat["mean"], stat["ci95"]

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from hgam_fly.argtypes import fraction, nonneg_float, nonneg_int, positive_float, positive_int, team
-from hgam_fly.cli.common import METRIC_LABELS, console, out, save_json
+from hgam_fly.cli.common import METRIC_LABELS, console, fmt_metric, out, save_json
 from hgam_fly.errors import HgamFlyError
 from hgam_fly.sim.endpoint import DEFAULT_STREAM_HZ
 from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, LOCKSTEP_PERIOD_S, REALTIME_PERIOD_S
@@ -55,7 +55,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
                                  note=lambda text: console.print(f"  {text}", highlight=False))
         m = result.metrics
         out.print(f"episode seed {seed}: {result.steps}/{result.max_steps} steps, {result.cause or 'ended'}; "
-                  + "  ".join(f"{METRIC_LABELS[k]} {_metric(m[k])}" for k in METRIC_LABELS)
+                  + "  ".join(f"{METRIC_LABELS[k]} {fmt_metric(m[k])}" for k in METRIC_LABELS)
                   + f"  ({result.wall_s:.1f} s wall, flight {result.flight_wall_s:.1f} s)")
         if result.trace is not None:
             from hgam_fly.evaluation.plot import plot_traces
@@ -72,10 +72,6 @@ def cmd_sim(args: argparse.Namespace) -> int:
         save_json(args.json, {"profile": profile.name, "policy": policy, "episodes": summaries,
                               "summary": summarize([e["metrics"] for e in summaries])})
     return 0
-
-
-def _metric(value) -> str:
-    return "n/a" if value is None or value != value else f"{value:.3f}"
 
 
 def _host_port(text: str) -> tuple[str, int]:

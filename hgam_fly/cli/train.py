@@ -9,7 +9,7 @@ from pathlib import Path
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from hgam_fly.argtypes import nonneg_int, positive_float, positive_int, seed_list, team
-from hgam_fly.cli.common import console, out, save_json
+from hgam_fly.cli.common import console, fmt_metric, out, save_json
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -111,13 +111,10 @@ def _train_seeds(cfg, args: argparse.Namespace, out_dir: str) -> int:
                             cpus_per_seed=args.cpus_per_seed)
     for s, rec in summary["seeds"].items():
         out.print(f"seed {s}: validation C {rec['C']:.3f}  ω {rec['omega']:.3f}  υ {rec['upsilon']:.3f}  "
-                  f"D {_num(rec['D'])}  F {rec['F']:.3f}  ({rec['env_steps']:,} env steps, {rec['wall_s']:.0f} s)")
+                  f"D {fmt_metric(rec['D'])}  F {rec['F']:.3f}  "
+                  f"({rec['env_steps']:,} env steps, {rec['wall_s']:.0f} s)")
     console.print(f"summary: {out_dir}/summary.json")
     return 0
-
-
-def _num(value) -> str:
-    return "n/a" if value is None or value != value else f"{value:.3f}"
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -132,8 +129,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                      show=lambda line: console.print(f"  {line}", highlight=False))
     for k, r in enumerate(rows[:10], 1):
         settings = ", ".join(f"{n} {r[f'set:{n}']}" for n in sweep.space)
-        score = r["best_validation_C"]
-        out.print(f"{k:2d}. {'n/a' if score != score else f'{score:.3f}'}  {settings}"
+        out.print(f"{k:2d}. {fmt_metric(r['best_validation_C'])}  {settings}"
                   f"{'  (default)' if r['default'] else ''}{'  (stopped early)' if r['stopped_early'] else ''}")
     out.print(verdict(rows))
     console.print(f"leaderboard: {out_dir}/leaderboard.md and .csv; best trial's run folder: {out_dir}/best/")

@@ -91,6 +91,11 @@ RECIPE = {"teacher": "greedy-cover", "budget": RECIPE_BUDGET, "dagger_rounds": 6
 SCRATCH_BUDGET = 2_000_000
 
 
+def recipe_settings() -> dict:
+    """The recipe's settings without its budget: what a run of another budget starts from."""
+    return {k: v for k, v in RECIPE.items() if k != "budget"}
+
+
 def config_from_dict(d: dict) -> TrainConfig:
     """A :class:`TrainConfig` from its ``asdict`` form (``config.json``, or a Ray task's argument)."""
     d = dict(d)

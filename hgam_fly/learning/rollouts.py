@@ -86,15 +86,14 @@ class RolloutPool:
     def __init__(self, trainer, workers: int, steps: int, address: str = "local"):
         from dataclasses import asdict
 
-        from hgam_fly.learning.seeds import import_ray, ray_init_args
+        from hgam_fly.learning.seeds import core_share, import_ray, ray_init_args
 
         self.ray = ray = import_ray()
         self.started_here = not ray.is_initialized()
         if self.started_here:
-            ray.init(**ray_init_args(address, workers, threads_per_task=1))
-        total = float(ray.cluster_resources().get("CPU", 1.0))
-        cpus = min(1.0, total / (workers + 1)) if address == "local" else 1.0
-        actor = ray.remote(RolloutWorker).options(num_cpus=cpus)
+            ray.init(**ray_init_args(address, threads_per_task=1))
+        # the learner's process counts as one more task on a local instance
+        actor = ray.remote(RolloutWorker).options(num_cpus=core_share(ray, workers + 1, address))
         cfg = asdict(trainer.cfg)
         # a resumed run starts every worker beyond the episodes it can have flown before
         self.workers = [actor.remote(cfg, w, trainer.episodes) for w in range(workers)]

@@ -150,7 +150,7 @@ def run_seeds(cfg, seeds: list[int], out: str | Path, ray: str | None = None, re
     return summary
 
 
-def ray_init_args(address: str, n_tasks: int, threads_per_task: int = 1) -> dict:
+def ray_init_args(address: str, threads_per_task: int = 1) -> dict:
     """``ray.init`` arguments for ``--ray ADDRESS``: ``local`` starts an instance here, ``auto``
     joins ``RAY_ADDRESS``'s cluster, anything else is a cluster's address. Every task's numba
     runs ``threads_per_task`` threads: a run's env parallelises over the cores it sees, and
@@ -163,6 +163,15 @@ def ray_init_args(address: str, n_tasks: int, threads_per_task: int = 1) -> dict
     if address == "auto":
         return {"address": "auto", **job}
     return {"address": address, **job}
+
+
+def core_share(ray, tasks: int, address: str) -> float:
+    """The cores each of ``tasks`` Ray tasks asks for: on a local instance with fewer cores than
+    tasks a share of one, so that all run at once (as runs started side by side would share the
+    cores); on a cluster one each."""
+    if address != "local":
+        return 1.0
+    return min(1.0, float(ray.cluster_resources().get("CPU", 1.0)) / tasks)
 
 
 def import_ray():
@@ -182,20 +191,17 @@ def _run_on_ray(configs: dict[int, dict], resume: bool, address: str, out: Path,
     if started_here:
         per_task = (os.cpu_count() or 1) // len(configs) if address == "local" else int(cpus_per_seed or 1)
         try:
-            ray.init(**ray_init_args(address, len(configs), threads_per_task=max(1, per_task)))
+            ray.init(**ray_init_args(address, threads_per_task=max(1, per_task)))
         except Exception as exc:         # ConnectionError, RuntimeError: which address, and why
             raise SeedsError(f"could not start or join Ray at {address!r}: {exc}") from exc
     try:
-        total = float(ray.cluster_resources().get("CPU", 1.0))
-        cpus = cpus_per_seed if cpus_per_seed is not None else (
-            min(1.0, total / len(configs)) if address == "local" else 1.0)
+        cpus = cpus_per_seed if cpus_per_seed is not None else core_share(ray, len(configs), address)
         probe = None
         if address != "local":
             probe = out / PROBE
             probe.write_text("written by the driver; a seed's task reads it to check it sees this folder\n")
         task = ray.remote(train_seed).options(num_cpus=cpus, max_retries=0)
-        refs = {s: task.remote(c, resume, str(probe) if probe else None) for s, c in configs.items()}
-        pending = dict(refs)
+        pending = {s: task.remote(c, resume, str(probe) if probe else None) for s, c in configs.items()}
         results: dict[int, dict] = {}
         while pending:
             ready, _ = ray.wait(list(pending.values()), num_returns=len(pending), timeout=POLL_S)

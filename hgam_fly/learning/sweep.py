@@ -153,13 +153,11 @@ def load_sweep(path: str | Path) -> Sweep:
 
 def trial_config(sweep: Sweep, settings: dict[str, Any], out: str):
     """The TrainConfig of one trial: the recipe, the sweep's base settings, then the trial's."""
-    from hgam_fly.learning.config import RECIPE, TrainConfig, apply_setting
+    from hgam_fly.learning.config import TrainConfig, apply_setting, recipe_settings
 
-    recipe = dict(RECIPE)
-    recipe.pop("budget")
     cfg = TrainConfig(profile=sweep.profile, algo=sweep.algo, seed=sweep.seed, budget=sweep.budget, out=out,
                       num_envs=sweep.num_envs, validate_episodes=sweep.validation_episodes,
-                      validate_every=max(1, sweep.budget // sweep.validations), **recipe)
+                      validate_every=max(1, sweep.budget // sweep.validations), **recipe_settings())
     for name, value in {**sweep.base, **settings}.items():
         apply_setting(cfg, f"{name}={value}")
     return cfg
@@ -232,7 +230,7 @@ def run_sweep(sweep: Sweep, out: str | Path, ray: str = "local", show=None) -> l
     (out / "trials").mkdir(parents=True, exist_ok=True)
     started_here = not ray_mod.is_initialized()
     if started_here:
-        ray_mod.init(**ray_init_args(ray, sweep.trials, threads_per_task=max(1, int(sweep.cpus_per_trial))))
+        ray_mod.init(**ray_init_args(ray, threads_per_task=max(1, int(sweep.cpus_per_trial))))
     try:
         default = default_settings(sweep)
         if sweep.search == "optuna":
