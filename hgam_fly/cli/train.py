@@ -46,7 +46,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     recipe.pop("budget", None)
     cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=budget, out=out_dir,
                       view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo,
-                      **{**recipe, **tuning})
+                      device=args.device, **{**recipe, **tuning})
     if args.rollout_workers:
         cfg.rollout_workers = args.rollout_workers
         cfg.ray_address = args.ray or "local"
@@ -180,6 +180,9 @@ def add_commands(sub) -> None:
     tr.add_argument("--view", choices=("local", "global"), default=None)
     tr.add_argument("--uavs", type=team, default=None, metavar="TEAM")
     tr.add_argument("--num-envs", type=positive_int, default=16)
+    tr.add_argument("--device", default="auto", metavar="auto|cpu|cuda[:N]",
+                    help="where the learner's networks train (default auto: the GPU where torch sees one); "
+                         "the worlds and rollout workers stay on the CPU")
     tr.add_argument("--resume", action="store_true",
                     help="continue from the run folder's last checkpoint (with --seeds: every unfinished seed)")
     tr.add_argument("--noise-start", type=positive_float, default=None,

@@ -16,6 +16,7 @@ import torch
 
 from hgam_fly.learning.algos import explores_by_sampling
 from hgam_fly.learning.config import TrainConfig
+from hgam_fly.learning.device import module_device, to_device
 from hgam_fly.learning.replay import OBS_KEYS, obs_bundle
 
 
@@ -50,11 +51,11 @@ def make_teacher(cfg: TrainConfig, profile):
 def exploring_action(agent, obs, rng: np.random.Generator, noise_std: float) -> np.ndarray:
     """The actors' actions (B, U, 2) at ``obs`` with exploration: Gaussian noise of ``noise_std``
     on the deterministic actors (DDPG), or MAAC's own sampling."""
-    bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
+    bundle = to_device(dict(zip(OBS_KEYS, obs_bundle(obs), strict=True)), module_device(agent))
     with torch.no_grad():
         if explores_by_sampling(agent):       # MAAC samples its own stochastic policy
-            return agent.explore(bundle).numpy().astype(np.float64)
-        a = agent.act(bundle).numpy().astype(np.float64)
+            return agent.explore(bundle).cpu().numpy().astype(np.float64)
+        a = agent.act(bundle).cpu().numpy().astype(np.float64)
     a += rng.normal(0.0, noise_std, a.shape)
     return np.clip(a, -1.0, 1.0)
 

@@ -78,6 +78,9 @@ class TrainConfig:
     rollout_workers: int = 0
     rollout_steps: int = 25
     ray_address: str = "local"
+    # where the learner's networks and batches live (hgam_fly.learning.device): "auto" takes the
+    # GPU where torch sees one; the worlds, replay and rollout workers stay on the CPU
+    device: str = "auto"
     ddpg: DdpgSettings = field(default_factory=DdpgSettings)   # hgam, maddpg (and gamma for every algo)
     maac: MaacSettings = field(default_factory=MaacSettings)
 

@@ -34,6 +34,7 @@ from hgam_fly.learning.collect import (
     step_and_assemble,
 )
 from hgam_fly.learning.config import TrainConfig
+from hgam_fly.learning.device import resolve_device, to_device
 from hgam_fly.learning.replay import OBS_KEYS, NStepAssembler, PrioritizedReplay, obs_bundle
 from hgam_fly.profile import load_profile
 from hgam_fly.world.layout import VALIDATION_SEED_BASE
@@ -80,7 +81,9 @@ class Trainer:
         self.cfg = cfg
         torch.manual_seed(cfg.seed)
         self.env = BatchedEnv(self.profile, num_envs=cfg.num_envs, seed=cfg.seed)
-        self.agent = make_learner(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg, cfg.maac)
+        self.device = resolve_device(cfg.device)
+        self.agent = make_learner(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg,
+                                  cfg.maac).to(self.device)
         self.replay = PrioritizedReplay(cfg.buffer, _bundle_shapes(self.env), roles=len(self.agent.roles),
                                         alpha=cfg.alpha, seed=cfg.seed)
         self.nstep = self._nstep()
@@ -135,17 +138,22 @@ class Trainer:
         beta = c.beta0 + (1.0 - c.beta0) * min(self.env_steps / max(c.budget, 1), 1.0)
         role_tree = self.updates % len(self.agent.roles)
         idx, w = self.replay.sample(c.batch, role_tree, beta)
-        batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
-        res = self.agent.update(batch, torch.from_numpy(w), **self._bc_kwargs())
+        batch = to_device(self.replay.gather(idx), self.device)
+        res = self.agent.update(batch, torch.from_numpy(w).to(self.device), **self._bc_kwargs())
         logs: dict[str, float] = {}
-        for role in self.agent.roles:
-            name = "muav" if role == 0 else "cuav"
-            self.replay.update_priorities(idx, res.pop(f"{name}_td_abs").numpy(), role)
+        self._reprioritize(idx, res)
         logs.update({f"losses/{k}": v for k, v in res.items()})
         if c.target_every_episodes == 0:
             self.agent.soft_update()
         self.updates += 1
         return logs
+
+    def _reprioritize(self, idx: np.ndarray, res: dict) -> None:
+        """New PER priorities of the sampled ``idx`` from an update's per-role |TD| (popped from
+        ``res``, so what is left are the losses to log)."""
+        for role in self.agent.roles:
+            name = "muav" if role == 0 else "cuav"
+            self.replay.update_priorities(idx, res.pop(f"{name}_td_abs").cpu().numpy(), role)
 
     def _bc_kwargs(self) -> dict:
         c = self.cfg
@@ -187,9 +195,9 @@ class Trainer:
             if r < c.dagger_rounds:
                 for _ in range(c.dagger_updates):
                     idx = self.replay.rng.integers(0, len(self.replay), c.batch)
-                    batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
+                    batch = to_device(self.replay.gather(idx), self.device)
                     self.agent.clone_step(batch, lr=c.bc_lr)
-                    self.agent.update(batch, torch.ones(c.batch), train_actor=False)
+                    self.agent.update(batch, torch.ones(c.batch, device=self.device), train_actor=False)
                     self.agent.soft_update()
             self.dagger_rounds_done = r + 1
             self.wall = wall0 + time.perf_counter() - t0
@@ -197,11 +205,9 @@ class Trainer:
                 checkpoint()
         for i in range(c.critic_warmup):
             idx, w = self.replay.sample(c.batch, i % len(self.agent.roles), c.beta0)
-            batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
-            res = self.agent.update(batch, torch.from_numpy(w), train_actor=False)
-            for role in self.agent.roles:
-                name = "muav" if role == 0 else "cuav"
-                self.replay.update_priorities(idx, res.pop(f"{name}_td_abs").numpy(), role)
+            batch = to_device(self.replay.gather(idx), self.device)
+            res = self.agent.update(batch, torch.from_numpy(w).to(self.device), train_actor=False)
+            self._reprioritize(idx, res)
             self.agent.soft_update()
         self.demo_steps = self.env_steps
         self.nstep = self._nstep()   # the RL phase starts fresh episodes
@@ -220,9 +226,9 @@ class Trainer:
         return {f"validation/{k}": float(res.summary[k]["mean"]) for k in ("C", "omega", "upsilon", "D", "F")}
 
     def _deterministic(self, obs) -> np.ndarray:
-        bundle = {k: torch.from_numpy(v) for k, v in zip(OBS_KEYS, obs_bundle(obs), strict=True)}
+        bundle = to_device(dict(zip(OBS_KEYS, obs_bundle(obs), strict=True)), self.device)
         with torch.no_grad():
-            return self.agent.act(bundle).numpy().astype(np.float64)
+            return self.agent.act(bundle).cpu().numpy().astype(np.float64)
 
     # --- demonstrations ----------------------------------------------------------------
     def collect_demonstrations(self) -> None:
@@ -252,12 +258,10 @@ class Trainer:
         self.nstep = self._nstep()   # the RL phase starts fresh episodes
         for i in range(c.bc_updates):
             idx, w = self.replay.sample(c.batch, i % len(self.agent.roles), c.beta0)
-            batch = {k: torch.from_numpy(v) for k, v in self.replay.gather(idx).items()}
+            batch = to_device(self.replay.gather(idx), self.device)
             self.agent.clone_step(batch, lr=c.bc_lr)
-            res = self.agent.update(batch, torch.from_numpy(w), train_actor=False)
-            for role in self.agent.roles:
-                name = "muav" if role == 0 else "cuav"
-                self.replay.update_priorities(idx, res.pop(f"{name}_td_abs").numpy(), role)
+            res = self.agent.update(batch, torch.from_numpy(w).to(self.device), train_actor=False)
+            self._reprioritize(idx, res)
             self.agent.soft_update()
 
     # --- checkpoints -------------------------------------------------------------------
@@ -282,7 +286,7 @@ class Trainer:
         _atomic_torch_save(state, self.out / "checkpoint.pt")
 
     def load(self) -> None:
-        state = torch.load(self.out / "checkpoint.pt", weights_only=False)
+        state = torch.load(self.out / "checkpoint.pt", weights_only=False, map_location=self.device)
         self.agent.load_state_dict(state["agent"])
         for o, s in zip(self.agent.actor_opt, state["actor_opt"], strict=True):
             o.load_state_dict(s)
