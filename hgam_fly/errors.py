@@ -2,6 +2,7 @@
 
     HgamFlyError                 everything below; catch this to catch all of ours
     ├── ProfileError             a mission profile is missing, malformed or out of range
+    │   └── FamilyError          a mission family file is missing, malformed or out of range
     ├── AirframeError            an airframe or sim world file is missing, malformed or out of range
     ├── TeamSpecError            a team string such as "2m1c" cannot be read
     ├── ResourceNotFoundError    a shipped default (profile, policy, airframe) cannot be found
@@ -19,6 +20,9 @@
         ├── SeedsError           Ray missing or unreachable, a run folder no node sees
         └── SweepFileError       a sweep file is missing, not YAML, or has an invalid field
 
+    ProfileWarning               (a UserWarning) a profile field that has no meaning any more;
+                                 the message names its replacement
+
 Every message is a full sentence naming what was wrong, where, and what would be accepted. Bad
 input arriving over the network is never raised: the endpoint drops it and counts it.
 """
@@ -32,6 +36,10 @@ class HgamFlyError(Exception):
 
 class ProfileError(HgamFlyError, ValueError):
     """A mission profile is missing, malformed, or holds a value out of range."""
+
+
+class FamilyError(ProfileError):
+    """A mission family file is missing, malformed or out of range (the message names the field)."""
 
 
 class AirframeError(HgamFlyError, ValueError):
@@ -96,3 +104,8 @@ class SeedsError(TrainingError):
 
 class SweepFileError(TrainingError, ValueError):
     """A sweep file is missing, is not YAML, or a field is invalid (the message names it)."""
+
+
+class ProfileWarning(UserWarning):
+    """A profile or family file field that is accepted but has no meaning any more; the message
+    names what replaces it."""

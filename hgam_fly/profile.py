@@ -16,13 +16,14 @@ profile's team through :meth:`Profile.with_team`.
 from __future__ import annotations
 
 import re
+import warnings
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from hgam_fly.config_files import describe_validation_error, lists_to_tuples, read_yaml_mapping
-from hgam_fly.errors import ProfileError, TeamSpecError
+from hgam_fly.errors import ProfileError, ProfileWarning, TeamSpecError
 from hgam_fly.resources import resource_dir, shipped_profiles
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -186,8 +187,11 @@ class SensorSpec(_Strict):
 
 class ObservationSpecConfig(_Strict):
     view: Literal["local", "global"]
+    # slots: fixed neighbour slots and the CUAV's per-MUAV team block (the size changes with the
+    # team); set: every other UAV it knows of as a node of a masked set, the same layout for any team
+    layout: Literal["slots", "set"] = "slots"
     poi_slots: Annotated[int, Field(ge=0, le=64)]
-    neighbour_slots: Annotated[int, Field(ge=0, le=64)]
+    neighbour_slots: Annotated[int, Field(ge=0, le=64)] = 0
     sectors: Annotated[int, Field(ge=0, le=64)]
     coverage_grid: Annotated[int, Field(ge=0, le=32)] = 0
 
@@ -319,6 +323,17 @@ class Profile(_Strict):
         return _revalidate(self, {"observation": obs})
 
 
+    def with_layout(self, layout: str) -> Profile:
+        """A copy with ``observation.layout`` set to ``"slots"`` or ``"set"``."""
+        if layout not in ("slots", "set"):
+            raise ProfileError(f"observation layout must be 'slots' or 'set', got {layout!r}.")
+        obs = self.observation.model_dump()
+        obs["layout"] = layout
+        if layout == "set":
+            obs["neighbour_slots"] = 0      # no meaning there: every UAV known is a node
+        return _revalidate(self, {"observation": obs})
+
+
 def _revalidate(profile: Profile, changes: dict[str, Any]) -> Profile:
     data = profile.model_dump(mode="python")
     data.update(changes)
@@ -341,20 +356,30 @@ def _validate(data: dict[str, Any], source: str) -> Profile:
         raise ProfileError(describe_validation_error(err, source, "profile")) from None
 
 
-def load_profile(name_or_path: str | Path, team: str | None = None, view: str | None = None) -> Profile:
+def load_profile(name_or_path: str | Path, team: str | None = None, view: str | None = None,
+                 layout: str | None = None) -> Profile:
     """Load a profile by shipped name (``"paper-2m1c"``) or by path to a YAML file.
 
-    ``team`` (``"4m2c"``) and ``view`` (``"local"``/``"global"``) override the file's values.
+    ``team`` (``"4m2c"``), ``view`` (``"local"``/``"global"``) and ``layout`` (``"slots"``/``"set"``)
+    override the file's values.
     """
     path = _resolve(name_or_path)
     raw = read_yaml_mapping(path, ProfileError, "profile")
     if "team" in raw:
         raw["team"] = _team_from_yaml(raw["team"], str(path))
+    obs = raw.get("observation")
+    if isinstance(obs, dict) and obs.get("layout") == "set" and obs.get("neighbour_slots"):
+        warnings.warn(f"{path}: observation.neighbour_slots has no meaning in the set layout, where every "
+                      "UAV in view (and, for a CUAV, every MUAV on the team link) is a node of the actor's "
+                      "set; it is ignored. Remove it.", ProfileWarning, stacklevel=2)
+        obs["neighbour_slots"] = 0
     profile = _validate(raw, source=str(path))
     if team is not None:
         profile = profile.with_team(team)
     if view is not None:
         profile = profile.with_view(view)
+    if layout is not None:
+        profile = profile.with_layout(layout)
     return profile
 
 

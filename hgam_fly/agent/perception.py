@@ -57,9 +57,9 @@ from hgam_fly.dynamics.airframe import WorldScale, load_airframe
 from hgam_fly.mission.payload import LaserScan, MissionPayload
 from hgam_fly.profile import Profile
 from hgam_fly.world.observation import (
-    N_NBR,
     encode_cuav,
     encode_muav,
+    graph_shape,
     mark_visited,
     obs_params,
     observation_specs,
@@ -195,8 +195,10 @@ class Perception:
         g = profile.observation.coverage_grid
         self.visited = np.zeros((g, g), bool)
         self.obs = np.zeros(self.spec.size, np.float32)
-        self.graph = np.zeros((2, N_NBR), np.float32)
-        self.graph_mask = np.zeros(2, bool)
+        slots, feats = graph_shape(profile)
+        self.graph = np.zeros((slots, feats), np.float32)
+        self.graph_mask = np.zeros(slots, bool)
+        self._mates_chg = np.zeros(profile.team.size)   # charged energy over battery_max (team link)
         size = scratch_size(profile)
         self._scratch_f = np.zeros(size)
         self._scratch_i = np.zeros(size, np.int64)
@@ -365,8 +367,8 @@ class Perception:
     # ------------------------------------------------------------------ the observation
 
     def observe(self, now_s: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The actor's input now: observation (D,) float32, local graph (2, Dn) float32 and its
-        mask (2,) bool (views of internal buffers; copy to keep). ``now_s`` (vehicle clock, s):
+        """The actor's input now: observation (D,) float32, local graph (S, Dn) float32 and its
+        mask (S,) bool (:func:`~hgam_fly.world.observation.graph_shape`) (views of internal buffers; copy to keep). ``now_s`` (vehicle clock, s):
         predict team mates to this time (their Kalman filters' predictions, also left in
         ``pred_pos`` / ``pred_vel_unit_s``); None: their filters' latest states."""
         p = self.params
@@ -382,16 +384,17 @@ class Perception:
         pred_vel[self.index] = self.vel / self.step_s
         self._step_velocities()
         team_pos = pred[: self.n_muav]
+        self._mates_chg[: self.n_muav] = self.team_energy[:, 1] / p.battery_max
         if self.role == "muav":
             encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
                         self.t, self.energy,
-                        pred, self._pred_vel, self.mates_batt, self.mates_role, self.mates_ok,
-                        self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f, self._scratch_i)
+                        pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
+                        self.mates_ok, self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f, self._scratch_i)
         else:
             encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
                         self.t,
-                        pred, self._pred_vel, self.mates_batt, self.mates_role, self.mates_ok,
-                        np.ascontiguousarray(team_pos), self.team_energy, self.team_ok, self.visited,
+                        pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
+                        self.mates_ok, np.ascontiguousarray(team_pos), self.team_energy, self.team_ok, self.visited,
                         self._scratch_f, self._scratch_i)
         return self.obs, self.graph, self.graph_mask
 

@@ -31,7 +31,7 @@ import numpy as np
 from hgam_fly.errors import PolicyError
 from hgam_fly.profile import Profile
 from hgam_fly.registry import resolve
-from hgam_fly.world.observation import N_NBR, observation_specs
+from hgam_fly.world.observation import N_NBR, graph_shape, observation_specs
 
 OBS_ONLY_POLICIES = ("greedy", "greedy-cover", "random")
 
@@ -105,10 +105,12 @@ class GreedyAgentPolicy:
         self._step = self.policy._muav if self.role == "muav" else self.policy._cuav
         size = observation_specs(profile)[self.role].size
         self._obs = np.zeros((1, 1, size), np.float32)
+        self._graph = np.zeros((1, 1, *graph_shape(profile)), np.float32)
 
     def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
         self._obs[0, 0] = obs
-        return np.asarray(self._step(self._obs), dtype=np.float64)[0, 0]
+        self._graph[0, 0] = graph
+        return np.asarray(self._step(self._obs, self._graph), dtype=np.float64)[0, 0]
 
 
 class ExportedActorPolicy:

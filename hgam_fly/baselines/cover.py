@@ -25,9 +25,7 @@ import numpy as np
 
 from hgam_fly.baselines.greedy import GreedyPolicy
 from hgam_fly.baselines.steering import steer
-from hgam_fly.world.observation import N_NBR, N_POI, N_TEAM, NEIGHBOUR_FEATURES
-
-_F = {name: i for i, name in enumerate(NEIGHBOUR_FEATURES)}
+from hgam_fly.world.observation import N_POI
 
 
 class CoverPolicy(GreedyPolicy):
@@ -45,7 +43,7 @@ class CoverPolicy(GreedyPolicy):
         self.cell_centres = np.stack([(ix + 0.5) * w / g, (iy + 0.5) * h / g], -1)   # (G*G, 2) units
         self.charge_r = profile.cuav.charging_radius
 
-    def _muav(self, o: np.ndarray) -> np.ndarray:
+    def _muav(self, o: np.ndarray, graph: np.ndarray) -> np.ndarray:
         spec = self.specs["muav"]
         ranges = o[..., spec.slice("laser")] * self.view
         pois = o[..., spec.slice("pois")].reshape(*o.shape[:2], -1, N_POI)
@@ -56,20 +54,12 @@ class CoverPolicy(GreedyPolicy):
         goal = np.where((seen & (dist <= self.hover_muav))[..., None], 0.0, goal)
         # Low battery and the CUAV in view: go to it and wait there until charged.
         battery = o[..., spec.slice("energy")][..., 0]
-        cuav, cuav_seen = self._nearest_cuav(o, spec)
+        cuav, cuav_seen = self.mates.nearest_cuav(o, graph)
         hungry = cuav_seen & ((battery < self.low) | ((battery < self.full)
                                                       & (np.linalg.norm(cuav, axis=-1) <= self.charge_r)))
         close = np.linalg.norm(cuav, axis=-1) <= 0.5 * self.charge_r
         goal = np.where(hungry[..., None], np.where(close[..., None], 0.0, cuav), goal)
         return steer(goal, ranges, self.dirs, self.safe)
-
-    def _nearest_cuav(self, o: np.ndarray, spec) -> tuple[np.ndarray, np.ndarray]:
-        """Offset (B, M, 2) in units to the nearest CUAV in view and whether there is one."""
-        nbr = o[..., spec.slice("neighbours")].reshape(*o.shape[:2], -1, N_NBR)
-        is_cuav = (nbr[..., _F["present"]] > 0.5) & (nbr[..., _F["is_cuav"]] > 0.5)
-        first = is_cuav.argmax(-1)                               # slots are nearest first
-        pick = np.take_along_axis(nbr, first[..., None, None], axis=-2)[..., 0, :]
-        return pick[..., :2] * self.view, is_cuav.any(-1)
 
     def _to_uncovered(self, o: np.ndarray, spec) -> np.ndarray:
         """(B, M, 2) offsets (units) to the distance-weighted centroid of the coverage cells no
@@ -90,10 +80,10 @@ class CoverPolicy(GreedyPolicy):
         self.age += 1
         return self.heading
 
-    def _cuav(self, o: np.ndarray) -> np.ndarray:
+    def _cuav(self, o: np.ndarray, graph: np.ndarray) -> np.ndarray:
         spec = self.specs["cuav"]
         ranges = o[..., spec.slice("laser")] * self.view
-        team = o[..., spec.slice("team")].reshape(*o.shape[:2], self.m, N_TEAM)
+        team = self.mates.cuav_team(o, graph)
         alive = team[..., 5] > 0.5
         offset = team[..., 2:4] * self.diag                            # (B, C, M, 2) units
         dist = np.linalg.norm(offset, axis=-1)

@@ -17,8 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 from hgam_fly.baselines.steering import steer
+from hgam_fly.baselines.team_view import TeamView
 from hgam_fly.world.geometry import beam_directions
-from hgam_fly.world.observation import N_POI, N_TEAM, observation_specs
+from hgam_fly.world.observation import N_POI, observation_specs
 
 
 class GreedyPolicy:
@@ -27,6 +28,7 @@ class GreedyPolicy:
     def __init__(self, profile, seed: int = 0, hover_fraction: float = 0.5, explore_steps: int = 60):
         self.profile = profile
         self.specs = observation_specs(profile)
+        self.mates = TeamView(profile)
         self.m, self.c = profile.team.muavs, profile.team.cuavs
         self.view = profile.view_range
         w, h, _ = profile.world.size
@@ -56,12 +58,14 @@ class GreedyPolicy:
         if self.heading is None or self.heading.shape[0] != b:
             self.reset(env, np.arange(b))
         actions = np.zeros((b, self.m + self.c, 2))
-        actions[:, : self.m] = self._muav(obs.muav)
+        actions[:, : self.m] = self._muav(obs.muav, obs.graph[:, : self.m])
         if self.c:
-            actions[:, self.m :] = self._cuav(obs.cuav)
+            actions[:, self.m :] = self._cuav(obs.cuav, obs.graph[:, self.m :])
         return actions
 
-    def _muav(self, o: np.ndarray) -> np.ndarray:
+    def _muav(self, o: np.ndarray, graph: np.ndarray) -> np.ndarray:
+        """Headings (B, M, 2) from the MUAVs' observations ``o`` (B, M, Dm) and local graphs
+        ``graph`` (B, M, S, Dn)."""
         spec = self.specs["muav"]
         ranges = o[..., spec.slice("laser")] * self.view
         pois = o[..., spec.slice("pois")].reshape(*o.shape[:2], -1, N_POI)
@@ -79,10 +83,11 @@ class GreedyPolicy:
         goal = np.where((seen & (dist <= self.hover_muav))[..., None], 0.0, goal)
         return steer(goal, ranges, self.dirs, self.safe)
 
-    def _cuav(self, o: np.ndarray) -> np.ndarray:
+    def _cuav(self, o: np.ndarray, graph: np.ndarray) -> np.ndarray:
+        """Headings (B, C, 2) from the CUAVs' observations ``o`` (B, C, Dc) and local graphs."""
         spec = self.specs["cuav"]
         ranges = o[..., spec.slice("laser")] * self.view
-        team = o[..., spec.slice("team")].reshape(*o.shape[:2], self.m, N_TEAM)
+        team = self.mates.cuav_team(o, graph)
         battery = np.where(team[..., 5] > 0.5, team[..., 0], np.inf)   # lost MUAVs are skipped
         lowest = battery.argmin(-1)                                    # (B, C)
         pick = np.take_along_axis(team, lowest[..., None, None], axis=-2)[..., 0, :]

@@ -10,7 +10,14 @@ gather it into tensors, run ``agent.update`` (every role's critic and actor step
 priorities of every role's tree and soft-update the targets. ``WARMUP_UPDATES`` untimed updates
 come first; torch runs on one intra-op thread, as in training.
 
-Phases, timed with ``time.perf_counter`` at their boundaries (fractions of the timed total):
+On the set layout (``layout="set"``, the default: the team-size-agnostic learner
+:class:`~hgam_fly.learning.graph_ddpg.GraphDdpg`) the learner reports its own phase boundaries
+(``phase_hook``): ``target``, ``critic_forward``, ``actor_forward`` (the actors and the critic's
+own-action pass), ``critic_backward``, ``actor_backward`` and ``steps`` (clipping and both
+optimizers), between ``replay_sample``/``replay_gather`` and ``priority_update``/``soft_update``.
+
+On the slots layout (:class:`~hgam_fly.learning.ddpg.MultiAgentDdpg`, MAAC), phases timed with
+``time.perf_counter`` at their boundaries (fractions of the timed total):
 
 - ``replay_sample``: stratified draw from the sum tree and importance weights;
 - ``replay_gather``: fancy-indexing the flat arrays and wrapping them as tensors;
@@ -43,25 +50,29 @@ BETA = 0.7                 # PER importance exponent used while timing (mid-way 
 PHASES = ("replay_sample", "replay_gather", "target", "critic_forward", "critic_backward", "critic_step",
           "actor_forward", "actor_backward", "actor_step", "priority_update", "soft_update")
 _INSIDE_UPDATE = PHASES[2:9]
+GRAPH_PHASES = ("replay_sample", "replay_gather", "target", "critic_forward", "actor_forward", "critic_backward",
+                "actor_backward", "steps", "priority_update", "soft_update")
 
 
-def run_learner_bench(algo: str = "hgam", batch: int = 128, updates: int = 200, profile: str = "paper-2m1c",
-                      buffer: int = 100_000, seed: int = 0) -> dict[str, Any]:
-    """Time ``updates`` learner updates of ``algo`` at ``batch`` on a full replay of ``buffer``.
+def run_learner_bench(algo: str = "hgam", batch: int = 256, updates: int = 200, profile: str = "paper-2m1c",
+                      buffer: int = 100_000, seed: int = 0, layout: str = "set", device: str = "cpu") -> dict[str, Any]:
+    """Time ``updates`` learner updates of ``algo`` at ``batch`` on a full replay of ``buffer``,
+    the profile's observation in ``layout``, the learner on ``device``.
 
     Returns a dict with ``updates_per_s``, ``ms_per_update``, ``phase_s`` (seconds per phase,
     summed over the timed updates), ``phase_fraction`` (of the timed total), ``algo``, ``batch``,
-    ``updates``, ``buffer``, ``profile``, ``team``, ``torch_threads`` and ``parameters``
-    (trainable parameter count of actors and critics).
+    ``updates``, ``buffer``, ``profile``, ``team``, ``layout``, ``device``, ``torch_threads`` and
+    ``parameters`` (trainable parameter count of actors and critics).
     """
     import torch
 
     from hgam_fly.errors import EnvUsageError
     from hgam_fly.learning.algos import make_learner
+    from hgam_fly.learning.device import resolve_device
     from hgam_fly.learning.replay import PrioritizedReplay
     from hgam_fly.learning.train import _bundle_shapes
     from hgam_fly.profile import load_profile
-    from hgam_fly.world.observation import observation_specs
+    from hgam_fly.world.observation import learner_sizes
 
     if updates < 1 or batch < 1 or buffer < batch:
         raise EnvUsageError(f"the learner benchmark needs updates >= 1 and buffer >= batch >= 1; "
@@ -69,29 +80,33 @@ def run_learner_bench(algo: str = "hgam", batch: int = 128, updates: int = 200, 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        prof = load_profile(profile)
+        prof = load_profile(profile).with_layout(layout)
         m, c = prof.team.muavs, prof.team.cuavs
-        sizes = {r: s.size for r, s in observation_specs(prof).items()}
+        sizes = learner_sizes(prof)
         torch.manual_seed(seed)
-        agent = make_learner(algo, sizes, m, c)
+        dev = resolve_device(device)
+        agent = make_learner(algo, sizes, m, c, layout=layout).to(dev)
         n_roles = len(agent.roles)
         shapes = _bundle_shapes(SimpleNamespace(n_muav=m, n_cuav=c, n_uav=m + c, obs_sizes=sizes))
         replay = PrioritizedReplay(buffer, shapes, roles=n_roles, seed=seed)
         _fill(replay, shapes, buffer, np.random.default_rng(seed))
-        clock = _PhaseClock(agent)
+        clock = _GraphClock(agent) if hasattr(agent, "phase_hook") else _PhaseClock(agent)
         for _ in range(WARMUP_UPDATES):
-            _one_update(agent, replay, batch, n_roles, clock)
+            _one_update(agent, replay, batch, n_roles, clock, dev)
         clock.reset()
+        _sync(dev)
         start = time.perf_counter()
         with clock.instrumented():
             for _ in range(updates):
-                _one_update(agent, replay, batch, n_roles, clock)
+                _one_update(agent, replay, batch, n_roles, clock, dev)
+        _sync(dev)
         elapsed = time.perf_counter() - start
     finally:
         torch.set_num_threads(threads)
     total = sum(clock.phase_s.values())
     return {
         "algo": algo, "batch": batch, "updates": updates, "buffer": buffer, "profile": prof.name, "team": f"{m}m{c}c",
+        "layout": layout, "device": str(dev),
         "updates_per_s": updates / elapsed, "ms_per_update": 1000.0 * elapsed / updates,
         "phase_s": dict(clock.phase_s), "phase_fraction": {k: v / total for k, v in clock.phase_s.items()},
         "torch_threads": 1,
@@ -99,16 +114,63 @@ def run_learner_bench(algo: str = "hgam", batch: int = 128, updates: int = 200, 
     }
 
 
+def reference_steps_per_s(seconds: float = 3.0, seed: int = 0) -> float:
+    """Steps per second of a fixed torch workload that normalises learner speed by machine speed:
+    a 148-256-256-2 ReLU MLP, batch 256, forward, MSE backward and an Adam step, one intra-op
+    thread (the workload of the project's ``shared/bench/torch_ref.py``)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        gen = torch.Generator().manual_seed(seed)
+        net = torch.nn.Sequential(torch.nn.Linear(148, 256), torch.nn.ReLU(), torch.nn.Linear(256, 256),
+                                  torch.nn.ReLU(), torch.nn.Linear(256, 2))
+        opt = torch.optim.Adam(net.parameters(), 1e-3)
+        x, y = torch.randn(256, 148, generator=gen), torch.randn(256, 2, generator=gen)
+
+        def step() -> None:
+            opt.zero_grad()
+            ((net(x) - y) ** 2).mean().backward()
+            opt.step()
+
+        for _ in range(50):
+            step()
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            step()
+            n += 1
+        return n / (time.perf_counter() - t0)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def with_reference(run, seconds: float = 3.0) -> dict[str, Any]:
+    """``run()``'s learner result with the reference workload timed just before and just after
+    it, in the same process: ``reference_steps_per_s`` (their mean) and ``vs_reference``
+    (updates per second over it)."""
+    before = reference_steps_per_s(seconds)
+    result = run()
+    after = reference_steps_per_s(seconds)
+    ref = 0.5 * (before + after)
+    return {**result, "reference_steps_per_s": ref, "reference_before_after": [before, after],
+            "vs_reference": result["updates_per_s"] / ref}
+
+
 def format_learner_bench(result: dict[str, Any]) -> str:
     """A header line and one aligned line per phase (ms per update, share of the time)."""
-    head = (f"learner {result['algo']}, profile {result['profile']} ({result['team']}), batch {result['batch']}, "
+    head = (f"learner {result['algo']}, profile {result['profile']} ({result['team']}, {result['layout']} layout), "
+            f"on {result['device']}, batch {result['batch']}, "
             f"{result['updates']} updates on a {result['buffer']:,}-transition replay, "
             f"{result['torch_threads']} torch thread: {result['updates_per_s']:,.1f} updates/s "
             f"({result['ms_per_update']:.2f} ms each; actors {result['parameters']['actors']:,} and critics "
             f"{result['parameters']['critics']:,} parameters)")
-    width = max(len(p) for p in PHASES)
+    width = max(len(p) for p in result["phase_s"])
     lines = [head]
-    for phase in PHASES:
+    if "vs_reference" in result:
+        lines.append(f"  reference workload {result['reference_steps_per_s']:,.1f} steps/s beside it: "
+                     f"{result['vs_reference']:.3f} of the reference")
+    for phase in result["phase_s"]:
         ms = 1000.0 * result["phase_s"][phase] / result["updates"]
         lines.append(f"  {phase:<{width}}  {ms:8.3f} ms  {100 * result['phase_fraction'][phase]:5.1f} %")
     return "\n".join(lines)
@@ -137,15 +199,24 @@ def _fill(replay, shapes: dict, n: int, rng: np.random.Generator) -> None:
         replay.update_priorities(np.arange(n), rng.exponential(1.0, n), role)
 
 
-def _one_update(agent, replay, batch: int, n_roles: int, clock: _PhaseClock) -> None:
+def _sync(device) -> None:
     import torch
+
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def _one_update(agent, replay, batch: int, n_roles: int, clock, device) -> None:
+    import torch
+
+    from hgam_fly.learning.device import to_device
 
     role_tree = clock.count % n_roles
     t0 = time.perf_counter()
     idx, w = replay.sample(batch, role_tree, BETA)
     t1 = time.perf_counter()
-    tensors = {k: torch.from_numpy(v) for k, v in replay.gather(idx).items()}
-    weights = torch.from_numpy(w)
+    tensors = to_device(replay.gather(idx), device)
+    weights = torch.from_numpy(w).to(device)
     t2 = time.perf_counter()
     clock.begin_update(t2)
     res = agent.update(tensors, weights)
@@ -153,7 +224,7 @@ def _one_update(agent, replay, batch: int, n_roles: int, clock: _PhaseClock) -> 
     clock.end_update(t3)
     for role in agent.roles:
         name = "muav" if role == 0 else "cuav"
-        replay.update_priorities(idx, res.pop(f"{name}_td_abs").numpy(), role)
+        replay.update_priorities(idx, res.pop(f"{name}_td_abs").cpu().numpy(), role)
     t4 = time.perf_counter()
     agent.soft_update()
     t5 = time.perf_counter()
@@ -162,6 +233,41 @@ def _one_update(agent, replay, batch: int, n_roles: int, clock: _PhaseClock) -> 
     clock.add("priority_update", t4 - t3)
     clock.add("soft_update", t5 - t4)
     clock.count += 1
+
+
+class _GraphClock:
+    """Phases of :class:`~hgam_fly.learning.graph_ddpg.GraphDdpg` from its own ``phase_hook``."""
+
+    def __init__(self, agent):
+        self.agent = agent
+        self.count = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self.phase_s = dict.fromkeys(GRAPH_PHASES, 0.0)
+        self.last = 0.0
+
+    def add(self, phase: str, seconds: float) -> None:
+        self.phase_s[phase] += seconds
+
+    def begin_update(self, t: float) -> None:
+        self.last = t
+
+    def end_update(self, t: float) -> None:
+        pass
+
+    def _mark(self, name: str) -> None:
+        now = time.perf_counter()
+        self.phase_s[name] += now - self.last
+        self.last = now
+
+    @contextlib.contextmanager
+    def instrumented(self):
+        self.agent.phase_hook = self._mark
+        try:
+            yield self
+        finally:
+            self.agent.phase_hook = None
 
 
 class _PhaseClock:
@@ -233,4 +339,4 @@ def _count(modules) -> int:
     return sum(p.numel() for p in modules.parameters() if p.requires_grad)
 
 
-__all__ = ["PHASES", "format_learner_bench", "run_learner_bench"]
+__all__ = ["GRAPH_PHASES", "PHASES", "format_learner_bench", "run_learner_bench"]

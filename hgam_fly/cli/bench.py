@@ -20,12 +20,18 @@ def cmd_bench_env(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_learner(args: argparse.Namespace) -> int:
-    from hgam_fly.bench.learner_bench import format_learner_bench, run_learner_bench
+    from hgam_fly.bench.learner_bench import format_learner_bench, run_learner_bench, with_reference
 
     algos = ("hgam", "maddpg", "maac") if args.algo == "all" else (args.algo,)
     results = {}
     for algo in algos:
-        results[algo] = run_learner_bench(algo=algo, batch=args.batch, updates=args.updates, profile=args.profile)
+        layout = "slots" if algo == "maac" else args.layout
+
+        def run(algo=algo, layout=layout):
+            return run_learner_bench(algo=algo, batch=args.batch, updates=args.updates, profile=args.profile,
+                                     layout=layout, device=args.device)
+
+        results[algo] = run() if args.no_reference else with_reference(run)
         out.print(format_learner_bench(results[algo]))
     if args.json:
         save_json(args.json, results)
@@ -157,8 +163,13 @@ def add_commands(sub) -> None:
     bl = bsub.add_parser("learner", help="learner updates per second and where the time goes")
     bl.add_argument("--algo", choices=("hgam", "maddpg", "maac", "all"), default="hgam")
     bl.add_argument("--profile", default="paper-2m1c")
-    bl.add_argument("--batch", type=positive_int, default=128)
+    bl.add_argument("--batch", type=positive_int, default=256)
     bl.add_argument("--updates", type=positive_int, default=200)
+    bl.add_argument("--layout", choices=("set", "slots"), default="set",
+                    help="observation layout: set (the team-size-agnostic learner, default) or slots (MAAC: always)")
+    bl.add_argument("--device", default="cpu", metavar="cpu|cuda[:N]|auto")
+    bl.add_argument("--no-reference", action="store_true",
+                    help="skip the fixed torch workload timed beside the learner (its speed normalises machines)")
     bl.add_argument("--json", default=None, metavar="FILE")
     bl.set_defaults(func=cmd_bench_learner)
 

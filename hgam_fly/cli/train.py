@@ -35,17 +35,19 @@ def cmd_train(args: argparse.Namespace) -> int:
         console.print("[red]error:[/red] --ray runs several seeds (--seeds 0,1,2) or rollout workers "
                       "(--rollout-workers N); give one of them")
         return 2
+    what = f"family-{Path(args.family).stem}" if args.family else args.profile
     if args.seeds is not None:
-        out_dir = args.out or f"runs/{args.profile}-{args.algo}-seeds"
+        out_dir = args.out or f"runs/{what}-{args.algo}-seeds"
     else:
-        out_dir = args.out or f"runs/{args.profile}-{args.algo}-s{args.seed}"
+        out_dir = args.out or f"runs/{what}-{args.algo}-s{args.seed}"
     tuning = {k: v for k, v in (("noise_start", args.noise_start), ("updates_per_step", args.updates_per_step))
               if v is not None}
     recipe = {} if (args.from_scratch or args.demo) else dict(RECIPE)
     budget = args.budget if args.budget is not None else recipe.pop("budget", SCRATCH_BUDGET)
     recipe.pop("budget", None)
     cfg = TrainConfig(profile=args.profile, algo=args.algo, seed=args.seed, budget=budget, out=out_dir,
-                      view=args.view, team=args.uavs, num_envs=args.num_envs, demo_policy=args.demo,
+                      view=args.view, team=args.uavs, layout=args.layout, family=args.family, num_envs=args.num_envs,
+                      demo_policy=args.demo,
                       device=args.device, **{**recipe, **tuning})
     if args.rollout_workers:
         cfg.rollout_workers = args.rollout_workers
@@ -179,6 +181,12 @@ def add_commands(sub) -> None:
     tr.add_argument("--out", default=None, help="run folder (default runs/PROFILE-ALGO-sSEED)")
     tr.add_argument("--view", choices=("local", "global"), default=None)
     tr.add_argument("--uavs", type=team, default=None, metavar="TEAM")
+    tr.add_argument("--family", default=None, metavar="NAME|FILE",
+                    help="train across a mission family (a shipped name such as generalist, or a family YAML): "
+                         "every mission drawn anew, one policy for every team of it")
+    tr.add_argument("--layout", choices=("slots", "set"), default=None,
+                    help="observation layout (default: the profile's): set gives every UAV known as a node of a "
+                         "masked set, so the actors fly any team")
     tr.add_argument("--num-envs", type=positive_int, default=16)
     tr.add_argument("--device", default="auto", metavar="auto|cpu|cuda[:N]",
                     help="where the learner's networks train (default auto: the GPU where torch sees one); "

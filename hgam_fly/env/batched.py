@@ -34,7 +34,7 @@ from hgam_fly.world.layout import (
     training_episode_seed,
 )
 from hgam_fly.world.metrics import batch_episode_metrics
-from hgam_fly.world.observation import mark_visited
+from hgam_fly.world.observation import learner_sizes, mark_visited
 from hgam_fly.world.step import (
     TERMS,
     World,
@@ -193,7 +193,13 @@ class BatchedEnv:
 
     @property
     def obs_sizes(self) -> dict[str, int]:
-        return {role: spec.size for role, spec in self.specs.items()}
+        """``muav``/``cuav`` observation sizes, the local graph's ``slots`` and ``node`` features."""
+        return learner_sizes(self.profile)
+
+    @property
+    def layout(self) -> str:
+        """The observation layout, ``"slots"`` or ``"set"`` (``observation.layout`` of the profile)."""
+        return self.profile.observation.layout
 
     # --- internals --------------------------------------------------------------------
     def _observe(self, envs: np.ndarray) -> None:

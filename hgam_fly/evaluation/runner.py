@@ -59,6 +59,40 @@ def evaluate(profile: Profile, policy, episodes: int, seed: int = 0, batch: int 
         done_count += len(seeds)
         if progress is not None:
             progress(done_count)
+    return _result(getattr(policy, "name", "policy"), records, trace)
+
+
+def evaluate_family(family, policy, episodes: int, seed: int = 0, batch: int = 100,
+                    progress: Callable[[int], None] | None = None) -> PolicyResult:
+    """Run ``policy`` (a batch policy of the family's padded team, e.g. a learner, or a
+    :class:`~hgam_fly.env.family.FamilyPolicy` around a baseline) on episodes ``seed .. seed +
+    episodes - 1`` of ``family``: episode ``s`` flies the mission drawn from ``s``
+    (:func:`~hgam_fly.env.family.mission_rng`) with episode seed ``s``."""
+    from hgam_fly.env.family import FamilyEnv
+
+    if seed < 0 or seed + episodes > TRAINING_SEED_BASE:
+        raise EnvUsageError(f"evaluation seeds must lie in [0, 2**32); got {seed}..{seed + episodes - 1}.")
+    records: list[EpisodeRecord] = []
+    for start in range(0, episodes, batch):
+        seeds = np.arange(seed + start, seed + min(start + batch, episodes), dtype=np.int64)
+        env = FamilyEnv(family, seed=0, fixed_seeds=seeds)
+        obs = env.reset()
+        policy.reset(env, np.arange(len(seeds)))
+        found: list[EpisodeRecord] = []
+        while not env.done.all():
+            result = env.step(policy.act(env, obs))
+            obs = result.obs
+            found.extend(result.episodes)
+        for r in found:
+            r.env = int(r.env)
+        found.sort(key=lambda r: r.seed)
+        records.extend(found)
+        if progress is not None:
+            progress(len(records))
+    return _result(getattr(policy, "name", "policy"), records, None)
+
+
+def _result(name: str, records: list[EpisodeRecord], trace) -> PolicyResult:
     summary = summarize([r.metrics for r in records])
     causes = [r.cause for r in records]
     extra = {
@@ -66,4 +100,4 @@ def evaluate(profile: Profile, policy, episodes: int, seed: int = 0, batch: int 
         "collisions": float(causes.count("collision")),
         "depletions": float(causes.count("depleted")),
     }
-    return PolicyResult(getattr(policy, "name", "policy"), records, summary, trace, extra)
+    return PolicyResult(name, records, summary, trace, extra)

@@ -12,6 +12,7 @@ deterministically and the trainer adds Gaussian noise; MAAC samples from its pol
 from __future__ import annotations
 
 from hgam_fly.learning.ddpg import DdpgSettings, MultiAgentDdpg
+from hgam_fly.learning.graph_ddpg import GraphDdpg
 from hgam_fly.learning.maac import Maac, MaacSettings
 
 ALGOS = ("hgam", "maddpg", "maac")
@@ -19,11 +20,21 @@ ALGOS = ("hgam", "maddpg", "maac")
 
 def make_learner(algo: str, sizes: dict[str, int], n_muav: int, n_cuav: int,
                  ddpg_settings: DdpgSettings | None = None,
-                 maac_settings: MaacSettings | None = None) -> MultiAgentDdpg | Maac:
-    """The learner for ``algo`` (one of :data:`ALGOS`); each uses its own settings (defaults when None)."""
+                 maac_settings: MaacSettings | None = None,
+                 layout: str = "slots") -> MultiAgentDdpg | GraphDdpg | Maac:
+    """The learner for ``algo`` (one of :data:`ALGOS`) on the observation ``layout``; each uses
+    its own settings (defaults when None). On the set layout HGAM's actors reduce their node set
+    as ``ddpg.set_encoder`` says (attention, the paper's; mean; none) and MADDPG's take the
+    padded set flat; both share :class:`~hgam_fly.learning.graph_ddpg.GraphDdpg`'s graph critic."""
     if algo in ("hgam", "maddpg"):
         settings = ddpg_settings if ddpg_settings is not None else DdpgSettings()
+        if layout == "set":
+            return GraphDdpg(algo, sizes, n_muav, n_cuav, settings,
+                             neighbours="flat" if algo == "maddpg" else settings.set_encoder)
         return MultiAgentDdpg(algo, sizes, n_muav, n_cuav, settings)
+    if layout == "set":
+        raise ValueError("MAAC trains on the slots observation layout only; use --algo hgam or maddpg "
+                         "for a set-layout profile or family.")
     if algo == "maac":
         return Maac(algo, sizes, n_muav, n_cuav, maac_settings)
     raise ValueError(f"unknown algorithm {algo!r}; expected one of {', '.join(ALGOS)}.")

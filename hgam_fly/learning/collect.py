@@ -104,5 +104,7 @@ def _flatten(transitions: list[dict], demo: bool = False) -> dict[str, np.ndarra
 
 def episode_row(ep, n_muav: int, n_cuav: int) -> dict:
     """One ended episode's row for the progress log: its metrics, length and mean returns by role."""
-    return {**ep.metrics, "length": ep.length, "ret_m": float(ep.returns[:n_muav].mean()),
-            "ret_c": float(ep.returns[n_muav:].mean()) if n_cuav else 0.0}
+    # (a family's worlds pad their returns with NaN where the mission's team has no UAV)
+    return {**ep.metrics, "length": ep.length, "ret_m": float(np.nanmean(ep.returns[:n_muav])),
+            "ret_c": float(np.nanmean(ep.returns[n_muav:])) if n_cuav and np.isfinite(ep.returns[n_muav:]).any()
+            else 0.0}

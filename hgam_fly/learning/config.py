@@ -23,6 +23,9 @@ class TrainConfig:
     out: str = "runs/hgam"
     view: str | None = None
     team: str | None = None
+    layout: str | None = None          # observation layout ("slots"/"set"; None: the profile's)
+    family: str | None = None          # a mission family (hgam_fly.family) instead of one profile: every
+                                       # mission drawn anew, the set layout, worlds padded to its largest team
     num_envs: int = 16
     n_step: int = 3                    # (paper)
     buffer: int = 100_000              # (paper)

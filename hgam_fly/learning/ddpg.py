@@ -40,6 +40,8 @@ class DdpgSettings:
     hidden_critic: int = 128
     grad_clip: float = 10.0
     action_l2: float = 1e-3      # keeps tanh pre-activations off saturation
+    # how an HGAM actor of the set layout reduces its node set: attention (the paper's), mean, none
+    set_encoder: str = "attention"
 
 
 def build_networks(algo: str, sizes: dict[str, int], n_muav: int, n_cuav: int, s: DdpgSettings):

@@ -62,7 +62,8 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
         raise PolicyError(f"{ckpt_file}: no checkpoint; pass a run folder written by `hgam-fly train`.")
     state = torch.load(ckpt_file, weights_only=False, map_location="cpu")
     cfg = state["config"]
-    profile = load_profile(profile_name or cfg["profile"], team=cfg.get("team"), view=cfg.get("view"))
+    profile = load_profile(profile_name or cfg["profile"], team=cfg.get("team"), view=cfg.get("view"),
+                           layout=cfg.get("layout"))
     policy = CheckpointPolicy(ckpt_file, profile)
     agent = policy.agent
     out = Path(out)
@@ -135,7 +136,8 @@ def add_numpy_weights(folder: str | Path, profile_name: str | None = None) -> di
     ``.pt`` files and the rest of the manifest unchanged); returns the new manifest."""
     folder = Path(folder)
     raw = json.loads((folder / "manifest.json").read_text())
-    profile = load_profile(profile_name or raw["profile"], team=raw.get("team"), view=raw.get("view"))
+    profile = load_profile(profile_name or raw["profile"], team=raw.get("team"), view=raw.get("view"),
+                           layout=raw.get("layout"))
     manifest = read_manifest(folder, profile)
     actors = load_actors(folder, profile).actors
     manifest["files"].update(write_numpy_weights(folder, actors, observation_specs(profile)))

@@ -17,7 +17,7 @@ from hgam_fly.learning.algos import make_learner
 from hgam_fly.learning.ddpg import DdpgSettings
 from hgam_fly.learning.maac import MaacSettings
 from hgam_fly.learning.replay import OBS_KEYS, obs_bundle
-from hgam_fly.world.observation import observation_specs
+from hgam_fly.world.observation import learner_sizes
 
 
 class CheckpointPolicy:
@@ -30,9 +30,9 @@ class CheckpointPolicy:
             raise PolicyError(f"{ckpt}: no checkpoint here; pass a run folder written by `hgam-fly train`.")
         state = torch.load(ckpt, weights_only=False, map_location="cpu")
         cfg = state["config"]
-        sizes = {r: s.size for r, s in observation_specs(profile).items()}
-        self.agent = make_learner(cfg["algo"], sizes, profile.team.muavs, profile.team.cuavs,
-                                  DdpgSettings(**cfg["ddpg"]), MaacSettings(**cfg.get("maac", {})))
+        self.agent = make_learner(cfg["algo"], learner_sizes(profile), profile.team.muavs, profile.team.cuavs,
+                                  DdpgSettings(**cfg["ddpg"]), MaacSettings(**cfg.get("maac", {})),
+                                  layout=profile.observation.layout)
         try:
             self.agent.load_state_dict(state["agent"])
         except RuntimeError as err:

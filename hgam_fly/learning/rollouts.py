@@ -43,10 +43,11 @@ class RolloutWorker:
         torch.set_num_threads(1)
         self.cfg = cfg = config_from_dict(cfg_dict)
         self.index = index
-        profile = load_profile(cfg.profile, team=cfg.team, view=cfg.view)
+        profile = load_profile(cfg.profile, team=cfg.team, view=cfg.view, layout=cfg.layout)
         self.env = BatchedEnv(profile, num_envs=cfg.num_envs, seed=cfg.seed,
                               first_episode=(index + 1) * WORKER_EPISODE_BLOCK + first_episode)
-        self.agent = make_learner(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg, cfg.maac)
+        self.agent = make_learner(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg, cfg.maac,
+                                  layout=self.env.layout)
         self.shield = Shield.from_profile(profile) if cfg.shield else None
         self.teacher = make_teacher(cfg, profile)
         self.nstep = NStepAssembler(cfg.n_step, discounts(cfg, self.env.n_muav, self.env.n_cuav))

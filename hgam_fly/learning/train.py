@@ -23,6 +23,7 @@ import torch
 
 from hgam_fly.baselines.steering import Shield
 from hgam_fly.env.batched import BatchedEnv
+from hgam_fly.errors import TrainingError
 from hgam_fly.jsonio import write_json
 from hgam_fly.learning.algos import make_learner
 from hgam_fly.learning.budget import fit_budget, imitation_limit
@@ -38,7 +39,6 @@ from hgam_fly.learning.device import resolve_device, to_device
 from hgam_fly.learning.replay import OBS_KEYS, NStepAssembler, PrioritizedReplay, obs_bundle
 from hgam_fly.profile import load_profile
 from hgam_fly.world.layout import VALIDATION_SEED_BASE
-from hgam_fly.world.observation import N_NBR
 
 
 def imitation_weight(cfg: TrainConfig, steps: int) -> float | tuple[float, float]:
@@ -54,9 +54,10 @@ def imitation_weight(cfg: TrainConfig, steps: int) -> float | tuple[float, float
 
 def _bundle_shapes(env: BatchedEnv) -> dict:
     m, c, u = env.n_muav, env.n_cuav, env.n_uav
-    dm, dc = env.obs_sizes["muav"], env.obs_sizes["cuav"]
-    obs = {"muav": ((m, dm), np.float32), "cuav": ((c, dc), np.float32),
-           "graph": ((u, 2, N_NBR), np.float32), "graph_mask": ((u, 2), np.bool_), "alive": ((u,), np.bool_)}
+    sz = env.obs_sizes
+    obs = {"muav": ((m, sz["muav"]), np.float32), "cuav": ((c, sz["cuav"]), np.float32),
+           "graph": ((u, sz["slots"], sz["node"]), np.float32), "graph_mask": ((u, sz["slots"]), np.bool_),
+           "alive": ((u,), np.bool_)}
     shapes = {f"obs_{k}": v for k, v in obs.items()}
     shapes.update({f"next_{k}": v for k, v in obs.items()})
     shapes.update({"act": ((u, 2), np.float32), "label": ((u, 2), np.float32), "ret": ((u,), np.float32),
@@ -74,16 +75,31 @@ class Trainer:
     def __init__(self, cfg: TrainConfig):
         self.out = Path(cfg.out)
         self.out.mkdir(parents=True, exist_ok=True)
-        self.profile = load_profile(cfg.profile, team=cfg.team, view=cfg.view)
+        self.family = None
+        if cfg.family:
+            from hgam_fly.family import load_family
+
+            self.family = load_family(cfg.family)
+            self.profile = self.family.padded_profile()
+        else:
+            self.profile = load_profile(cfg.profile, team=cfg.team, view=cfg.view, layout=cfg.layout)
         # the budget bounds the whole run: the imitation phase and the schedules scaled into it
         self.episode_steps = self.profile.world.max_steps
         cfg, self.budget_notes = fit_budget(cfg, self.episode_steps)
         self.cfg = cfg
         torch.manual_seed(cfg.seed)
-        self.env = BatchedEnv(self.profile, num_envs=cfg.num_envs, seed=cfg.seed)
+        if self.family is not None:
+            from hgam_fly.env.family import FamilyEnv
+
+            if cfg.rollout_workers or cfg.demo_policy:
+                raise TrainingError("a family run collects in its own process with DAgger from its teacher; "
+                                    "drop --rollout-workers and --demo.")
+            self.env = FamilyEnv(self.family, num_envs=cfg.num_envs, seed=cfg.seed)
+        else:
+            self.env = BatchedEnv(self.profile, num_envs=cfg.num_envs, seed=cfg.seed)
         self.device = resolve_device(cfg.device)
         self.agent = make_learner(cfg.algo, self.env.obs_sizes, self.env.n_muav, self.env.n_cuav, cfg.ddpg,
-                                  cfg.maac).to(self.device)
+                                  cfg.maac, layout=self.env.layout).to(self.device)
         self.replay = PrioritizedReplay(cfg.buffer, _bundle_shapes(self.env), roles=len(self.agent.roles),
                                         alpha=cfg.alpha, seed=cfg.seed)
         self.nstep = self._nstep()
@@ -99,7 +115,12 @@ class Trainer:
         self.best_validation = float("-inf")
         self.recent: list[dict] = []
         self.shield = Shield.from_profile(self.profile) if cfg.shield else None
-        self.teacher = make_teacher(cfg, self.profile)
+        if self.family is not None and cfg.teacher:
+            from hgam_fly.env.family import FamilyPolicy
+
+            self.teacher = FamilyPolicy(lambda p: make_teacher(cfg, p), name=cfg.teacher)
+        else:
+            self.teacher = make_teacher(cfg, self.profile)
         if self.teacher is not None:
             self.teacher.reset(self.env, np.arange(self.env.num_envs))
 
@@ -221,8 +242,13 @@ class Trainer:
         from hgam_fly.evaluation.runner import evaluate
 
         c = self.cfg
-        res = evaluate(self.profile, _LivePolicy(self), c.validate_episodes, seed=VALIDATION_SEED_BASE,
-                       trace_first=False)
+        if self.family is not None:
+            from hgam_fly.evaluation.runner import evaluate_family
+
+            res = evaluate_family(self.family, _LivePolicy(self), c.validate_episodes, seed=VALIDATION_SEED_BASE)
+        else:
+            res = evaluate(self.profile, _LivePolicy(self), c.validate_episodes, seed=VALIDATION_SEED_BASE,
+                           trace_first=False)
         return {f"validation/{k}": float(res.summary[k]["mean"]) for k in ("C", "omega", "upsilon", "D", "F")}
 
     def _deterministic(self, obs) -> np.ndarray:

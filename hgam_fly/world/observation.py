@@ -21,8 +21,17 @@ Perception of one UAV (inputs of :func:`encode_muav` / :func:`encode_cuav`):
   the team link, which the paper makes global ("a global communication link covering the entire
   workspace"). Local view limits lasers, PoIs and neighbours, not this radio link.
 
-The encoder also yields the HGAM actor's local graph: features of the closest MUAV and the
-closest CUAV in view (``(2, Dn)``, the neighbour features below) and a mask of which exist.
+The encoder also yields the HGAM actor's local graph, in one of two layouts
+(``observation.layout`` of the profile):
+
+- ``slots``: features of the closest MUAV and the closest CUAV in view (``(2, Dn)``, the
+  neighbour features below) and a mask of which exist; the observation vector also holds
+  ``neighbour_slots`` nearest UAVs and, for a CUAV, the team block (M x 6), so its size changes
+  with the team;
+- ``set``: every other UAV the UAV knows of as one node (``(S, Dn)``, :data:`NODE_FEATURES`,
+  nearest first, ``S`` = team size - 1 slots, the unused ones masked): the UAVs in view, and for
+  a CUAV every alive MUAV on the team link too. The observation vector has no neighbour or team
+  block, so it is the same for any team, and so is each node.
 """
 
 from __future__ import annotations
@@ -39,7 +48,14 @@ NEIGHBOUR_FEATURES = ("dx", "dy", "dist", "vx", "vy", "battery", "is_muav", "is_
 POI_FEATURES = ("dx", "dy", "data", "present")
 TEAM_FEATURES = ("battery", "charged", "dx", "dy", "dist", "alive")
 GRAPH_SLOTS = ("closest_muav", "closest_cuav")
+# a node of the set layout: offsets and distance over the workspace diagonal; ``near`` = 1 - dist /
+# view range inside the view (0 beyond); velocity over step length (0 unless in view); battery and
+# charged energy as fractions (``charged`` only over the CUAV's team link); role one-hot
+NODE_FEATURES = ("dx", "dy", "dist", "near", "vx", "vy", "battery", "charged", "is_muav", "is_cuav",
+                 "in_view", "present")
+LAYOUTS = ("slots", "set")
 N_NBR = len(NEIGHBOUR_FEATURES)
+N_NODE = len(NODE_FEATURES)
 N_POI = len(POI_FEATURES)
 N_TEAM = len(TEAM_FEATURES)
 
@@ -83,9 +99,27 @@ class ObservationSpec:
         return {"role": self.role, "size": self.size, "fields": out}
 
 
+def graph_shape(profile: Profile) -> tuple[int, int]:
+    """``(slots, features)`` of one UAV's local graph: ``(2, N_NBR)`` in the slots layout,
+    ``(max(team size - 1, 1), N_NODE)`` in the set layout."""
+    if profile.observation.layout == "set":
+        return max(profile.team.size - 1, 1), N_NODE
+    return len(GRAPH_SLOTS), N_NBR
+
+
+def learner_sizes(profile: Profile) -> dict[str, int]:
+    """What a learner's networks are built from: the ``muav``/``cuav`` observation sizes and the
+    local graph's ``slots`` and ``node`` features (:func:`graph_shape`)."""
+    slots, node = graph_shape(profile)
+    specs = observation_specs(profile)
+    return {"muav": specs["muav"].size, "cuav": specs["cuav"].size, "slots": slots, "node": node}
+
+
 def observation_specs(profile: Profile) -> dict[str, ObservationSpec]:
-    """The MUAV and CUAV observation layouts for a profile (team size and view included)."""
+    """The MUAV and CUAV observation layouts for a profile (its view and layout; in the slots
+    layout the team size too)."""
     o = profile.observation
+    in_set = o.layout == "set"
     n = profile.sensors.laser_beams
     g = o.coverage_grid
     nbr = (f"{o.neighbour_slots} nearest UAVs in view, nearest first, each {NEIGHBOUR_FEATURES}: "
@@ -102,7 +136,7 @@ def observation_specs(profile: Profile) -> dict[str, ObservationSpec]:
         *common,
         ObsField("energy", 3, "remaining, charged, consumed over battery_max"),
         ObsField("role", 2, "one-hot (muav, cuav) = (1, 0)"),
-        ObsField("neighbours", o.neighbour_slots * N_NBR, nbr),
+        *(() if in_set else (ObsField("neighbours", o.neighbour_slots * N_NBR, nbr),)),
         ObsField("pois", o.poi_slots * N_POI,
                  f"{o.poi_slots} nearest PoIs with data in view, each {POI_FEATURES}: offsets over view "
                  "range, data over data max, 1 if used"),
@@ -113,10 +147,11 @@ def observation_specs(profile: Profile) -> dict[str, ObservationSpec]:
     cuav = [
         *common,
         ObsField("role", 2, "one-hot (muav, cuav) = (0, 1)"),
-        ObsField("neighbours", o.neighbour_slots * N_NBR, nbr),
-        ObsField("team", profile.team.muavs * N_TEAM,
-                 f"every MUAV in index order, each {TEAM_FEATURES}: energy over battery_max, offsets/dist "
-                 "over workspace diagonal, 1 if alive"),
+        *(() if in_set else (
+            ObsField("neighbours", o.neighbour_slots * N_NBR, nbr),
+            ObsField("team", profile.team.muavs * N_TEAM,
+                     f"every MUAV in index order, each {TEAM_FEATURES}: energy over battery_max, offsets/dist "
+                     "over workspace diagonal, 1 if alive"))),
         ObsField("coverage", g * g, cov),
     ]
     return {"muav": ObservationSpec("muav", tuple(muav)), "cuav": ObservationSpec("cuav", tuple(cuav))}
@@ -141,6 +176,7 @@ class ObsParams(NamedTuple):
     sector_norm: float
     n_nbr_slots: int
     n_poi_slots: int
+    node_set: bool           # the set layout: nodes instead of slots, no team block
     n_sectors: int
     coverage_grid: int
     # offsets into the MUAV vector
@@ -168,6 +204,11 @@ class ObsParams(NamedTuple):
 def obs_params(profile: Profile) -> ObsParams:
     specs = observation_specs(profile)
     m, c = specs["muav"], specs["cuav"]
+    node_set = profile.observation.layout == "set"
+
+    def at(spec: ObservationSpec, name: str) -> int:
+        return -1 if node_set and name in ("neighbours", "team") else spec.offset(name)
+
     width, height, _ = profile.world.size
     view = profile.view_range
     sectors = profile.observation.sectors
@@ -180,14 +221,15 @@ def obs_params(profile: Profile) -> ObsParams:
         diag=float(math.hypot(width, height)), step_length=float(profile.uav.step_length),
         battery_max=float(profile.energy.battery_max), max_steps=float(profile.world.max_steps),
         data_max=float(profile.pois.data[1]), sector_norm=float(sector_norm),
-        n_nbr_slots=profile.observation.neighbour_slots, n_poi_slots=profile.observation.poi_slots,
+        n_nbr_slots=0 if node_set else profile.observation.neighbour_slots,
+        n_poi_slots=profile.observation.poi_slots, node_set=node_set,
         n_sectors=sectors, coverage_grid=profile.observation.coverage_grid,
         m_laser=m.offset("laser"), m_pos=m.offset("position"), m_vel=m.offset("velocity"),
         m_time=m.offset("time"), m_energy=m.offset("energy"), m_role=m.offset("role"),
-        m_nbr=m.offset("neighbours"), m_poi=m.offset("pois"), m_sec=m.offset("sectors"), m_cov=m.offset("coverage"),
+        m_nbr=at(m, "neighbours"), m_poi=m.offset("pois"), m_sec=m.offset("sectors"), m_cov=m.offset("coverage"),
         c_laser=c.offset("laser"), c_pos=c.offset("position"), c_vel=c.offset("velocity"),
-        c_time=c.offset("time"), c_role=c.offset("role"), c_nbr=c.offset("neighbours"),
-        c_team=c.offset("team"), c_cov=c.offset("coverage"),
+        c_time=c.offset("time"), c_role=c.offset("role"), c_nbr=at(c, "neighbours"),
+        c_team=at(c, "team"), c_cov=c.offset("coverage"),
     )
 
 
@@ -238,21 +280,62 @@ def _write_neighbour(out, at, p, pos, o_pos, o_vel, o_batt, o_role):
 
 
 @njit(cache=True)
-def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_role, others_ok,
-                dist, order):
-    """Neighbour slots (nearest first) and the two graph slots; ``dist``/``order`` (K,) scratch."""
+def _sort_known(pos, others_pos, others_role, others_ok, view_range, link, dist, order):
+    """Distances ``dist`` (K,) of the other UAVs known (in view; with ``link``, MUAVs beyond it
+    too), inf for the rest, and ``order`` (K,) their indices nearest first."""
     k = others_pos.shape[0]
     for j in range(k):
         dx = others_pos[j, 0] - pos[0]
         dy = others_pos[j, 1] - pos[1]
         d = math.sqrt(dx * dx + dy * dy)
-        dist[j] = d if (others_ok[j] and d <= p.view_range) else math.inf
+        known = others_ok[j] and (d <= view_range or (link and others_role[j] == 0))
+        dist[j] = d if known else math.inf
         # insertion sort by distance: k is a handful of UAVs, ties keep index order
         i = j
         while i > 0 and dist[order[i - 1]] > dist[j]:
             order[i] = order[i - 1]
             i -= 1
         order[i] = j
+
+
+@njit(cache=True)
+def _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
+              others_ok, link, dist, order):
+    """The set layout's nodes (S, N_NODE), nearest first, and their mask (S,): the UAVs in view
+    and, with ``link`` (a CUAV), every alive MUAV on the team link; ``dist``/``order`` scratch."""
+    _sort_known(pos, others_pos, others_role, others_ok, p.view_range, link, dist, order)
+    graph[:, :] = 0.0
+    graph_mask[:] = False
+    k = others_pos.shape[0]
+    for s in range(min(k, graph.shape[0])):
+        j = order[s]
+        d = dist[j]
+        if d == math.inf:
+            break
+        node = graph[s]
+        in_view = d <= p.view_range
+        node[0] = (others_pos[j, 0] - pos[0]) / p.diag
+        node[1] = (others_pos[j, 1] - pos[1]) / p.diag
+        node[2] = d / p.diag
+        node[3] = 1.0 - d / p.view_range if in_view else 0.0
+        if in_view:
+            node[4] = others_vel[j, 0] / p.step_length
+            node[5] = others_vel[j, 1] / p.step_length
+        node[6] = others_batt[j]
+        node[7] = others_chg[j] if link else 0.0
+        node[8] = 1.0 if others_role[j] == 0 else 0.0
+        node[9] = 1.0 if others_role[j] == 1 else 0.0
+        node[10] = 1.0 if in_view else 0.0
+        node[11] = 1.0
+        graph_mask[s] = True
+
+
+@njit(cache=True)
+def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_role, others_ok,
+                dist, order):
+    """Neighbour slots (nearest first) and the two graph slots; ``dist``/``order`` (K,) scratch."""
+    k = others_pos.shape[0]
+    _sort_known(pos, others_pos, others_role, others_ok, p.view_range, False, dist, order)
     for s in range(p.n_nbr_slots):
         base = at + s * N_NBR
         for f in range(N_NBR):
@@ -274,10 +357,12 @@ def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, othe
 
 @njit(cache=True)
 def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
-                others_pos, others_vel, others_batt, others_role, others_ok,
+                others_pos, others_vel, others_batt, others_chg, others_role, others_ok,
                 poi_pos, poi_data, poi_ok, visited, scratch_f, scratch_i):
     """Write one MUAV's observation into ``out`` (Dm,) and its local graph into ``graph``
-    (2, Dn) / ``graph_mask`` (2,). Returns the index of the nearest PoI with data in view, or -1.
+    (2, Dn) / ``graph_mask`` (2,) (the slots layout) or its node set (S, N_NODE) / (S,) (the set
+    layout; ``others_chg`` (K,) is read only over a CUAV's link). Returns the index of the nearest
+    PoI with data in view, or -1.
 
     ``scratch_f`` / ``scratch_i``: float and int work arrays of at least
     ``max(K, poi_slots + 1)`` entries (:func:`scratch_size`), so the hot path allocates nothing.
@@ -288,8 +373,12 @@ def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
     out[p.m_energy + 2] = energy[2] / p.battery_max
     out[p.m_role] = 1.0
     out[p.m_role + 1] = 0.0
-    _neighbours(out, p.m_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
-                others_role, others_ok, scratch_f, scratch_i)
+    if p.node_set:
+        _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
+                  others_ok, False, scratch_f, scratch_i)
+    else:
+        _neighbours(out, p.m_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
+                    others_role, others_ok, scratch_f, scratch_i)
 
     n = poi_pos.shape[0]
     k = p.n_poi_slots
@@ -345,18 +434,24 @@ def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
 
 @njit(cache=True)
 def encode_cuav(out, graph, graph_mask, p, laser, pos, vel, t,
-                others_pos, others_vel, others_batt, others_role, others_ok,
+                others_pos, others_vel, others_batt, others_chg, others_role, others_ok,
                 team_pos, team_energy, team_ok, visited, scratch_f, scratch_i):
     """Write one CUAV's observation into ``out`` (Dc,) and its local graph.
 
-    ``team_pos`` (M, 2), ``team_energy`` (M, 2) remaining and charged energy, ``team_ok`` (M,).
+    ``team_pos`` (M, 2), ``team_energy`` (M, 2) remaining and charged energy, ``team_ok`` (M,):
+    the team block of the slots layout. In the set layout the team link's MUAVs are nodes, from
+    ``others_*`` (``others_chg`` (K,): charged energy over battery_max).
     """
     _write_common(out, p, p.c_laser, p.c_pos, p.c_vel, p.c_time, laser, pos, vel, t)
     out[p.c_role] = 0.0
     out[p.c_role + 1] = 1.0
+    _write_coverage(out, p.c_cov, visited)
+    if p.node_set:
+        _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
+                  others_ok, True, scratch_f, scratch_i)
+        return
     _neighbours(out, p.c_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
                 others_role, others_ok, scratch_f, scratch_i)
-    _write_coverage(out, p.c_cov, visited)
     for m in range(team_pos.shape[0]):
         base = p.c_team + m * N_TEAM
         if team_ok[m]:

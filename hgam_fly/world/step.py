@@ -43,10 +43,10 @@ from numba import njit, prange
 from hgam_fly.profile import Profile
 from hgam_fly.world.geometry import beam_directions, cast_lasers, clearance
 from hgam_fly.world.observation import (
-    N_NBR,
     ObsParams,
     encode_cuav,
     encode_muav,
+    graph_shape,
     mark_visited,
     obs_params,
     observation_specs,
@@ -157,8 +157,8 @@ class StepOut(NamedTuple):
 
     obs_muav: np.ndarray     # (B, M, Dm) float32
     obs_cuav: np.ndarray     # (B, C, Dc) float32
-    graph: np.ndarray        # (B, U, 2, Dn) float32: closest MUAV, closest CUAV in view
-    graph_mask: np.ndarray   # (B, U, 2) bool
+    graph: np.ndarray        # (B, U, S, Dn) float32: each UAV's local graph (observation.graph_shape)
+    graph_mask: np.ndarray   # (B, U, S) bool
     reward: np.ndarray       # (B, U) float64
     terms: np.ndarray        # (B, U, len(TERMS)) float64
     collected: np.ndarray    # (B, M) data collected this step
@@ -198,6 +198,7 @@ class Scratch(NamedTuple):
 
     role: np.ndarray         # (U,) int64, 0 MUAV, 1 CUAV (constant)
     batt: np.ndarray         # (B, U) battery fraction as others see it (1 for CUAVs)
+    chg: np.ndarray          # (B, U) charged energy over battery_max, as the team link carries it (0 for CUAVs)
     ok: np.ndarray           # (B, U) bool
     team_energy: np.ndarray  # (B, M, 2)
     energy: np.ndarray       # (B, 3)
@@ -213,7 +214,8 @@ def allocate_scratch(profile: Profile, num_envs: int) -> Scratch:
     role = np.zeros(u, np.int64)
     role[m:] = 1
     return Scratch(
-        role=role, batt=np.ones((b, u)), ok=np.zeros((b, u), bool), team_energy=np.zeros((b, m, 2)),
+        role=role, batt=np.ones((b, u)), chg=np.zeros((b, u)), ok=np.zeros((b, u), bool),
+        team_energy=np.zeros((b, m, 2)),
         energy=np.zeros((b, 3)), enc_f=np.zeros((b, size)), enc_i=np.zeros((b, size), np.int64),
         mf=np.zeros((b, 6, m)), mb=np.zeros((b, m), bool),
     )
@@ -222,10 +224,11 @@ def allocate_scratch(profile: Profile, num_envs: int) -> Scratch:
 def allocate_out(profile: Profile, num_envs: int) -> StepOut:
     specs = observation_specs(profile)
     b, u, m, c = num_envs, profile.team.size, profile.team.muavs, profile.team.cuavs
+    slots, feats = graph_shape(profile)
     return StepOut(
         obs_muav=np.zeros((b, m, specs["muav"].size), np.float32),
         obs_cuav=np.zeros((b, c, specs["cuav"].size), np.float32),
-        graph=np.zeros((b, u, 2, N_NBR), np.float32), graph_mask=np.zeros((b, u, 2), bool),
+        graph=np.zeros((b, u, slots, feats), np.float32), graph_mask=np.zeros((b, u, slots), bool),
         reward=np.zeros((b, u)), terms=np.zeros((b, u, len(TERMS))),
         collected=np.zeros((b, m)), stored=np.zeros((b, c)), wasted=np.zeros((b, c)),
         target=np.full((b, c), -1, np.int64), collided=np.zeros((b, u), bool),
@@ -249,8 +252,10 @@ def _observe_env(s, b, p, op, dirs, out, w):
     m = p.n_muav
     u = s.pos.shape[1]
     batt = w.batt[b]
+    chg = w.chg[b]
     for j in range(m):
         batt[j] = s.e_rem[b, j] / p.battery_max
+        chg[j] = s.e_chg[b, j] / p.battery_max
     others_ok = w.ok[b]
     team_energy = w.team_energy[b]
     for j in range(m):
@@ -272,12 +277,12 @@ def _observe_env(s, b, p, op, dirs, out, w):
             energy[2] = s.e_con[b, j]
             s.target_poi[b, j] = encode_muav(
                 out.obs_muav[b, j], out.graph[b, j], out.graph_mask[b, j], op, s.lasers[b, j],
-                s.pos[b, j], s.vel[b, j], t, energy, s.pos[b], s.vel[b], batt, w.role, others_ok,
+                s.pos[b, j], s.vel[b, j], t, energy, s.pos[b], s.vel[b], batt, chg, w.role, others_ok,
                 s.poi_pos[b], s.poi_data[b], s.poi_on[b], s.visited[b], w.enc_f[b], w.enc_i[b])
         else:
             encode_cuav(
                 out.obs_cuav[b, j - m], out.graph[b, j], out.graph_mask[b, j], op, s.lasers[b, j],
-                s.pos[b, j], s.vel[b, j], t, s.pos[b], s.vel[b], batt, w.role, others_ok,
+                s.pos[b, j], s.vel[b, j], t, s.pos[b], s.vel[b], batt, chg, w.role, others_ok,
                 s.pos[b, :m], team_energy, s.alive[b, :m], s.visited[b], w.enc_f[b], w.enc_i[b])
 
 

@@ -39,7 +39,7 @@ def test_exploring_muav_heads_for_the_open_cells_weighted_centroid():
     cov = np.zeros(64)
     cov[1 * 8 + 3] = 1.0                                 # only cell ix=3, iy=1 (centre (7, 3)) is open
     o[..., spec.slice("coverage")] = cov
-    heading = pol._muav(o)
+    heading = pol._muav(o, obs.graph[:, :2])
     expected = np.array([6.5, 2.5]) / np.hypot(6.5, 2.5)
     assert np.allclose(heading, expected, atol=1e-9)
     # two open cells, centres (7, 3) at distance 6.96 and (1, 5) at distance 4.53 (offset (0.5, 4.5)):
@@ -49,7 +49,7 @@ def test_exploring_muav_heads_for_the_open_cells_weighted_centroid():
     d1, d2 = np.hypot(6.5, 2.5), np.hypot(0.5, 4.5)
     w1, w2 = (1 + d1) ** -3, (1 + d2) ** -3
     goal = (w1 * np.array([6.5, 2.5]) + w2 * np.array([0.5, 4.5])) / (w1 + w2)
-    assert np.allclose(pol._muav(o), goal / np.linalg.norm(goal), atol=1e-9)
+    assert np.allclose(pol._muav(o, obs.graph[:, :2]), goal / np.linalg.norm(goal), atol=1e-9)
 
 
 def test_the_cuav_leaves_a_half_full_muav_for_a_stranded_one_only_with_a_rescue_threshold():
@@ -65,7 +65,8 @@ def test_the_cuav_leaves_a_half_full_muav_for_a_stranded_one_only_with_a_rescue_
     team[0] = (0.45, 0.0, 0.5 / diag, 0.0, 0.5 / diag, 1.0)      # MUAV 0: in charging range, 45% full
     team[1] = (0.18, 0.0, 0.0, -6.0 / diag, 6.0 / diag, 1.0)     # MUAV 1: 6 units south, 18% left
     o[..., spec.slice("team")] = team.ravel()
-    stay = CoverPolicy(profile)._cuav(o)                          # the rule of the tables: keep charging MUAV 0,
-    rescue = CoverPolicy(profile, rescue_battery=0.25)._cuav(o)  # hovering by it; below 25% and out of range:
+    graph = obs.graph[:, 2:]
+    stay = CoverPolicy(profile)._cuav(o, graph)                          # the rule of the tables: keep charging MUAV 0,
+    rescue = CoverPolicy(profile, rescue_battery=0.25)._cuav(o, graph)  # hovering by it; below 25% and out of range:
     assert np.allclose(stay, 0.0, atol=1e-9)                      # MUAV 1 first, straight south
     assert np.allclose(rescue, [0.0, -1.0], atol=1e-9)

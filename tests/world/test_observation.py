@@ -72,7 +72,7 @@ def test_the_env_observations_have_the_spec_sizes(profile):
     obs = env.reset(seeds=[0, 1])
     assert obs.muav.shape == (2, 2, 148) and obs.cuav.shape == (2, 1, 117)
     assert obs.graph.shape == (2, 3, len(GRAPH_SLOTS), N_NBR) and obs.graph_mask.shape == (2, 3, 2)
-    assert env.obs_sizes == {"muav": 148, "cuav": 117}
+    assert env.obs_sizes == {"muav": 148, "cuav": 117, "slots": 2, "node": N_NBR}
     # the position block is (x / W, y / H) of the UAV itself
     pos = observation_specs(profile)["muav"].slice("position")
     np.testing.assert_allclose(obs.muav[:, :, pos], env.state.pos[:, :2] / 16.0, rtol=1e-6)
@@ -99,6 +99,7 @@ class Perception:
         self.o_pos = np.array([r[0:2] for r in rows], dtype=np.float64).reshape(-1, 2)
         self.o_vel = np.array([r[2:4] for r in rows], dtype=np.float64).reshape(-1, 2)
         self.o_batt = np.array([r[4] for r in rows], dtype=np.float64)
+        self.o_chg = np.zeros(len(rows))
         self.o_role = np.array([r[5] for r in rows], dtype=np.int64)
         self.o_ok = np.array([r[6] for r in rows], dtype=bool)
         # pois: (x, y, data, ok)
@@ -119,7 +120,7 @@ def encode_as_muav(profile, per):
     graph = np.full((2, N_NBR), np.nan, dtype=np.float32)
     mask = np.zeros(2, dtype=bool)
     nearest = encode_muav(out, graph, mask, obs_params(profile), per.laser, per.pos, per.vel, per.t,
-                          per.energy, per.o_pos, per.o_vel, per.o_batt, per.o_role, per.o_ok,
+                          per.energy, per.o_pos, per.o_vel, per.o_batt, per.o_chg, per.o_role, per.o_ok,
                           per.p_pos, per.p_data, per.p_ok, per.visited, per.scratch_f, per.scratch_i)
     return spec, out, graph, mask, nearest
 
@@ -130,7 +131,7 @@ def encode_as_cuav(profile, per, team_pos, team_energy, team_ok):
     graph = np.full((2, N_NBR), np.nan, dtype=np.float32)
     mask = np.zeros(2, dtype=bool)
     encode_cuav(out, graph, mask, obs_params(profile), per.laser, per.pos, per.vel, per.t,
-                per.o_pos, per.o_vel, per.o_batt, per.o_role, per.o_ok,
+                per.o_pos, per.o_vel, per.o_batt, per.o_chg, per.o_role, per.o_ok,
                 np.asarray(team_pos, dtype=np.float64), np.asarray(team_energy, dtype=np.float64),
                 np.asarray(team_ok, dtype=bool), per.visited, per.scratch_f, per.scratch_i)
     return spec, out, graph, mask
