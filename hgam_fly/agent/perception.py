@@ -368,8 +368,8 @@ class Perception:
 
     def observe(self, now_s: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The actor's input now: observation (D,) float32, local graph (S, Dn) float32 and its
-        mask (S,) bool (:func:`~hgam_fly.world.observation.graph_shape`) (views of internal buffers; copy to keep). ``now_s`` (vehicle clock, s):
-        predict team mates to this time (their Kalman filters' predictions, also left in
+        mask (S,) bool (:func:`~hgam_fly.world.observation.graph_shape`), views of internal buffers
+        (copy to keep). ``now_s`` (vehicle clock, s): predict team mates to this time (their Kalman filters' predictions, also left in
         ``pred_pos`` / ``pred_vel_unit_s``); None: their filters' latest states."""
         p = self.params
         if self.role == "muav":
@@ -389,7 +389,8 @@ class Perception:
             encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
                         self.t, self.energy,
                         pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
-                        self.mates_ok, self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f, self._scratch_i)
+                        self.mates_ok, self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f,
+                        self._scratch_i)
         else:
             encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
                         self.t,
