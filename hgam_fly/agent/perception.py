@@ -370,7 +370,8 @@ class Perception:
         """The actor's input now: observation (D,) float32, local graph (S, Dn) float32 and its
         mask (S,) bool (:func:`~hgam_fly.world.observation.graph_shape`), views of internal buffers
         (copy to keep). ``now_s`` (vehicle clock, s): predict team mates to this time (their
-        Kalman filters' predictions, also left in ``pred_pos`` / ``pred_vel_unit_s``); None: their filters' latest states."""
+        Kalman filters' predictions, also left in ``pred_pos`` / ``pred_vel_unit_s``); None: their
+        filters' latest states."""
         p = self.params
         if self.role == "muav":
             self.team_energy[self.index] = self.energy[:2]
