@@ -1,6 +1,7 @@
 """Policy names to policies: the one place where ``hgam``, ``greedy`` or a folder path is resolved.
 
     source = resolve("hgam", profile)       # what a name means (a baseline, an actor folder, a checkpoint)
+    profile = policy_profile("hgam", profile)   # in the observation layout the policy reads
     policy = make_policy("hgam", profile)   # a batch policy, (B, U, 2) headings, for eval and training
     default_policy(profile)                 # what ``sim``, ``fly`` and ``agent`` fly when none is named
 
@@ -61,6 +62,27 @@ def resolve(name: str, profile) -> PolicySource:
         f"learned ones by name when policies/{profile.name}-<name>/ is shipped, or by path to an exported folder "
         "or a training run."
     )
+
+
+def policy_profile(name: str, profile):
+    """``profile`` in the observation layout the policy ``name`` reads: the set layout for a
+    set-layout actor folder or training run, the profile itself otherwise. The worlds do not
+    depend on the layout, so policies on either layout fly the same episodes."""
+    import json
+
+    source = resolve(name, profile)
+    layout = None
+    if source.kind == "actors":
+        layout = json.loads((source.path / "manifest.json").read_text()).get("layout", "slots")
+    elif source.kind == "checkpoint":
+        run = source.path if source.path.is_dir() else source.path.parent
+        cfg_file = run / "config.json"
+        if cfg_file.is_file():
+            cfg = json.loads(cfg_file.read_text())
+            layout = cfg.get("layout") or ("set" if cfg.get("family") else None)
+    if layout is None or layout == profile.observation.layout:
+        return profile
+    return profile.with_layout(layout)
 
 
 def default_policy(profile) -> str:

@@ -31,7 +31,7 @@ import numpy as np
 from hgam_fly.errors import PolicyError
 from hgam_fly.profile import Profile
 from hgam_fly.registry import resolve
-from hgam_fly.world.observation import N_NBR, graph_shape, observation_specs
+from hgam_fly.world.observation import graph_shape, observation_specs
 
 OBS_ONLY_POLICIES = ("greedy", "greedy-cover", "random")
 
@@ -71,8 +71,8 @@ class OneWorldPolicy:
         self.env = _WorldOfOne(profile)
         self.muav = np.zeros((1, m, specs["muav"].size), np.float32)
         self.cuav = np.zeros((1, c, specs["cuav"].size), np.float32)
-        self.graph = np.zeros((1, m + c, 2, N_NBR), np.float32)
-        self.graph_mask = np.zeros((1, m + c, 2), bool)
+        self.graph = np.zeros((1, m + c, *graph_shape(profile)), np.float32)
+        self.graph_mask = np.zeros((1, m + c, graph_shape(profile)[0]), bool)
         self.alive = np.ones((1, m + c), bool)
         batch_policy.reset(self.env, np.arange(1))
 
@@ -135,9 +135,10 @@ class ExportedActorPolicy:
         shield = manifest.get("action", {}).get("shield")
         self.shield = None if shield is None else Shield.from_dict(shield)
         size = observation_specs(profile)[self.role].size
+        self._slots, self._feats = graph_shape(profile)
         self._obs = np.zeros((1, size), np.float32)
-        self._graph = np.zeros((1, 2, N_NBR), np.float32)
-        self._mask = np.zeros((1, 2), bool)
+        self._graph = np.zeros((1, self._slots, self._feats), np.float32)
+        self._mask = np.zeros((1, self._slots), bool)
         self._fast = None
         self.runs_on = "torch"
         if f"{self.role}.npz" in manifest.get("files", {}):
@@ -156,7 +157,7 @@ class ExportedActorPolicy:
         self._actor = load_actors(folder, profile).actors[self.role]
         # batch-of-one inputs; the tensors share these buffers' memory
         self._inputs = tuple(torch.from_numpy(x) for x in (self._obs, self._graph, self._mask))
-        self._fast = numpy_actor(self._actor, size, N_NBR)
+        self._fast = numpy_actor(self._actor, size, self._feats, slots=self._slots)
         self.runs_on = "torch" if self._fast is None else "numba (pt)"
 
     def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -32,20 +32,24 @@ PAPER_TABLES = {
 def cmd_eval(args: argparse.Namespace) -> int:
     from hgam_fly.evaluation.runner import evaluate
     from hgam_fly.profile import load_profile
-    from hgam_fly.registry import make_policy
+    from hgam_fly.registry import make_policy, policy_profile
 
-    profile = load_profile(args.profile, team=args.uavs, view=args.view)
     names = [n.strip() for n in args.policy.split(",") if n.strip()]
     if not names:
         raise PolicyError("--policy names no policy: give one or more names, e.g. --policy hgam,greedy.")
-    policies = [make_policy(n, profile) for n in names]  # fail on a bad name before running
+    if args.family:
+        return _eval_family(args, names)
+    profile = load_profile(args.profile, team=args.uavs, view=args.view, layout=args.layout)
+    # each policy on the observation layout it reads (the same worlds either way)
+    profiles = [policy_profile(n, profile) for n in names]
+    policies = [make_policy(n, p) for n, p in zip(names, profiles, strict=True)]  # fail on a bad name first
     results = {}
     started = time.perf_counter()
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), console=console, transient=False) as bar:
-        for name, policy in zip(names, policies, strict=True):
+        for name, policy, own in zip(names, policies, profiles, strict=True):
             task = bar.add_task(f"{name:>8} on {profile.name}", total=args.episodes)
-            results[name] = evaluate(profile, policy, args.episodes, seed=args.seed, batch=args.batch,
+            results[name] = evaluate(own, policy, args.episodes, seed=args.seed, batch=args.batch,
                                      progress=lambda n, t=task: bar.update(t, completed=n), motion=args.motion)
     wall = time.perf_counter() - started
 
@@ -91,6 +95,47 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval_family(args: argparse.Namespace, names: list[str]) -> int:
+    """``eval --family F``: episode s flies the family mission drawn from s, every policy the same."""
+    from hgam_fly.env.family import FamilyPolicy
+    from hgam_fly.evaluation.runner import evaluate_family
+    from hgam_fly.family import load_family
+    from hgam_fly.registry import BASELINES, make_policy
+
+    family = load_family(args.family)
+    padded = family.padded_profile()
+    policies = [FamilyPolicy(lambda p, n=n: make_policy(n, p), name=n) if n in BASELINES else make_policy(n, padded)
+                for n in names]
+    results = {}
+    started = time.perf_counter()
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), console=console, transient=False) as bar:
+        for name, policy in zip(names, policies, strict=True):
+            task = bar.add_task(f"{name:>8} on family {family.name}", total=args.episodes)
+            results[name] = evaluate_family(family, policy, args.episodes, seed=args.seed, batch=args.batch,
+                                            progress=lambda n, t=task: bar.update(t, completed=n))
+    wall = time.perf_counter() - started
+    table = Table(title=f"family {family.name} (teams up to {family.max_team}): {args.episodes} missions, "
+                        f"seeds {args.seed}..{args.seed + args.episodes - 1}, mean ± 95% interval")
+    table.add_column("metric ↑")
+    for name in names:
+        table.add_column(name, justify="right")
+    for key, label in METRIC_LABELS.items():
+        table.add_row(label, *[fmt_stat(results[n].summary[key]) for n in names])
+    table.add_row("ended by collision / depletion",
+                  *[f"{results[n].extra['collisions']:.0f} / {results[n].extra['depletions']:.0f}" for n in names])
+    out.print(table)
+    console.print(f"evaluated in {wall:.1f} s")
+    if args.json:
+        save_json(args.json, {
+            "family": family.name, "episodes": args.episodes, "seed": args.seed, "wall_s": round(wall, 3),
+            "results": {n: {**{k: {"mean": r.summary[k]["mean"], "ci95": r.summary[k]["ci95"]} for k in METRIC_LABELS},
+                            "mean_length": r.extra["mean_length"], "collisions": r.extra["collisions"],
+                            "depletions": r.extra["depletions"]} for n, r in results.items()},
+        })
+    return 0
+
+
 def add_commands(sub) -> None:
     ev = sub.add_parser("eval", help="evaluate policies over seeded episodes (the paper's tables)")
     ev.add_argument("--profile", default="paper-2m1c", help="shipped profile name or path to a YAML file")
@@ -99,6 +144,12 @@ def add_commands(sub) -> None:
     ev.add_argument("--seed", type=nonneg_int, default=0, help="first episode seed; episode i uses seed+i")
     ev.add_argument("--view", choices=("local", "global"), default=None, help="override the profile's view")
     ev.add_argument("--uavs", type=team, default=None, metavar="TEAM", help="team override, e.g. 2m1c or 4m2c")
+    ev.add_argument("--layout", choices=("slots", "set"), default=None,
+                    help="observation layout of the baselines (default: the profile's; learned policies always read "
+                         "their own): set lets every UAV in view count, whatever the team")
+    ev.add_argument("--family", default=None, metavar="NAME|FILE",
+                    help="evaluate on a mission family instead of one profile: episode s flies the mission drawn "
+                         "from seed s")
     ev.add_argument("--batch", type=positive_int, default=100, help="episodes run side by side")
     ev.add_argument("--motion", choices=("kinematic", "multirotor"), default="kinematic",
                     help="motion model: the paper's fixed steps, or the simulator's multirotor dynamics")

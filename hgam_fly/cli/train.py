@@ -143,7 +143,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_export(args: argparse.Namespace) -> int:
     from hgam_fly.learning.export import export_actors
 
-    manifest = export_actors(args.checkpoint, args.out, profile_name=args.profile, parity_samples=args.samples)
+    manifest = export_actors(args.checkpoint, args.out, profile_name=args.profile, parity_samples=args.samples,
+                             max_uavs=args.max_uavs)
     out.print(f"exported {', '.join(manifest['files'])} and manifest.json to {args.out}")
     out.print(f"parity: max |eager - scripted| = {manifest['parity_max_abs_diff']:.2e} over "
               f"{manifest['parity_samples']} recorded observations (tolerance 1e-05)")
@@ -222,6 +223,9 @@ def add_commands(sub) -> None:
     ex.add_argument("--out", required=True, help="folder to write muav.pt, cuav.pt, manifest.json")
     ex.add_argument("--profile", default=None, help="profile (default: the run's)")
     ex.add_argument("--samples", type=positive_int, default=10_000, help="recorded observations for the parity check")
+    ex.add_argument("--max-uavs", type=positive_int, default=12,
+                    help="the largest team a set-layout policy is exported for (recorded in the manifest; a larger "
+                         "team is refused)")
     ex.set_defaults(func=cmd_export)
 
     cu = sub.add_parser("curves", help="training curves of run folders (C, episode length, reward; paper Fig. 6)")

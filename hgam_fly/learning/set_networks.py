@@ -49,6 +49,7 @@ class SetActor(nn.Module):
         if neighbours == "flat" and slots < 1:
             raise ValueError("the flat neighbour encoder needs the number of node slots")
         self.role = role
+        self.type_at = NODE_IS_MUAV          # the node's role one-hot: features type_at, type_at + 1
         self.kind = ACTOR_NEIGHBOURS.index(neighbours)
         self.slots = slots
         self.self_enc = mlp([obs_dim, hidden, hidden])
@@ -67,7 +68,7 @@ class SetActor(nn.Module):
         elif self.kind == 2:                                                         # flat
             g = self.flat((nodes * mask.unsqueeze(-1).to(nodes.dtype)).flatten(1))
         else:
-            types = nodes[:, :, NODE_IS_MUAV : NODE_IS_CUAV + 1]                     # (B, S, 2) one-hot
+            types = nodes[:, :, self.type_at : self.type_at + 2]                     # (B, S, 2) one-hot
             h_v = self.node_enc(nodes) + types @ self.type_emb                       # (B, S, H)
             wh_v = self.w(h_v)
             maskf = mask.to(h_v.dtype).unsqueeze(-1)

@@ -51,7 +51,18 @@ def check_manifest(manifest: dict, profile, where: Path) -> None:
     """Raise PolicyError naming the first field of ``manifest`` that does not fit ``profile``."""
     if manifest.get("format") != MANIFEST_FORMAT:
         raise PolicyError(f"{where}: manifest format {manifest.get('format')!r} is not {MANIFEST_FORMAT!r}.")
-    if manifest.get("team") != str(profile.team):
+    layout = manifest.get("layout", "slots")
+    if layout != profile.observation.layout:
+        raise PolicyError(f"{where}: the actors read the {layout} observation layout, the profile "
+                          f"{profile.name!r} is in the {profile.observation.layout} layout; load the profile with "
+                          f"layout={layout!r} (policy_profile() does).")
+    if layout == "set":
+        biggest = int(manifest.get("max_uavs", 0))
+        if profile.team.size > biggest:
+            raise PolicyError(f"{where}: the team {profile.team} has {profile.team.size} UAVs, more than the "
+                              f"{biggest} these actors were exported for (manifest max_uavs); re-export with a "
+                              "larger --max-uavs.")
+    elif manifest.get("team") != str(profile.team):
         raise PolicyError(f"{where}: the actors were trained for team {manifest.get('team')}, "
                           f"the profile {profile.name!r} flies {profile.team}; pass a matching --profile or --uavs.")
     if manifest.get("view") != profile.observation.view:
@@ -154,12 +165,25 @@ def load_actors(folder: str | Path, profile) -> ExportedActors:
     return ExportedActors(folder, manifest, actors)
 
 
+GENERALIST = "generalist"    # policies/generalist-<algo>/: the set-layout policy for any profile and team
+
+
+def manifest_fits_team(manifest: dict, profile) -> bool:
+    """Whether an exported policy's manifest can fly ``profile``'s team: the same team in the
+    slots layout; up to its ``max_uavs`` in the set layout."""
+    if manifest.get("layout", "slots") == "set":
+        return profile.team.size <= int(manifest.get("max_uavs", 0))
+    return manifest.get("team") == str(profile.team)
+
+
 def shipped_policy_dir(name: str, profile) -> Path | None:
     """The shipped folder for a policy name (``hgam``) and a profile, or None.
 
-    Layout: ``policies/<profile name>-<algo>/``, e.g. ``policies/paper-2m1c-hgam/``; a local profile
-    switched to global view (``--view global``) looks in ``policies/<profile name>-global-<algo>/``
-    first.
+    Layout: ``policies/<profile name>-<algo>/`` (a specialist, e.g. ``policies/paper-2m1c-hgam/``;
+    a local profile switched to global view looks in ``policies/<profile name>-global-<algo>/``
+    first) when it flies the profile's team; else the generalist ``policies/generalist-<algo>/``
+    when its manifest takes the team and the view; else the specialist anyway (whose check then
+    says what does not fit).
     """
     try:
         root = resource_dir("policies")
@@ -168,10 +192,16 @@ def shipped_policy_dir(name: str, profile) -> Path | None:
     names = [f"{profile.name}-{name}"]
     if profile.observation.view == "global" and not profile.name.endswith("-global"):
         names.insert(0, f"{profile.name}-global-{name}")   # `--view global` on a local profile
-    for folder in names:
-        if (root / folder / "manifest.json").is_file():
-            return root / folder
-    return None
+    found = [root / folder for folder in names if (root / folder / "manifest.json").is_file()]
+    for folder in found:
+        if manifest_fits_team(json.loads((folder / "manifest.json").read_text()), profile):
+            return folder
+    general = root / f"{GENERALIST}-{name}"
+    if (general / "manifest.json").is_file():
+        manifest = json.loads((general / "manifest.json").read_text())
+        if manifest_fits_team(manifest, profile) and manifest.get("view") == profile.observation.view:
+            return general
+    return found[0] if found else None
 
 
 class ActorPolicy:
@@ -189,12 +219,13 @@ class ActorPolicy:
         b = obs.muav.shape[0]
         out = np.zeros((b, self.m + self.c, 2))
         m = self.m
+        s, dn = obs.graph.shape[2], obs.graph.shape[3]
         out[:, :m] = self.bundle.act_role(
-            "muav", obs.muav.reshape(b * m, -1), obs.graph[:, :m].reshape(b * m, 2, -1),
-            obs.graph_mask[:, :m].reshape(b * m, 2)).reshape(b, m, 2)
+            "muav", obs.muav.reshape(b * m, -1), obs.graph[:, :m].reshape(b * m, s, dn),
+            obs.graph_mask[:, :m].reshape(b * m, s)).reshape(b, m, 2)
         if self.c:
             c = self.c
             out[:, m:] = self.bundle.act_role(
-                "cuav", obs.cuav.reshape(b * c, -1), obs.graph[:, m:].reshape(b * c, 2, -1),
-                obs.graph_mask[:, m:].reshape(b * c, 2)).reshape(b, c, 2)
+                "cuav", obs.cuav.reshape(b * c, -1), obs.graph[:, m:].reshape(b * c, s, dn),
+                obs.graph_mask[:, m:].reshape(b * c, s)).reshape(b, c, 2)
         return out

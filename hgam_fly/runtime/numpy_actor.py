@@ -9,7 +9,10 @@ file's ``state_dict``) with a few small matrix products:
   embeddings, one dense attention over (self, closest MUAV, closest CUAV) with the absent ones
   masked, an MLP head, tanh;
 - MADDPG actor (``MlpActor``): an MLP with tanh;
-- MAAC actor (``GaussianActor``): the trunk and the mean, tanh (the deterministic action).
+- MAAC actor (``GaussianActor``): the trunk and the mean, tanh (the deterministic action);
+- set actor (:class:`hgam_fly.learning.set_networks.SetActor`, the set layout): its own encoder,
+  each present node through the node encoder plus its type embedding, attention over itself and
+  the present nodes (or their mean, or none), the head, tanh; any number of node slots.
 
 :func:`numpy_actor` recognises the architecture from the weight names and checks itself against
 the TorchScript module on random inputs; it returns None (use torch) when it does not know the
@@ -153,6 +156,107 @@ def _hgam(w: dict[str, np.ndarray], role: int) -> Callable:
     return forward
 
 
+@njit(cache=True)
+def _set_one(obs, nodes, mask, w, role, kind, out):
+    """Set actor (:class:`hgam_fly.learning.set_networks.SetActor`) for one UAV: obs (D,), nodes
+    (S, Dn), mask (S,) -> out (2,); ``kind`` 0 attention, 1 mean, 3 none. ``w``: the weights in
+    the order of :data:`_SET_KEYS`."""
+    (s0w, s0b, s2w, s2b, n0w, n0b, n2w, n2b, emb, gw, a_src, a_dst, h0w, h0b, h2w, h2b) = w
+    hid = s0w.shape[0]
+    tmp = np.empty(hid, np.float32)
+    h_self = np.empty(hid, np.float32)
+    _dense(obs, s0w, s0b, 0.01, tmp)
+    _dense(tmp, s2w, s2b, 1.0, h_self)
+    for j in range(hid):
+        h_self[j] += emb[role, j]
+    g = np.zeros(hid, np.float32)
+    if kind != 3:
+        n_slots = nodes.shape[0]
+        zero = np.zeros(hid, np.float32)
+        wh_self = np.empty(hid, np.float32)
+        _dense(h_self, gw, zero, 1.0, wh_self)
+        wh = np.zeros((n_slots, hid), np.float32)
+        hv = np.empty(hid, np.float32)
+        count = 0
+        for s in range(n_slots):
+            if not mask[s]:
+                continue
+            count += 1
+            _dense(nodes[s], n0w, n0b, 0.01, tmp)
+            _dense(tmp, n2w, n2b, 1.0, hv)
+            for j in range(hid):
+                hv[j] += nodes[s, 8] * emb[0, j] + nodes[s, 9] * emb[1, j]
+            _dense(hv, gw, zero, 1.0, wh[s])
+        if kind == 1:
+            if count > 0:
+                for s in range(n_slots):
+                    if mask[s]:
+                        for j in range(hid):
+                            g[j] += wh[s, j]
+                for j in range(hid):
+                    g[j] /= count
+        else:
+            dst = np.float32(0.0)
+            src = np.float32(0.0)
+            for j in range(hid):
+                dst += wh_self[j] * a_dst[j]
+                src += wh_self[j] * a_src[j]
+            e_self = dst + src
+            e_self = e_self if e_self > 0 else np.float32(0.2) * e_self
+            e = np.full(n_slots, -np.inf, np.float32)
+            top = e_self
+            for s in range(n_slots):
+                if mask[s]:
+                    v = dst
+                    for j in range(hid):
+                        v += wh[s, j] * a_src[j]
+                    e[s] = v if v > 0 else np.float32(0.2) * v
+                    top = max(top, e[s])
+            a_self = np.exp(e_self - top)
+            total = a_self
+            for s in range(n_slots):
+                if mask[s]:
+                    e[s] = np.exp(e[s] - top)
+                    total += e[s]
+                else:
+                    e[s] = 0.0
+            for j in range(hid):
+                acc = a_self / total * wh_self[j]
+                for s in range(n_slots):
+                    acc += e[s] / total * wh[s, j]
+                g[j] = acc
+    cat = np.empty(2 * hid, np.float32)
+    for j in range(hid):
+        cat[j] = h_self[j]
+        cat[hid + j] = g[j]
+    _dense(cat, h0w, h0b, 0.01, tmp)
+    _dense(tmp, h2w, h2b, 1.0, out)
+    for j in range(2):
+        out[j] = np.tanh(out[j])
+
+
+_SET_KEYS = ("self_enc.0.weight", "self_enc.0.bias", "self_enc.2.weight", "self_enc.2.bias",
+             "node_enc.0.weight", "node_enc.0.bias", "node_enc.2.weight", "node_enc.2.bias",
+             "type_emb", "w.weight", "a_src", "a_dst",
+             "head.0.weight", "head.0.bias", "head.2.weight", "head.2.bias")
+
+
+def _set_numba(w: dict[str, np.ndarray], role: int, kind: int) -> Callable | None:
+    if kind == 2:            # the flat (MADDPG) set actor: torch only
+        return None
+    weights = tuple(np.ascontiguousarray(w[k]) for k in _SET_KEYS)
+    out = np.empty(2, np.float32)
+
+    def forward(obs: np.ndarray, nbr: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        res = np.empty((len(obs), 2), np.float32)
+        for k in range(len(obs)):
+            _set_one(np.ascontiguousarray(obs[k], np.float32), np.ascontiguousarray(nbr[k], np.float32),
+                     np.ascontiguousarray(mask[k]), weights, role, kind, out)
+            res[k] = out
+        return res
+    return forward
+
+
 def _mlp_actor(w: dict[str, np.ndarray]) -> Callable:
     def forward(obs, nbr, mask):
         return np.tanh(_mlp(w, "net", (0, 2, 4), obs))
@@ -166,8 +270,11 @@ def _gaussian_mean(w: dict[str, np.ndarray]) -> Callable:
     return forward
 
 
-def _forward_for(w: dict[str, np.ndarray], role: int) -> Callable | None:
-    """The numpy/numba forward for weights ``w`` (state_dict names), None for an unknown architecture."""
+def _forward_for(w: dict[str, np.ndarray], role: int, kind: int = 0) -> Callable | None:
+    """The numpy/numba forward for weights ``w`` (state_dict names; ``kind`` the set actor's
+    neighbour encoder), None for an unknown architecture."""
+    if "node_enc.0.weight" in w:
+        return _set_numba(w, role, kind)
     if "gat.w.weight" in w:
         return _hgam_numba(w, role)
     if "net.4.weight" in w:
@@ -177,7 +284,7 @@ def _forward_for(w: dict[str, np.ndarray], role: int) -> Callable | None:
     return None
 
 
-def _reference(module, obs_dim: int, nbr_dim: int, seed: int) -> tuple[np.ndarray, ...]:
+def _reference(module, obs_dim: int, nbr_dim: int, seed: int, slots: int = 2) -> tuple[np.ndarray, ...]:
     """64 random inputs and the TorchScript module's outputs for them, computed in float64 (a
     copy of the module): the function both float32 forwards approximate. (Torch's own float32
     result lies up to ~2e-5 from it on these inputs; the numba forward, summing in float64,
@@ -188,8 +295,8 @@ def _reference(module, obs_dim: int, nbr_dim: int, seed: int) -> tuple[np.ndarra
 
     rng = np.random.default_rng(seed)
     obs = rng.uniform(0, 1, (64, obs_dim)).astype(np.float32)
-    nbr = rng.uniform(-1, 1, (64, 2, nbr_dim)).astype(np.float32)
-    mask = rng.random((64, 2)) < 0.5
+    nbr = rng.uniform(-1, 1, (64, slots, nbr_dim)).astype(np.float32)
+    mask = rng.random((64, slots)) < 0.5
     exact = copy.deepcopy(module).double()
     with torch.no_grad():
         ref = exact(torch.from_numpy(obs).double(), torch.from_numpy(nbr).double(), torch.from_numpy(mask)).numpy()
@@ -208,35 +315,35 @@ def _checked(forward: Callable | None, obs, nbr, mask, ref) -> Callable | None:
     return forward
 
 
-def _weights(module) -> tuple[dict[str, np.ndarray], int]:
+def _weights(module) -> tuple[dict[str, np.ndarray], int, int]:
     w = {k: v.detach().cpu().numpy().astype(np.float32) for k, v in module.state_dict().items()}
-    return w, int(getattr(module, "role", 0))
+    return w, int(getattr(module, "role", 0)), int(getattr(module, "kind", 0))
 
 
-def numpy_actor(module, obs_dim: int, nbr_dim: int, seed: int = 0) -> Callable | None:
+def numpy_actor(module, obs_dim: int, nbr_dim: int, seed: int = 0, slots: int = 2) -> Callable | None:
     """A numpy forward equal to the TorchScript ``module`` (within PARITY_TOLERANCE of its float64
-    outputs on random inputs, float32 weights), or None when the architecture is unknown or the
-    check fails."""
-    w, role = _weights(module)
-    return _checked(_forward_for(w, role), *_reference(module, obs_dim, nbr_dim, seed))
+    outputs on random inputs of ``slots`` neighbour slots, float32 weights), or None when the
+    architecture is unknown or the check fails."""
+    w, role, kind = _weights(module)
+    return _checked(_forward_for(w, role, kind), *_reference(module, obs_dim, nbr_dim, seed, slots))
 
 
 _WEIGHT = "weight:"   # npz key prefix of a state_dict entry
 
 
-def write_numpy_actor(module, path: str | Path, obs_dim: int, nbr_dim: int, seed: int = 0) -> bool:
+def write_numpy_actor(module, path: str | Path, obs_dim: int, nbr_dim: int, seed: int = 0, slots: int = 2) -> bool:
     """Write the TorchScript ``module``'s weights and 64 reference inputs with its outputs to
     ``path`` (an .npz, written to a temporary name and moved into place), for
     :func:`load_numpy_actor`; False (nothing written) when the numpy forward does not know the
     architecture or does not reproduce the module within PARITY_TOLERANCE."""
-    w, role = _weights(module)
-    obs, nbr, mask, ref = _reference(module, obs_dim, nbr_dim, seed)
-    if _checked(_forward_for(w, role), obs, nbr, mask, ref) is None:
+    w, role, kind = _weights(module)
+    obs, nbr, mask, ref = _reference(module, obs_dim, nbr_dim, seed, slots)
+    if _checked(_forward_for(w, role, kind), obs, nbr, mask, ref) is None:
         return False
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.npz")
-    np.savez(tmp, role=np.int64(role), check_obs=obs, check_nbr=nbr, check_mask=mask, check_out=ref,
-             **{_WEIGHT + k: v for k, v in w.items()})
+    np.savez(tmp, role=np.int64(role), kind=np.int64(kind), check_obs=obs, check_nbr=nbr, check_mask=mask,
+             check_out=ref, **{_WEIGHT + k: v for k, v in w.items()})
     os.replace(tmp, path)
     return True
 
@@ -247,5 +354,6 @@ def load_numpy_actor(path: str | Path) -> Callable | None:
     with np.load(path) as data:
         w = {k[len(_WEIGHT):]: np.ascontiguousarray(data[k]) for k in data.files if k.startswith(_WEIGHT)}
         role = int(data["role"])
+        kind = int(data["kind"]) if "kind" in data.files else 0
         check = (data["check_obs"], data["check_nbr"], data["check_mask"], data["check_out"])
-    return _checked(_forward_for(w, role), *check)
+    return _checked(_forward_for(w, role, kind), *check)
