@@ -11,7 +11,8 @@ A family file (YAML, validated like a profile; every error names the file and th
 - ``pois.count``, ``obstacles.cylinders`` / ``obstacles.boxes`` counts, ``workspace.side`` (the
   square workspace's side, units; the start base stays in its corner): ranges drawn uniformly;
 - ``events``: each kind independently, with its ``probability`` per mission and its ``step``
-  range (and ``count`` of new PoIs, ``size`` of the pop-up obstacle).
+  range (and ``count`` of new PoIs, ``size`` of the pop-up obstacle, ``speed``/``gust``/``duration``
+  of the wind, in a direction drawn per mission, ``duration`` of a team-link dropout).
 
 Every draw uses the set observation layout, so each UAV's observation has the same layout for
 every team and world of the family and one actor fits them all. Worlds of a batch are padded to
@@ -135,10 +136,26 @@ class UavLostDraw(_Strict):
     role: Literal["muav", "cuav", "any"] = "muav"
 
 
+class WindDraw(_Strict):
+    probability: Annotated[float, Field(ge=0.0, le=1.0)]
+    step: IntRange
+    speed: FloatRange                 # units per step (a full step is uav.step_length)
+    gust: FloatRange = FloatRange(lo=0.0, hi=0.0)
+    duration: IntRange | None = None  # None: to the end of the mission
+
+
+class LinkDropoutDraw(_Strict):
+    probability: Annotated[float, Field(ge=0.0, le=1.0)]
+    step: IntRange
+    duration: IntRange
+
+
 class EventDraws(_Strict):
     new_pois: NewPoisDraw | None = None
     obstacle: ObstacleDraw | None = None
     uav_lost: UavLostDraw | None = None
+    wind: WindDraw | None = None
+    link_dropout: LinkDropoutDraw | None = None
 
 
 class Family(_Strict):
@@ -193,6 +210,13 @@ class Family(_Strict):
             if not (role == "muav" and m == 1):
                 events.append({"kind": "uav_lost", "step": ev.uav_lost.step.draw(rng),
                                "uav": f"{role}_{int(rng.integers(0, n))}"})
+        if ev.wind is not None and rng.random() < ev.wind.probability:
+            events.append({"kind": "wind", "step": ev.wind.step.draw(rng), "speed": ev.wind.speed.draw(rng),
+                           "direction_deg": float(rng.uniform(0.0, 360.0)), "gust": ev.wind.gust.draw(rng),
+                           "duration": None if ev.wind.duration is None else ev.wind.duration.draw(rng)})
+        if ev.link_dropout is not None and rng.random() < ev.link_dropout.probability:
+            events.append({"kind": "link_dropout", "step": ev.link_dropout.step.draw(rng),
+                           "duration": ev.link_dropout.duration.draw(rng)})
         data["events"] = tuple(sorted(events, key=lambda e: e["step"]))
         data["name"] = f"{self.name}-{m}m{c}c"
         return _revalidate(base, data)

@@ -246,8 +246,33 @@ class UavLostEvent(_Strict):
     uav: Annotated[str, Field(pattern=r"^(muav|cuav)_\d+$")]
 
 
-Event = Annotated[NewPoisEvent | ObstacleEvent | UavLostEvent, Field(discriminator="kind")]
-EVENT_KINDS = ("new_pois", "obstacle", "uav_lost")
+class WindEvent(_Strict):
+    """From ``step`` on (for ``duration`` steps, None: to the end) every UAV's kinematic step drifts
+    by a wind of ``speed`` units per step towards ``direction_deg`` (world angle; None: drawn per
+    episode), plus a gust: an Ornstein-Uhlenbeck velocity of ``gust`` units per step (its standard
+    deviation) and a correlation time of ``gust_steps`` steps. The drift costs no energy."""
+
+    kind: Literal["wind"]
+    step: Annotated[int, Field(ge=1)]
+    speed: NonNegFloat
+    direction_deg: float | None = None
+    gust: NonNegFloat = 0.0
+    gust_steps: PositiveFloat = 20.0
+    duration: Annotated[int, Field(ge=1)] | None = None
+
+
+class LinkDropoutEvent(_Strict):
+    """From ``step`` for ``duration`` steps the team link carries nothing: every UAV knows its mates
+    (positions, velocities, energy) as they were when the link dropped."""
+
+    kind: Literal["link_dropout"]
+    step: Annotated[int, Field(ge=1)]
+    duration: Annotated[int, Field(ge=1)]
+
+
+Event = Annotated[NewPoisEvent | ObstacleEvent | UavLostEvent | WindEvent | LinkDropoutEvent,
+                  Field(discriminator="kind")]
+EVENT_KINDS = ("new_pois", "obstacle", "uav_lost", "wind", "link_dropout")
 
 
 class Profile(_Strict):

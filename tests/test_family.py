@@ -18,6 +18,8 @@ workspace: {side: [12.0, 14.0]}
 events:
   new_pois: {probability: 1.0, step: [50, 60], count: [5, 5]}
   uav_lost: {probability: 1.0, step: [100, 200], role: cuav}
+  wind: {probability: 1.0, step: [1, 10], speed: [0.01, 0.02], gust: 0.005}
+  link_dropout: {probability: 1.0, step: [300, 310], duration: [20, 40]}
 """
 
 
@@ -43,9 +45,12 @@ def test_draws_stay_in_their_ranges_and_repeat_with_the_seed(tmp_path):
         assert 12.0 <= p.world.size[0] == p.world.size[1] <= 14.0
         assert p.observation.layout == "set"
         kinds = [e.kind for e in p.events]
-        assert kinds == ["new_pois", "uav_lost"]                      # probability 1, in step order
-        assert p.events[0].count == 5 and 50 <= p.events[0].step <= 60
-        assert p.events[1].uav.startswith("cuav_") and int(p.events[1].uav[5:]) < p.team.cuavs
+        assert kinds == ["wind", "new_pois", "uav_lost", "link_dropout"]      # probability 1, in step order
+        wind, drop = p.events[0], p.events[3]
+        assert 0.01 <= wind.speed <= 0.02 and wind.gust == 0.005 and wind.duration is None
+        assert 0.0 <= wind.direction_deg < 360.0 and 20 <= drop.duration <= 40
+        assert p.events[1].count == 5 and 50 <= p.events[1].step <= 60
+        assert p.events[2].uav.startswith("cuav_") and int(p.events[2].uav[5:]) < p.team.cuavs
     assert len({str(p.team) for p in draws}) == 6                      # every team of the ranges came up
     again = family.draw(np.random.default_rng(7))
     assert again.model_dump() == draws[7].model_dump()

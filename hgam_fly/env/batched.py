@@ -26,7 +26,7 @@ import numpy as np
 
 from hgam_fly.dynamics.motion import check_actions, make_motion
 from hgam_fly.errors import EnvUsageError
-from hgam_fly.profile import NewPoisEvent, ObstacleEvent, Profile, UavLostEvent
+from hgam_fly.profile import LinkDropoutEvent, NewPoisEvent, ObstacleEvent, Profile, UavLostEvent, WindEvent
 from hgam_fly.world.layout import (
     episode_rng,
     points_clearance,
@@ -117,6 +117,14 @@ class BatchedEnv:
         self._done = np.ones(num_envs, bool)
         self._returns = np.zeros((num_envs, self.n_uav))
         self._all = np.arange(num_envs, dtype=np.int64)
+        # wind (events): mean drift (B, 2) units per step until step _wind_until, plus a gust (B, 2)
+        # that relaxes over _gust_steps with stationary std _gust_std; only the kinematic step drifts
+        self._wind = np.zeros((num_envs, 2))
+        self._gust = np.zeros((num_envs, 2))
+        self._gust_std = np.zeros(num_envs)
+        self._gust_steps = np.ones(num_envs)
+        self._wind_until = np.zeros(num_envs, np.int64)
+        self._drifts = motion == "kinematic"
 
     # --- public API --------------------------------------------------------------------
     def reset(self, seeds: list[int] | np.ndarray | None = None) -> Observation | None:
@@ -145,6 +153,8 @@ class BatchedEnv:
         self._apply_events(envs)
         prev = s.pos.copy()
         moved = self.motion.move(s, actions, envs)
+        if self._drifts:
+            self._blow(envs)
         if self.observe:
             step_worlds(s, prev, moved, self.world.rules, self.world.obs, self.world.dirs, envs, self.out,
                         self.scratch)
@@ -269,6 +279,9 @@ class BatchedEnv:
         s.n_hist[b] = 0
         s.target_poi[b] = -1
         s.visited[b] = False
+        s.link_until[b] = 0
+        self._wind_until[b] = 0
+        self._gust[b] = 0.0
         mark_visited(s.visited[b], lay.start[: self.n_muav], np.ones(self.n_muav, bool), *p.world.size[:2])
         self._returns[b] = 0.0
 
@@ -292,6 +305,33 @@ class BatchedEnv:
             s.vel[b, j] = 0.0
         elif isinstance(event, ObstacleEvent):
             self._place_obstacle(b, event)
+        elif isinstance(event, WindEvent):
+            angle = (np.deg2rad(event.direction_deg) if event.direction_deg is not None
+                     else self._rngs[b].uniform(0.0, 2.0 * np.pi))
+            self._wind[b] = event.speed * np.array([np.cos(angle), np.sin(angle)])
+            self._gust[b] = 0.0
+            self._gust_std[b], self._gust_steps[b] = event.gust, event.gust_steps
+            self._wind_until[b] = np.iinfo(np.int64).max if event.duration is None else event.step + event.duration
+        elif isinstance(event, LinkDropoutEvent):
+            s.link_until[b] = event.step + event.duration
+            s.stale_pos[b], s.stale_vel[b] = s.pos[b], s.vel[b]
+            s.stale_rem[b], s.stale_chg[b] = s.e_rem[b], s.e_chg[b]
+
+    def _blow(self, envs: np.ndarray) -> None:
+        """The wind's drift on this step's kinematic moves: mean plus gust, on every alive UAV of the
+        worlds in ``envs`` where it blows (step numbers as the events': the step being taken)."""
+        s = self.state
+        step = s.t + 1
+        for b in envs[(step[envs] < self._wind_until[envs]) & (self._wind_until[envs] > 0)]:
+            drift = self._wind[b] + self._gust[b]
+            alive = s.alive[b]
+            s.pos[b, alive] += drift
+            s.vel[b, alive] += drift
+            if self._gust_std[b] > 0:
+                # Ornstein-Uhlenbeck: relaxes over gust_steps, stationary std gust_std
+                k = 1.0 / self._gust_steps[b]
+                noise = self._rngs[b].standard_normal(2)
+                self._gust[b] += -k * self._gust[b] + self._gust_std[b] * np.sqrt(2.0 * k) * noise
 
     def _place_obstacle(self, b: int, event: ObstacleEvent) -> None:
         s, p = self.state, self.profile

@@ -150,6 +150,12 @@ class WorldState(NamedTuple):
     target_poi: np.ndarray   # (B, M) int64, nearest PoI with data in view at the last observation
     lasers: np.ndarray       # (B, U, N) laser ranges at the last observation
     visited: np.ndarray      # (B, G, G) bool, coverage cells [ix, iy] some MUAV has been in
+    # a team-link dropout (event): until step link_until every UAV knows its mates as they were
+    link_until: np.ndarray   # (B,) int64, 0: the link is up
+    stale_pos: np.ndarray    # (B, U, 2) positions when the link dropped
+    stale_vel: np.ndarray    # (B, U, 2)
+    stale_rem: np.ndarray    # (B, M) remaining energy
+    stale_chg: np.ndarray    # (B, M) charged energy
 
 
 class StepOut(NamedTuple):
@@ -190,6 +196,8 @@ def allocate_state(profile: Profile, num_envs: int) -> WorldState:
         hist=np.zeros((b, m, w, 2), f), n_hist=np.zeros(b, i), target_poi=np.full((b, m), -1, i),
         lasers=np.zeros((b, u, n), f),
         visited=np.zeros((b, profile.observation.coverage_grid, profile.observation.coverage_grid), bool),
+        link_until=np.zeros(b, i), stale_pos=np.zeros((b, u, 2), f), stale_vel=np.zeros((b, u, 2), f),
+        stale_rem=np.zeros((b, m), f), stale_chg=np.zeros((b, m), f),
     )
 
 
@@ -251,16 +259,22 @@ class World:
 def _observe_env(s, b, p, op, dirs, out, w):
     m = p.n_muav
     u = s.pos.shape[1]
+    # the mates as the team link carries them: now, or as they were when it dropped
+    stale = s.t[b] < s.link_until[b]
+    mates_pos = s.stale_pos[b] if stale else s.pos[b]
+    mates_vel = s.stale_vel[b] if stale else s.vel[b]
+    rem = s.stale_rem[b] if stale else s.e_rem[b]
+    chg_e = s.stale_chg[b] if stale else s.e_chg[b]
     batt = w.batt[b]
     chg = w.chg[b]
     for j in range(m):
-        batt[j] = s.e_rem[b, j] / p.battery_max
-        chg[j] = s.e_chg[b, j] / p.battery_max
+        batt[j] = rem[j] / p.battery_max
+        chg[j] = chg_e[j] / p.battery_max
     others_ok = w.ok[b]
     team_energy = w.team_energy[b]
     for j in range(m):
-        team_energy[j, 0] = s.e_rem[b, j]
-        team_energy[j, 1] = s.e_chg[b, j]
+        team_energy[j, 0] = rem[j]
+        team_energy[j, 1] = chg_e[j]
     energy = w.energy[b]
     for j in range(u):
         if not s.alive[b, j]:
@@ -277,13 +291,13 @@ def _observe_env(s, b, p, op, dirs, out, w):
             energy[2] = s.e_con[b, j]
             s.target_poi[b, j] = encode_muav(
                 out.obs_muav[b, j], out.graph[b, j], out.graph_mask[b, j], op, s.lasers[b, j],
-                s.pos[b, j], s.vel[b, j], t, energy, s.pos[b], s.vel[b], batt, chg, w.role, others_ok,
+                s.pos[b, j], s.vel[b, j], t, energy, mates_pos, mates_vel, batt, chg, w.role, others_ok,
                 s.poi_pos[b], s.poi_data[b], s.poi_on[b], s.visited[b], w.enc_f[b], w.enc_i[b])
         else:
             encode_cuav(
                 out.obs_cuav[b, j - m], out.graph[b, j], out.graph_mask[b, j], op, s.lasers[b, j],
-                s.pos[b, j], s.vel[b, j], t, s.pos[b], s.vel[b], batt, chg, w.role, others_ok,
-                s.pos[b, :m], team_energy, s.alive[b, :m], s.visited[b], w.enc_f[b], w.enc_i[b])
+                s.pos[b, j], s.vel[b, j], t, mates_pos, mates_vel, batt, chg, w.role, others_ok,
+                mates_pos[:m], team_energy, s.alive[b, :m], s.visited[b], w.enc_f[b], w.enc_i[b])
 
 
 @njit(cache=True, parallel=True)

@@ -18,3 +18,7 @@ events:
   new_pois: {probability: 0.3, step: [60, 350], count: [10, 40]}
   obstacle: {probability: 0.3, step: [60, 350], size: [0.6, 1.2]}
   uav_lost: {probability: 0.2, step: [100, 450], role: any}
+  # a wind of up to 0.04 units per step (a third of a full step) with gusts, from a direction drawn per mission
+  wind: {probability: 0.3, step: [1, 400], speed: [0.01, 0.04], gust: [0.0, 0.015], duration: [100, 400]}
+  # the team link goes quiet for a while: mates are known where they were when it dropped
+  link_dropout: {probability: 0.3, step: [50, 500], duration: [20, 120]}
