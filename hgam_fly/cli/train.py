@@ -151,6 +151,38 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_select(args: argparse.Namespace) -> int:
+    from rich.table import Table
+
+    from hgam_fly.learning.select import candidates, select_checkpoint
+
+    total = sum(len(candidates(Path(r))) for r in args.runs)
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), console=console, transient=False) as bar:
+        task = bar.add_task(f"checkpoints on {args.validation_episodes} validation episodes", total=total)
+        report = select_checkpoint(args.runs, episodes=args.validation_episodes, seed=args.seed,
+                                   progress=lambda done, _t, _row: bar.update(task, completed=done))
+    lo, hi = report["seeds"]
+    table = Table(title=f"checkpoints ranked on validation seeds {lo}..{hi}: highest C, then fewest failed "
+                        "missions, then highest F")
+    for col in ("checkpoint", "env steps", "C", "F", "D", "collisions / depletions"):
+        table.add_column(col, justify="left" if col == "checkpoint" else "right")
+    for row in report["rows"]:
+        table.add_row(row["checkpoint"], f"{row['env_steps']:,}", f"{row['C']:.3f} ± {row['C_ci95']:.3f}",
+                      f"{row['F']:.3f}", f"{row['D']:.3f}", f"{row['collisions']} / {row['depletions']}")
+    out.print(table)
+    best = report["best"]
+    out.print(f"selected: {best['checkpoint']} (C {best['C']:.3f})")
+    if args.json:
+        save_json(args.json, report)
+    if args.export:
+        from hgam_fly.learning.export import export_actors
+
+        export_actors(best["checkpoint"], args.export, max_uavs=args.max_uavs)
+        out.print(f"exported it to {args.export}")
+    return 0
+
+
 def cmd_curves(args: argparse.Namespace) -> int:
     from hgam_fly.learning.curves import plot_training_curves
 
@@ -227,6 +259,17 @@ def add_commands(sub) -> None:
                     help="the largest team a set-layout policy is exported for (recorded in the manifest; a larger "
                          "team is refused)")
     ex.set_defaults(func=cmd_export)
+
+    se = sub.add_parser("select", help="choose the checkpoint to ship, on validation seeds only")
+    se.add_argument("runs", nargs="+", help="run folders written by `hgam-fly train` (or checkpoint files)")
+    se.add_argument("--validation-episodes", type=positive_int, default=100,
+                    help="validation episodes every candidate flies (seeds --seed ..)")
+    se.add_argument("--seed", type=nonneg_int, default=10_000,
+                    help="first validation seed (the validation range is 10000..19999)")
+    se.add_argument("--json", default=None, metavar="FILE", help="write every candidate's scores and the choice")
+    se.add_argument("--export", default=None, metavar="FOLDER", help="export the chosen checkpoint's actors here")
+    se.add_argument("--max-uavs", type=positive_int, default=12, help="as export's, for a set-layout policy")
+    se.set_defaults(func=cmd_select)
 
     cu = sub.add_parser("curves", help="training curves of run folders (C, episode length, reward; paper Fig. 6)")
     cu.add_argument("runs", nargs="+", help="run folders written by `hgam-fly train`")

@@ -1,0 +1,90 @@
+"""``hgam-fly select``: the checkpoint rule as a command, on validation seeds only.
+
+    report = select_checkpoint(["runs/a", "runs/b"], episodes=100)
+    report["best"]["checkpoint"]          # the path to export
+
+Every candidate of every run folder (``checkpoint-<env steps>.pt`` kept at each validation with
+``keep_validated``, ``checkpoint-best.pt``, ``checkpoint-dagger.pt`` and the last
+``checkpoint.pt``) flies the same ``episodes`` validation episodes (seeds ``seed ..``, inside the
+validation range 10000-19999; a family run flies the family's missions drawn from those seeds).
+The rule: the highest mean C, then the fewest collision and depletion endings, then the highest
+F. Evaluation seeds (0-9999) are refused: nothing is chosen on them.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+
+from hgam_fly.errors import TrainingError
+from hgam_fly.world.layout import VALIDATION_SEED_BASE
+
+VALIDATION_SEEDS = (VALIDATION_SEED_BASE, 2 * VALIDATION_SEED_BASE)     # [10000, 20000)
+
+
+def candidates(run: Path) -> list[Path]:
+    """The checkpoints of a run folder to choose from, oldest first, the last one at the end."""
+    run = Path(run)
+    if run.is_file():
+        return [run]
+    if not run.is_dir():
+        raise TrainingError(f"{run}: no such run folder; pass folders written by `hgam-fly train`.")
+    steps = sorted(run.glob("checkpoint-[0-9]*.pt"), key=lambda p: int(re.findall(r"\d+", p.stem)[-1]))
+    named = [run / n for n in ("checkpoint-dagger.pt", "checkpoint-best.pt", "checkpoint.pt") if (run / n).is_file()]
+    found = [*steps, *named]
+    if not found:
+        raise TrainingError(f"{run}: no checkpoint here; train first (`hgam-fly train --out {run}`).")
+    return found
+
+
+def score_checkpoint(ckpt: Path, episodes: int, seed: int) -> dict:
+    """Validation metrics of one checkpoint: its means, endings and the env steps it had trained."""
+    from hgam_fly.evaluation.runner import evaluate, evaluate_family
+    from hgam_fly.learning.export import run_profile
+    from hgam_fly.learning.policy import CheckpointPolicy
+
+    state = torch.load(ckpt, weights_only=False, map_location="cpu")
+    cfg = state["config"]
+    profile = run_profile(cfg)
+    policy = CheckpointPolicy(ckpt, profile)
+    if cfg.get("family"):
+        from hgam_fly.family import load_family
+
+        res = evaluate_family(load_family(cfg["family"]), policy, episodes, seed=seed)
+    else:
+        res = evaluate(profile, policy, episodes, seed=seed, trace_first=False)
+    return {"checkpoint": str(ckpt), "env_steps": int(state.get("counters", {}).get("env_steps", 0)),
+            **{k: float(res.summary[k]["mean"]) for k in ("C", "omega", "upsilon", "D", "F")},
+            "C_ci95": float(res.summary["C"]["ci95"]), "collisions": int(res.extra["collisions"]),
+            "depletions": int(res.extra["depletions"])}
+
+
+def rank_key(row: dict) -> tuple:
+    """The rule: highest C, then fewest failed missions, then highest F."""
+    return (-row["C"], row["collisions"] + row["depletions"], -row["F"])
+
+
+def select_checkpoint(runs: list[str | Path], episodes: int = 100, seed: int = VALIDATION_SEED_BASE,
+                      progress: Callable[[int, int, dict], None] | None = None) -> dict:
+    """Score every candidate of ``runs`` on validation episodes ``seed .. seed + episodes - 1`` and
+    rank them; ``progress(done, total, row)`` after each. Returns ``{"rows": [...], "best": row,
+    "episodes", "seeds"}`` with rows in rank order."""
+    lo, hi = VALIDATION_SEEDS
+    if not (lo <= seed and seed + episodes <= hi):
+        raise TrainingError(f"checkpoints are chosen on validation seeds {lo}..{hi - 1}; seeds "
+                            f"{seed}..{seed + episodes - 1} leave that range (evaluation seeds are for the "
+                            "final table).")
+    todo = [c for run in runs for c in candidates(Path(run))]
+    rows = []
+    for i, ckpt in enumerate(todo):
+        rows.append(score_checkpoint(ckpt, episodes, seed))
+        if progress is not None:
+            progress(i + 1, len(todo), rows[-1])
+    rows.sort(key=rank_key)
+    return {"rows": rows, "best": rows[0], "episodes": episodes, "seeds": [seed, seed + episodes - 1]}
+
+
+__all__ = ["VALIDATION_SEEDS", "candidates", "rank_key", "score_checkpoint", "select_checkpoint"]
