@@ -359,6 +359,17 @@ class Profile(_Strict):
         return _revalidate(self, {"observation": obs})
 
 
+def write_profile(profile: Profile, path: str | Path) -> Path:
+    """Write ``profile`` as a YAML profile file that :func:`load_profile` reads back equal (for
+    processes that take a profile by path: a team or layout override handed to flying agents)."""
+    import yaml
+
+    path = Path(path)
+    text = yaml.safe_dump(profile.model_dump(mode="json"), sort_keys=False)
+    path.write_text(f"# {profile.name} as run: written by hgam-fly, not edited by hand\n{text}", encoding="utf-8")
+    return path
+
+
 def _revalidate(profile: Profile, changes: dict[str, Any]) -> Profile:
     data = profile.model_dump(mode="python")
     data.update(changes)

@@ -25,16 +25,23 @@ def cmd_sim(args: argparse.Namespace) -> int:
     AgentLauncher().prepare()   # the agents' fork server loads their modules while this process loads its own
     from hgam_fly.compiling import compile_notes
     from hgam_fly.profile import load_profile
-    from hgam_fly.registry import default_policy, resolve
+    from hgam_fly.registry import default_policy, policy_profile, resolve
     from hgam_fly.sim.team import fly_mission
 
     profile_name = args.profile or "paper-2m1c"
-    profile = load_profile(profile_name)
-    if args.uavs is not None and args.uavs != str(profile.team):
-        raise HgamFlyError(f"--uavs {args.uavs}: profile {profile.name!r} flies {profile.team}; flying agents for "
-                           "another team needs a profile of that team (pass --profile FILE).")
+    profile = load_profile(profile_name, team=args.uavs)
     policy = args.policy or default_policy(profile)
     resolve(policy, profile)       # an unknown name fails here, before any vehicle or agent starts
+    flown = policy_profile(policy, profile)       # in the observation layout the policy reads
+    if flown != load_profile(profile_name):
+        # another team or layout than the file's: the agents and the mission world read this copy
+        import tempfile
+
+        from hgam_fly.profile import write_profile
+
+        folder = Path(tempfile.mkdtemp(prefix="hgam-fly-profile-"))
+        profile_name = str(write_profile(flown, folder / f"{flown.name}-{flown.team}.yaml"))
+    profile = flown
     if args.policy is None:
         console.print(f"policy: {policy} (the default: the shipped HGAM for {profile.name}, else greedy)")
     summaries = []
