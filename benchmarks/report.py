@@ -133,9 +133,13 @@ def claim_env(d):
 
 
 def claim_learner(d):
-    rows = [[a, str(r["batch"]), f"{r['updates_per_s']:.1f}", f"{r['ms_per_update']:.1f}"] for a, r in d.items()
-            if isinstance(r, dict) and "updates_per_s" in r]
-    return table(["learner", "batch", "updates/s", "ms per update"], rows), "one torch thread."
+    rows = [[a, r.get("layout", "slots"), str(r["batch"]), f"{r['updates_per_s']:.1f}", f"{r['ms_per_update']:.1f}",
+             num(r.get("vs_reference"), 3)] for a, r in d.items() if isinstance(r, dict) and "updates_per_s" in r]
+    return table(["learner", "layout", "batch", "updates/s", "ms per update", "of the reference"], rows), (
+        "one update: one critic and one actor gradient step for every role on a batch (paper-2m1c, 2m1c), one "
+        "torch thread; beside each, the fixed torch workload of `shared/bench/torch_ref.py` (a 148-256-256-2 MLP, "
+        "batch 256, one thread) timed before and after it in the same process, which normalises the machine. "
+        "Target: HGAM at batch 256 >= 0.37 of the reference.")
 
 
 def claim_relay(d):

@@ -22,17 +22,19 @@ def cmd_bench_env(args: argparse.Namespace) -> int:
 def cmd_bench_learner(args: argparse.Namespace) -> int:
     from hgam_fly.bench.learner_bench import format_learner_bench, run_learner_bench, with_reference
 
-    algos = ("hgam", "maddpg", "maac") if args.algo == "all" else (args.algo,)
+    # all: the set-layout learners, the slots-layout HGAM learner they replace, and MAAC (slots only)
+    runs = ([("hgam", args.layout), ("hgam", "slots"), ("maddpg", args.layout), ("maac", "slots")]
+            if args.algo == "all" else [(args.algo, "slots" if args.algo == "maac" else args.layout)])
     results = {}
-    for algo in algos:
-        layout = "slots" if algo == "maac" else args.layout
+    for algo, layout in runs:
+        key = algo if layout == args.layout or algo == "maac" else f"{algo}-{layout}"
 
         def run(algo=algo, layout=layout):
             return run_learner_bench(algo=algo, batch=args.batch, updates=args.updates, profile=args.profile,
                                      layout=layout, device=args.device)
 
-        results[algo] = run() if args.no_reference else with_reference(run)
-        out.print(format_learner_bench(results[algo]))
+        results[key] = run() if args.no_reference else with_reference(run)
+        out.print(format_learner_bench(results[key]))
     if args.json:
         save_json(args.json, results)
     return 0
