@@ -160,11 +160,12 @@ def cmd_select(args: argparse.Namespace) -> int:
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), console=console, transient=False) as bar:
         task = bar.add_task(f"checkpoints on {args.validation_episodes} validation episodes", total=total)
-        report = select_checkpoint(args.runs, episodes=args.validation_episodes, seed=args.seed,
+        report = select_checkpoint(args.runs, episodes=args.validation_episodes, seed=args.seed, rule=args.rule,
                                    progress=lambda done, _t, _row: bar.update(task, completed=done))
     lo, hi = report["seeds"]
-    table = Table(title=f"checkpoints ranked on validation seeds {lo}..{hi}: highest C, then fewest failed "
-                        "missions, then highest F")
+    how = ("highest C, then fewest failed missions, then highest F" if args.rule == "c" else
+           "largest min(C / 0.93, ω / 0.93, D / 0.61, F / 0.97)")
+    table = Table(title=f"checkpoints ranked on validation seeds {lo}..{hi}: {how}")
     for col in ("checkpoint", "env steps", "C", "F", "D", "collisions / depletions"):
         table.add_column(col, justify="left" if col == "checkpoint" else "right")
     for row in report["rows"]:
@@ -266,6 +267,9 @@ def add_commands(sub) -> None:
                     help="validation episodes every candidate flies (seeds --seed ..)")
     se.add_argument("--seed", type=nonneg_int, default=10_000,
                     help="first validation seed (the validation range is 10000..19999)")
+    se.add_argument("--rule", choices=("c", "table2"), default="c",
+                    help="c: highest C, then fewest failed missions, then F; table2: largest min(C/0.93, ω/0.93, "
+                         "D/0.61, F/0.97)")
     se.add_argument("--json", default=None, metavar="FILE", help="write every candidate's scores and the choice")
     se.add_argument("--export", default=None, metavar="FOLDER", help="export the chosen checkpoint's actors here")
     se.add_argument("--max-uavs", type=positive_int, default=12, help="as export's, for a set-layout policy")

@@ -7,8 +7,10 @@ Every candidate of every run folder (``checkpoint-<env steps>.pt`` kept at each 
 ``keep_validated``, ``checkpoint-best.pt``, ``checkpoint-dagger.pt`` and the last
 ``checkpoint.pt``) flies the same ``episodes`` validation episodes (seeds ``seed ..``, inside the
 validation range 10000-19999; a family run flies the family's missions drawn from those seeds).
-The rule: the highest mean C, then the fewest collision and depletion endings, then the highest
-F. Evaluation seeds (0-9999) are refused: nothing is chosen on them.
+Rules: ``c`` (the default) takes the highest mean C, then the fewest collision and depletion
+endings, then the highest F; ``table2`` the largest ``min(C / 0.93, omega / 0.93, D / 0.61,
+F / 0.97)``, Table 2's targets (the rule the paper-2m1c specialists were chosen by). Evaluation
+seeds (0-9999) are refused: nothing is chosen on them.
 """
 
 from __future__ import annotations
@@ -62,16 +64,27 @@ def score_checkpoint(ckpt: Path, episodes: int, seed: int) -> dict:
             "depletions": int(res.extra["depletions"])}
 
 
-def rank_key(row: dict) -> tuple:
-    """The rule: highest C, then fewest failed missions, then highest F."""
-    return (-row["C"], row["collisions"] + row["depletions"], -row["F"])
+TABLE2_TARGETS = {"C": 0.93, "omega": 0.93, "D": 0.61, "F": 0.97}
+RULES = ("c", "table2")
+
+
+def rank_key(row: dict, rule: str = "c") -> tuple:
+    """Sort key of a scored candidate, best first (see the module docstring for the rules)."""
+    failed = row["collisions"] + row["depletions"]
+    if rule == "table2":
+        return (-min(row[k] / t for k, t in TABLE2_TARGETS.items()), failed, -row["C"])
+    if rule != "c":
+        raise TrainingError(f"unknown checkpoint rule {rule!r}; rules: {', '.join(RULES)}.")
+    return (-row["C"], failed, -row["F"])
 
 
 def select_checkpoint(runs: list[str | Path], episodes: int = 100, seed: int = VALIDATION_SEED_BASE,
-                      progress: Callable[[int, int, dict], None] | None = None) -> dict:
+                      progress: Callable[[int, int, dict], None] | None = None, rule: str = "c") -> dict:
     """Score every candidate of ``runs`` on validation episodes ``seed .. seed + episodes - 1`` and
     rank them; ``progress(done, total, row)`` after each. Returns ``{"rows": [...], "best": row,
     "episodes", "seeds"}`` with rows in rank order."""
+    # an unknown rule fails before any checkpoint is flown
+    rank_key({"C": 0.0, "omega": 0.0, "D": 0.0, "F": 0.0, "collisions": 0, "depletions": 0}, rule)
     lo, hi = VALIDATION_SEEDS
     if not (lo <= seed and seed + episodes <= hi):
         raise TrainingError(f"checkpoints are chosen on validation seeds {lo}..{hi - 1}; seeds "
@@ -83,8 +96,8 @@ def select_checkpoint(runs: list[str | Path], episodes: int = 100, seed: int = V
         rows.append(score_checkpoint(ckpt, episodes, seed))
         if progress is not None:
             progress(i + 1, len(todo), rows[-1])
-    rows.sort(key=rank_key)
-    return {"rows": rows, "best": rows[0], "episodes": episodes, "seeds": [seed, seed + episodes - 1]}
+    rows.sort(key=lambda r: rank_key(r, rule))
+    return {"rows": rows, "best": rows[0], "episodes": episodes, "seeds": [seed, seed + episodes - 1], "rule": rule}
 
 
-__all__ = ["VALIDATION_SEEDS", "candidates", "rank_key", "score_checkpoint", "select_checkpoint"]
+__all__ = ["RULES", "VALIDATION_SEEDS", "candidates", "rank_key", "score_checkpoint", "select_checkpoint"]

@@ -24,6 +24,17 @@ def test_the_rule_prefers_c_then_fewer_failures_then_f():
     assert ranked[1]["F"] == 0.95 and ranked[2]["F"] == 0.90 and ranked[3]["depletions"] == 3
 
 
+def test_the_table2_rule_takes_the_weakest_target_ratio():
+    # C/0.93, omega/0.93, D/0.61, F/0.97: the first is held back by F (0.90 / 0.97 = 0.928),
+    # the second by D (0.58 / 0.61 = 0.951)
+    a = {"C": 0.99, "omega": 0.99, "D": 0.70, "F": 0.90, "collisions": 0, "depletions": 0}
+    b = {"C": 0.94, "omega": 0.94, "D": 0.58, "F": 0.99, "collisions": 2, "depletions": 2}
+    assert sorted([a, b], key=lambda r: rank_key(r, "table2"))[0] is b
+    assert sorted([a, b], key=rank_key)[0] is a
+    with pytest.raises(TrainingError, match="unknown checkpoint rule"):
+        rank_key(a, "best")
+
+
 def test_candidates_in_order_and_a_missing_run_named(tmp_path):
     for name in ("checkpoint-200000.pt", "checkpoint-50000.pt", "checkpoint-best.pt", "checkpoint.pt"):
         (tmp_path / name).write_bytes(b"")
