@@ -55,7 +55,7 @@ def _train_all(jobs: dict[str, list[str]], out: Path, family: str, budget: int, 
                    "--budget", str(budget), "--out", str(run), "--device", "cpu", *extra]
             if (run / "checkpoint.pt").is_file():
                 cmd.append("--resume")
-            log = open(out / f"{name}.log", "a")   # noqa: SIM115 (closed with the process)
+            log = open(out / f"{name}.log", "a")
             running[name] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env), time.perf_counter())
         time.sleep(5)
         for name, (proc, t0) in list(running.items()):
