@@ -29,6 +29,26 @@ PAPER_TABLES = {
 }
 
 
+WORST = 3      # episodes listed under each table: the lowest C, with their seed and ending
+
+
+def worst_episodes(result, n: int = WORST) -> list[dict]:
+    """The ``n`` episodes of a PolicyResult with the lowest C: seed, C, how it ended, length."""
+    rows = sorted(result.episodes, key=lambda r: (r.metrics["C"], r.seed))[:n]
+    return [{"seed": int(r.seed), "C": float(r.metrics["C"]), "cause": r.cause, "length": int(r.length)} for r in rows]
+
+
+def _worst_cell(result) -> str:
+    return ", ".join(f"{w['C']:.2f} ({w['cause']}, seed {w['seed']})" for w in worst_episodes(result))
+
+
+def _results_json(results: dict) -> dict:
+    return {n: {**{k: {"mean": r.summary[k]["mean"], "ci95": r.summary[k]["ci95"]} for k in METRIC_LABELS},
+                "mean_length": r.extra["mean_length"], "collisions": r.extra["collisions"],
+                "depletions": r.extra["depletions"], "worst": worst_episodes(r)}
+            for n, r in results.items()}
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from hgam_fly.evaluation.runner import evaluate
     from hgam_fly.profile import load_profile
@@ -72,6 +92,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     table.add_row("ended by collision / depletion",
                   *[f"{results[n].extra['collisions']:.0f} / {results[n].extra['depletions']:.0f}" for n in names],
                   *["" for _ in paper_cols])
+    table.add_row(f"worst {WORST}: C (ending, seed)", *[_worst_cell(results[n]) for n in names],
+                  *["" for _ in paper_cols])
     out.print(table)
     console.print(f"evaluated in {wall:.1f} s")
 
@@ -79,12 +101,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         save_json(args.json, {
             "profile": profile.name, "team": str(profile.team), "view": view,
             "episodes": args.episodes, "seed": args.seed, "wall_s": round(wall, 3),
-            "results": {
-                n: {**{k: {"mean": r.summary[k]["mean"], "ci95": r.summary[k]["ci95"]} for k in METRIC_LABELS},
-                    "mean_length": r.extra["mean_length"], "collisions": r.extra["collisions"],
-                    "depletions": r.extra["depletions"]}
-                for n, r in results.items()
-            },
+            "results": _results_json(results),
         })
     if args.plot:
         from hgam_fly.evaluation.plot import plot_traces
@@ -124,14 +141,13 @@ def _eval_family(args: argparse.Namespace, names: list[str]) -> int:
         table.add_row(label, *[fmt_stat(results[n].summary[key]) for n in names])
     table.add_row("ended by collision / depletion",
                   *[f"{results[n].extra['collisions']:.0f} / {results[n].extra['depletions']:.0f}" for n in names])
+    table.add_row(f"worst {WORST}: C (ending, seed)", *[_worst_cell(results[n]) for n in names])
     out.print(table)
     console.print(f"evaluated in {wall:.1f} s")
     if args.json:
         save_json(args.json, {
             "family": family.name, "episodes": args.episodes, "seed": args.seed, "wall_s": round(wall, 3),
-            "results": {n: {**{k: {"mean": r.summary[k]["mean"], "ci95": r.summary[k]["ci95"]} for k in METRIC_LABELS},
-                            "mean_length": r.extra["mean_length"], "collisions": r.extra["collisions"],
-                            "depletions": r.extra["depletions"]} for n, r in results.items()},
+            "results": _results_json(results),
         })
     return 0
 
