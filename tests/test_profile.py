@@ -248,3 +248,20 @@ def test_a_profile_asking_for_more_obstacles_than_fit_is_refused(tmp_path):
     profile = load_profile(edited_profile(tmp_path, crowded))
     with pytest.raises(ProfileError, match="could not place"):
         sample_layout(profile, episode_rng(0))
+
+
+def test_neighbour_slots_in_the_set_layout_loads_with_a_warning_naming_its_replacement(tmp_path):
+    import warnings
+
+    from hgam_fly.errors import ProfileWarning
+
+    text = (resource_dir("mission_profiles") / "paper-2m1c.yaml").read_text()
+    text = text.replace("  view: local", "  view: local\n  layout: set", 1)
+    path = tmp_path / "set.yaml"
+    path.write_text(text)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        profile = load_profile(path)
+    assert profile.observation.layout == "set" and profile.observation.neighbour_slots == 0
+    messages = [str(w.message) for w in caught if issubclass(w.category, ProfileWarning)]
+    assert len(messages) == 1 and "neighbour_slots" in messages[0] and "node of the actor's set" in messages[0]
