@@ -104,7 +104,33 @@ def clone_actors(learner, batch: dict[str, torch.Tensor], lr: float | None = Non
     return logs
 
 
-class MultiAgentDdpg(nn.Module):
+class RoleActors:
+    """What the DDPG learners share: ``actors`` / ``target_actors`` (one per role), ``n_muav`` /
+    ``n_cuav`` UAV slots, MUAVs first."""
+
+    @property
+    def roles(self) -> list[int]:
+        return list(range(len(self.actors)))
+
+    def role_slice(self, role: int) -> slice:
+        return slice(0, self.n_muav) if role == 0 else slice(self.n_muav, self.n_muav + self.n_cuav)
+
+    def act(self, bundle: dict[str, torch.Tensor], target: bool = False) -> torch.Tensor:
+        """Actions (K, U, 2) of every UAV slot from an observation bundle (local graphs (K, U, S, Dn))."""
+        actors = self.target_actors if target else self.actors
+        out = []
+        for role in self.roles:
+            obs = bundle["muav"] if role == 0 else bundle["cuav"]
+            k, n, d = obs.shape
+            sl = self.role_slice(role)
+            nodes = bundle["graph"][:, sl]
+            s, dn = nodes.shape[2], nodes.shape[3]
+            out.append(actors[role](obs.reshape(k * n, d), nodes.reshape(k * n, s, dn),
+                                    bundle["graph_mask"][:, sl].reshape(k * n, s)).reshape(k, n, 2))
+        return torch.cat(out, dim=1)
+
+
+class MultiAgentDdpg(RoleActors, nn.Module):
     """Actors, critics, their targets and optimizers for one team."""
 
     def __init__(self, algo: str, sizes: dict[str, int], n_muav: int, n_cuav: int, settings: DdpgSettings):
@@ -119,26 +145,6 @@ class MultiAgentDdpg(nn.Module):
         self.target_critics = copy.deepcopy(self.critics).requires_grad_(False)
         self.actor_opt = [torch.optim.Adam(a.parameters(), lr=settings.lr_actor, foreach=True) for a in self.actors]
         self.critic_opt = [torch.optim.Adam(c.parameters(), lr=settings.lr_critic, foreach=True) for c in self.critics]
-
-    @property
-    def roles(self) -> list[int]:
-        return list(range(len(self.actors)))
-
-    def role_slice(self, role: int) -> slice:
-        return slice(0, self.n_muav) if role == 0 else slice(self.n_muav, self.n_muav + self.n_cuav)
-
-    def act(self, bundle: dict[str, torch.Tensor], target: bool = False) -> torch.Tensor:
-        """Actions (K, U, 2) of every UAV from an observation bundle."""
-        actors = self.target_actors if target else self.actors
-        out = []
-        for role in self.roles:
-            obs = bundle["muav"] if role == 0 else bundle["cuav"]
-            k, n, d = obs.shape
-            sl = self.role_slice(role)
-            graph = bundle["graph"][:, sl].reshape(k * n, 2, -1)
-            mask = bundle["graph_mask"][:, sl].reshape(k * n, 2)
-            out.append(actors[role](obs.reshape(k * n, d), graph, mask).reshape(k, n, 2))
-        return torch.cat(out, dim=1)
 
     def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor,
                bc_weight: float | tuple[float, ...] = 0.0, train_actor: bool = True,

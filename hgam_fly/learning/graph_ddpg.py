@@ -30,11 +30,11 @@ import copy
 import torch
 from torch import nn
 
-from hgam_fly.learning.ddpg import _ROLE_NAMES, DdpgSettings, _bc_loss, clone_actors, role_bc_weight
+from hgam_fly.learning.ddpg import _ROLE_NAMES, DdpgSettings, RoleActors, _bc_loss, clone_actors, role_bc_weight
 from hgam_fly.learning.set_networks import GraphCritic, SetActor
 
 
-class GraphDdpg(nn.Module):
+class GraphDdpg(RoleActors, nn.Module):
     """Actors, the critic, their targets and optimizers for a team of up to ``n_muav`` MUAVs and
     ``n_cuav`` CUAVs. ``sizes``: ``muav``/``cuav`` observation sizes, ``node`` node features,
     ``slots`` node slots (only the ``flat`` actor needs it)."""
@@ -62,27 +62,6 @@ class GraphDdpg(nn.Module):
     def _phase(self, name: str) -> None:
         if self.phase_hook is not None:
             self.phase_hook(name)
-
-    @property
-    def roles(self) -> list[int]:
-        return list(range(len(self.actors)))
-
-    def role_slice(self, role: int) -> slice:
-        return slice(0, self.n_muav) if role == 0 else slice(self.n_muav, self.n_muav + self.n_cuav)
-
-    def act(self, bundle: dict[str, torch.Tensor], target: bool = False) -> torch.Tensor:
-        """Actions (K, U, 2) of every UAV slot from an observation bundle."""
-        actors = self.target_actors if target else self.actors
-        out = []
-        for role in self.roles:
-            obs = bundle["muav"] if role == 0 else bundle["cuav"]
-            k, n, d = obs.shape
-            sl = self.role_slice(role)
-            nodes = bundle["graph"][:, sl]
-            s, dn = nodes.shape[2], nodes.shape[3]
-            out.append(actors[role](obs.reshape(k * n, d), nodes.reshape(k * n, s, dn),
-                                    bundle["graph_mask"][:, sl].reshape(k * n, s)).reshape(k, n, 2))
-        return torch.cat(out, dim=1)
 
     def update(self, batch: dict[str, torch.Tensor], weights: torch.Tensor,
                bc_weight: float | tuple[float, ...] = 0.0, train_actor: bool = True,

@@ -123,14 +123,18 @@ _HGAM_KEYS = ("self_enc.0.weight", "self_enc.0.bias", "self_enc.2.weight", "self
 
 
 def _hgam_numba(w: dict[str, np.ndarray], role: int) -> Callable:
-    weights = tuple(np.ascontiguousarray(w[k]) for k in _HGAM_KEYS)
+    return _row_by_row(_hgam_one, tuple(np.ascontiguousarray(w[k]) for k in _HGAM_KEYS), role)
+
+
+def _row_by_row(kernel, weights: tuple, *args) -> Callable:
+    """A batch forward from a one-UAV numba ``kernel(obs, nbr, mask, weights, *args, out)``."""
     out = np.empty(2, np.float32)
 
     def forward(obs: np.ndarray, nbr: np.ndarray, mask: np.ndarray) -> np.ndarray:
         res = np.empty((len(obs), 2), np.float32)
         for k in range(len(obs)):
-            _hgam_one(np.ascontiguousarray(obs[k], np.float32), np.ascontiguousarray(nbr[k], np.float32),
-                      np.ascontiguousarray(mask[k]), weights, role, out)
+            kernel(np.ascontiguousarray(obs[k], np.float32), np.ascontiguousarray(nbr[k], np.float32),
+                   np.ascontiguousarray(mask[k]), weights, *args, out)
             res[k] = out
         return res
     return forward
@@ -244,17 +248,7 @@ _SET_KEYS = ("self_enc.0.weight", "self_enc.0.bias", "self_enc.2.weight", "self_
 def _set_numba(w: dict[str, np.ndarray], role: int, kind: int) -> Callable | None:
     if kind == 2:            # the flat (MADDPG) set actor: torch only
         return None
-    weights = tuple(np.ascontiguousarray(w[k]) for k in _SET_KEYS)
-    out = np.empty(2, np.float32)
-
-    def forward(obs: np.ndarray, nbr: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        res = np.empty((len(obs), 2), np.float32)
-        for k in range(len(obs)):
-            _set_one(np.ascontiguousarray(obs[k], np.float32), np.ascontiguousarray(nbr[k], np.float32),
-                     np.ascontiguousarray(mask[k]), weights, role, kind, out)
-            res[k] = out
-        return res
-    return forward
+    return _row_by_row(_set_one, tuple(np.ascontiguousarray(w[k]) for k in _SET_KEYS), role, kind)
 
 
 def _mlp_actor(w: dict[str, np.ndarray]) -> Callable:
