@@ -20,6 +20,8 @@ MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_DO_REPOSITION = 192         # goto: Hold at a global position (MAVSDK's goto_location)
+MAV_CMD_DO_SET_MISSION_CURRENT = 224
+MAV_CMD_MISSION_START = 300         # param1 first item, param2 last item
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 ARM_DISARM_FORCE = 21196           # param2 of MAV_CMD_COMPONENT_ARM_DISARM: skip the checks (PX4)
 
@@ -38,7 +40,9 @@ MAV_FRAME_LOCAL_NED = 1
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3   # altitude above home
 MAV_FRAME_GLOBAL_INT = 5
 MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+MAV_FRAME_LOCAL_OFFSET_NED = 7      # position an offset from the vehicle, NED
 MAV_FRAME_BODY_NED = 8
+MAV_FRAME_BODY_OFFSET_NED = 9       # position an offset in the heading frame (forward, right, down)
 
 # POSITION_TARGET_TYPEMASK: a set bit means "ignore this field".
 TYPEMASK_POS = (1, 2, 4)           # x, y, z

@@ -29,6 +29,12 @@ from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN
 
 AUTO, OFFBOARD = PX4_MAIN["AUTO"], PX4_MAIN["OFFBOARD"]
 TAKEOFF, LOITER, RTL, LAND = PX4_AUTO_SUB["TAKEOFF"], PX4_AUTO_SUB["LOITER"], PX4_AUTO_SUB["RTL"], PX4_AUTO_SUB["LAND"]
+MISSION = PX4_AUTO_SUB["MISSION"]
+
+# What AUTO.MISSION does with the current item (``mis_nav``; the navigator in
+# :mod:`hgam_fly.sim.navigator` sets it and ``target``): fly to the target, climb to it at the
+# take-off speed, or descend onto ``land_ne``.
+MIS_GOTO, MIS_TAKEOFF, MIS_LAND = range(3)
 
 FAILSAFES = ("", "offboard_loss", "low_battery", "geofence")
 FS_NONE, FS_OFFBOARD, FS_BATTERY, FS_GEOFENCE = range(len(FAILSAFES))
@@ -62,6 +68,8 @@ STATE_FIELDS = (
     "ob_pos", "ob_vel", "ob_acc", "ob_yaw", "ob_yawrate", "ob_time",
     # the controller setpoints the bodies follow (written)
     "pos_sp", "vel_sp", "acc_sp", "yaw_sp", "yawrate_sp", "vxy_max", "vz_up", "vz_dn", "motors_on", "idle",
+    # AUTO.MISSION: (V,) int64 MIS_* of the current item, (V,) horizontal speed m/s (NaN: MPC_XY_CRUISE)
+    "mis_nav", "mis_speed",
 )
 
 
@@ -84,9 +92,12 @@ def _in_mode(i, main_mode, sub_mode, main, sub) -> bool:
 
 
 @njit(cache=True, inline="always")
-def _landing_now(i, main_mode, sub_mode, rtl_phase) -> bool:
-    """Land, or Return's landing phase."""
-    return main_mode[i] == AUTO and (sub_mode[i] == LAND or (sub_mode[i] == RTL and rtl_phase[i] == RTL_LAND))
+def _landing_now(i, main_mode, sub_mode, rtl_phase, mis_nav) -> bool:
+    """Land, Return's landing phase, or a mission's land item descending."""
+    if main_mode[i] != AUTO:
+        return False
+    sub = sub_mode[i]
+    return sub == LAND or (sub == RTL and rtl_phase[i] == RTL_LAND) or (sub == MISSION and mis_nav[i] == MIS_LAND)
 
 
 @njit(cache=True)
@@ -144,7 +155,7 @@ def _enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, s
 @njit(cache=True)
 def _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
                          land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
-                         yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle):
+                         yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
     nan = math.nan
     main, sub = main_mode[i], sub_mode[i]
     for k in range(3):
@@ -157,7 +168,16 @@ def _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, su
             pos_sp[i, k] = target[i, k]
     if main == AUTO and sub == TAKEOFF:
         vz_up[i] = params[i, cols[P_MPC_TKO_SPEED]]
-    if _landing_now(i, main_mode, sub_mode, rtl_phase):
+    if main == AUTO and sub == MISSION:
+        if mis_nav[i] != MIS_LAND:
+            for k in range(3):
+                pos_sp[i, k] = target[i, k]
+        if mis_nav[i] == MIS_TAKEOFF:
+            vz_up[i] = params[i, cols[P_MPC_TKO_SPEED]]
+        speed = mis_speed[i]
+        if speed > 0.0:       # (False for NaN) DO_CHANGE_SPEED, never above MPC_XY_VEL_MAX
+            vxy_max[i] = _minimum(speed, params[i, cols[P_MPC_XY_VEL_MAX]])
+    if _landing_now(i, main_mode, sub_mode, rtl_phase, mis_nav):
         # MPC_Z_VEL_MAX_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below MPC_LAND_ALT2, linear between
         height = home[i, 2] - pos[i, 2]
         alt1, alt2 = params[i, cols[P_MPC_LAND_ALT1]], params[i, cols[P_MPC_LAND_ALT2]]
@@ -184,7 +204,7 @@ def _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, su
 def enter_hold(idx, params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed, main_mode,
                sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level, gf_breached,
                ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp, yawrate_sp,
-               vxy_max, vz_up, vz_dn, motors_on, idle):
+               vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
     """Vehicles ``idx`` (K,) int64 enter Hold."""
     for i in idx:
         _enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, target, target_yaw)
@@ -194,7 +214,7 @@ def enter_hold(idx, params, cols, emu, has_fence, fence, pos, vel, att, ground_s
 def enter_land(idx, params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed, main_mode,
                sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level, gf_breached,
                ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp, yawrate_sp,
-               vxy_max, vz_up, vz_dn, motors_on, idle):
+               vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
     """Vehicles ``idx`` (K,) int64 enter Land."""
     for i in idx:
         _enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw)
@@ -204,7 +224,7 @@ def enter_land(idx, params, cols, emu, has_fence, fence, pos, vel, att, ground_s
 def enter_return(idx, params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed, main_mode,
                  sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level, gf_breached,
                  ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp, yawrate_sp,
-                 vxy_max, vz_up, vz_dn, motors_on, idle):
+                 vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
     """Vehicles ``idx`` (K,) int64 enter Return."""
     for i in idx:
         _enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, sub_mode, home, target, target_yaw,
@@ -215,19 +235,19 @@ def enter_return(idx, params, cols, emu, has_fence, fence, pos, vel, att, ground
 def write_setpoints(params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed, main_mode,
                     sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level,
                     gf_breached, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp,
-                    yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle):
+                    yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
     """Every vehicle's controller setpoints from its mode (positions NaN where not controlled)."""
     for i in range(pos.shape[0]):
         _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
                              land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
-                             yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle)
+                             yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed)
 
 
 @njit(cache=True)
 def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed,
                    main_mode, sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level,
                    gf_breached, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp,
-                   yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle):
+                   yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
     """One autopilot tick at simulation time ``time_s`` for every vehicle (see the module docstring)."""
     for i in range(pos.shape[0]):
         # land detector; touchdown in Land or Return's landing disarms, otherwise COM_DISARM_LAND after a flight
@@ -235,7 +255,7 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
         landed[i] = ground_s[i] >= trig_s
         if armed[i] and ground_s[i] == 0.0:
             flew[i] = True
-        touchdown = armed[i] and landed[i] and _landing_now(i, main_mode, sub_mode, rtl_phase)
+        touchdown = armed[i] and landed[i] and _landing_now(i, main_mode, sub_mode, rtl_phase, mis_nav)
         after_flight = (armed[i] and flew[i] and ground_s[i] >= trig_s + params[i, cols[P_COM_DISARM_LAND]]
                         and not _in_mode(i, main_mode, sub_mode, AUTO, TAKEOFF))
         if touchdown or after_flight:
@@ -280,7 +300,7 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
             level = 0
         if airborne and level > bat_level[i] and level >= 2:
             act = int(params[i, cols[P_COM_LOW_BAT_ACT]])
-            landing = _landing_now(i, main_mode, sub_mode, rtl_phase)
+            landing = _landing_now(i, main_mode, sub_mode, rtl_phase, mis_nav)
             to_land = not landing and ((act == 3 and level == 3) or act == 2)
             to_rtl = (not landing and act == 3 and level == 2 and not _in_mode(i, main_mode, sub_mode, AUTO, RTL))
             if to_land:
@@ -307,7 +327,7 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
 
         _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
                              land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
-                             yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle)
+                             yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed)
 
 
 def state_cols(col: dict[str, int]) -> np.ndarray:

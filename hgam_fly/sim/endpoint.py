@@ -64,12 +64,17 @@ from hgam_fly.link.px4 import (
     MAV_FRAME_GLOBAL_INT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_LOCAL_NED,
+    TYPEMASK_POS,
     encode_custom_mode,
 )
 from hgam_fly.link.signing import ALLOW_UNSIGNED, setup_signing
 from hgam_fly.link.tlog import TlogWriter
 from hgam_fly.mission.payload import MISSION_STEP_MESSAGES, LaserProvider, PayloadProvider, SharedState
 from hgam_fly.sim.fleet_api import FleetApi, VehicleSnapshot
+from hgam_fly.sim.mission_protocol import MissionProtocol
+from hgam_fly.sim.navigator import MISSION_STATE_COMPLETE
+from hgam_fly.sim.statustext import StatusReporter
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +92,7 @@ DEFAULT_STREAM_HZ: dict[str, float] = {
     "OBSTACLE_DISTANCE": 10.0,   # only with a laser provider
     "HGAM_MISSION_STATUS": 5.0,  # only with a payload provider
     "HGAM_POIS_IN_VIEW": 5.0,    # only with a payload provider
+    "MISSION_CURRENT": 1.0,      # also at once when the current item or the mission changes
 }
 
 PX4_SITL_BASE_PORT = 14540
@@ -318,6 +324,9 @@ class VehicleEndpoint:
         if payload is None:
             self._interval_s["HGAM_MISSION_STATUS"] = None
             self._interval_s["HGAM_POIS_IN_VIEW"] = None
+        self.has_missions = hasattr(fleet, "mission_progress")   # a fleet with a navigator
+        if not self.has_missions:
+            self._interval_s["MISSION_CURRENT"] = None
         self._default_interval_s = dict(self._interval_s)
         # Streams start at staggered phases (the first HEARTBEAT at once, so clients find the
         # vehicle) so that a large team's messages spread over the loop's steps instead of all
@@ -333,6 +342,7 @@ class VehicleEndpoint:
             "GLOBAL_POSITION_INT": self._global_position, "HOME_POSITION": self._home_position,
             "EXTENDED_SYS_STATE": self._extended_sys_state, "OBSTACLE_DISTANCE": self._obstacle_distance,
             "HGAM_MISSION_STATUS": self._mission_status, "HGAM_POIS_IN_VIEW": self._pois_in_view,
+            "MISSION_CURRENT": self._mission_current,
         }
         self._handlers: dict[int, Callable[[Any, tuple], None]] = {
             m.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
@@ -345,7 +355,20 @@ class VehicleEndpoint:
             m.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             m.MAVLINK_MSG_ID_PING: self._on_ping,
             m.MAVLINK_MSG_ID_HGAM_LOCKSTEP: self._on_lockstep,
+            m.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_global_setpoint,
         }
+        self.status = StatusReporter(self._statustext)
+        # the mission protocol (upload, download, clear, current item) over the fleet's navigator
+        self.mission = MissionProtocol(fleet, index, send=self._send_message, to_ne=self._to_ne,
+                                       say=self.status.say)
+        for name in ("MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST", "MISSION_REQUEST_INT",
+                     "MISSION_REQUEST_LIST", "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"):
+            if self.has_missions:
+                self._handlers[getattr(m, f"MAVLINK_MSG_ID_{name}")] = self._on_mission
+        self._reached_repeats = 0      # MISSION_ITEM_REACHED of the last item again, at 1 Hz (PX4: 10 times)
+        self._reached_last = -1
+        self._reached_next_s = math.inf
+        self._mission_key: tuple | None = None
         self._peers: dict[tuple, float] = {}
         self._param_names: list[str] = list(fleet.param_names())
         self._param_queue: list[int] = []
@@ -450,9 +473,13 @@ class VehicleEndpoint:
 
     def send_streams(self) -> None:
         """Send every stream due at ``now_s()`` (each at most once), queued PARAM_VALUEs, and an
-        immediate HEARTBEAT when the arming state or mode changed."""
+        immediate HEARTBEAT when the arming state or mode changed; the mission protocol's
+        re-requests, reached items and MISSION_CURRENT when it changed."""
         now = self.now_s()
         due_by = now + 1e-9
+        mission = self.mission
+        if mission.items or mission.busy or mission.changed:
+            self._mission_events(now)
         if self._earliest_due > due_by and not self._state_dirty:
             if self._param_queue:
                 self._send_param_batch()
@@ -463,6 +490,7 @@ class VehicleEndpoint:
         hb_key = (snap.armed, snap.main_mode, snap.sub_mode)
         if hb_key != self._last_hb_key and self._interval_s["HEARTBEAT"] is not None:
             next_due["HEARTBEAT"] = now
+        self.status.vehicle(snap)
         earliest = math.inf
         for name, interval, builder in self._streams_on:
             due = next_due[name]
@@ -859,6 +887,8 @@ class VehicleEndpoint:
                 result = m.MAV_RESULT_FAILED
         if result == m.MAV_RESULT_UNSUPPORTED:
             self.counters.commands_unsupported += 1
+        if result != m.MAV_RESULT_ACCEPTED:
+            self.status.refused(command, result)
         sysid, compid = self._reply_to(msg)
         self.send(self._pack("COMMAND_ACK", command & 0xFFFF, result, 0, 0, sysid, compid), addr)
         if after is not None:
@@ -903,8 +933,11 @@ class VehicleEndpoint:
 
     def _autopilot_version(self) -> Any:
         m = self._m
-        caps = (m.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+        # what this vehicle has, of what PX4 claims (PX4 also claims FTP, attitude and actuator
+        # targets, flight termination, fence and rally plans; it does not claim global setpoints)
+        caps = sum(getattr(m, f"MAV_PROTOCOL_CAPABILITY_{name}") for name in (
+            "MISSION_FLOAT", "PARAM_FLOAT", "MISSION_INT", "COMMAND_INT", "PARAM_ENCODE_BYTEWISE",
+            "SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "MAVLINK2"))
         return self._pack("AUTOPILOT_VERSION", caps, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                                  0, 0, self.sysid, [0] * 18)
 
@@ -921,6 +954,77 @@ class VehicleEndpoint:
         if self.lockstep_on_setpoint:
             self.lockstep_ready = True
             self.client_gone = False
+
+    def _on_global_setpoint(self, msg: Any, addr: tuple) -> None:
+        """SET_POSITION_TARGET_GLOBAL_INT: as PX4, the position counts only when all of x, y, z are
+        used; lat/lon degE7 and the altitude (AMSL, or above home) become the local NED setpoint.
+        Velocities and accelerations are NED."""
+        if not self._for_me(msg.target_system, msg.target_component):
+            return
+        mask, frame = int(msg.type_mask), int(msg.coordinate_frame)
+        pos = (math.nan, math.nan, math.nan)
+        pos_bits = TYPEMASK_POS[0] | TYPEMASK_POS[1] | TYPEMASK_POS[2]
+        if not mask & pos_bits:
+            if frame not in (MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+                self.counters.setpoints_rejected += 1
+                return
+            alt = float(msg.alt)
+            if frame == MAV_FRAME_GLOBAL_RELATIVE_ALT_INT:
+                alt += self.origin_alt_m - float(self.fleet.snapshot(self.index).home_ned_m[2])
+            pos = tuple(self.geodetic_to_ned(msg.lat_int / 1e7, msg.lon_int / 1e7, alt).tolist())
+        ok = self.fleet.set_position_target_local_ned(
+            self.index, MAV_FRAME_LOCAL_NED, mask | (pos_bits if mask & pos_bits else 0), pos,
+            (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), float(msg.yaw), float(msg.yaw_rate))
+        if ok:
+            self.counters.setpoints_accepted += 1
+        else:
+            self.counters.setpoints_rejected += 1
+        if self.lockstep_on_setpoint:
+            self.lockstep_ready = True
+            self.client_gone = False
+
+    # ------------------------------------------------------------------ missions
+    def _send_message(self, name: str, *fields: Any, to: tuple | None = None) -> None:
+        self.send(self._pack(name, *fields), to)
+
+    def _statustext(self, severity: int, text: str) -> None:
+        self.send(self._pack("STATUSTEXT", severity, text.encode("ascii", "replace"), 0, 0))
+
+    def _to_ne(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        ned = self.geodetic_to_ned(lat_deg, lon_deg, self.origin_alt_m)
+        return float(ned[0]), float(ned[1])
+
+    def _on_mission(self, msg: Any, addr: tuple) -> None:
+        if not self._for_me(msg.target_system, msg.target_component):
+            return
+        self.mission.handle(msg, addr)
+
+    def _mission_events(self, now: float) -> None:
+        """Re-requests and timeouts of a transfer; MISSION_ITEM_REACHED for every reached item (the
+        last one again at 1 Hz, ten times, as PX4); MISSION_CURRENT at once when it changed."""
+        mission = self.mission
+        mission.poll()
+        reached = self.fleet.pop_reached(self.index)
+        for seq in reached:
+            self.send(self._pack("MISSION_ITEM_REACHED", seq))
+        if reached:
+            self._reached_last, self._reached_repeats, self._reached_next_s = reached[-1], 10, now + 1.0
+        elif self._reached_repeats and now >= self._reached_next_s:
+            self.send(self._pack("MISSION_ITEM_REACHED", self._reached_last))
+            self._reached_repeats -= 1
+            self._reached_next_s = now + 1.0
+        key = self.fleet.mission_progress(self.index)
+        if key != self._mission_key or mission.changed:
+            if self._mission_key is not None and key[2] == MISSION_STATE_COMPLETE != self._mission_key[2]:
+                self.status.say(6, "Mission finished")
+            self._mission_key = key
+            mission.changed = False
+            if self._interval_s["MISSION_CURRENT"] is not None:
+                self.send_now("MISSION_CURRENT")
+
+    def _mission_current(self, s: VehicleSnapshot, now: float) -> list[Any]:
+        seq, total, state = self.fleet.mission_progress(self.index)
+        return [self._pack("MISSION_CURRENT", min(seq, UINT16_MAX), total if total else UINT16_MAX, state, 0)]
 
     def _send_param(self, idx: int, to: tuple | None) -> bool:
         if not 0 <= idx < len(self._param_names):

@@ -23,8 +23,9 @@ takes the commands and setpoints, and reports snapshots):
   at ``MPC_XY_CRUISE`` and lands; Offboard follows SET_POSITION_TARGET_LOCAL_NED and is entered
   only while a setpoint younger than ``COM_OF_LOSS_T`` exists (else DENIED). Arming in Land or
   Return switches to Hold (on the ground those modes have nothing left to do); Return is DENIED on
-  the ground. Modes that need a pilot's sticks (MANUAL, ALTCTL, POSCTL, ACRO, STABILIZED) and
-  MISSION (there is none) are DENIED.
+  the ground. Mission (AUTO.MISSION, by DO_SET_MODE or MAV_CMD_MISSION_START) flies the uploaded
+  mission (:mod:`hgam_fly.sim.navigator`; DENIED without one). Modes that need a pilot's sticks
+  (MANUAL, ALTCTL, POSCTL, ACRO, STABILIZED) are DENIED.
 - **land detector**: ground contact for ``LNDMC_TRIG_TIME`` is landed; ``COM_DISARM_LAND`` after
   a landing that followed a flight the vehicle disarms.
 - **failsafes** (``failsafe`` names the last one, cleared by the next accepted mode change):
@@ -60,17 +61,22 @@ from hgam_fly.link.px4 import (
     LANDED_ON_GROUND,
     LANDED_TAKEOFF,
     MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MISSION_CURRENT,
     MAV_CMD_DO_SET_MODE,
+    MAV_CMD_MISSION_START,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
     MAV_FRAME_BODY_NED,
+    MAV_FRAME_BODY_OFFSET_NED,
     MAV_FRAME_LOCAL_NED,
+    MAV_FRAME_LOCAL_OFFSET_NED,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
+    MAV_RESULT_FAILED,
     MAV_RESULT_TEMPORARILY_REJECTED,
     MAV_RESULT_UNSUPPORTED,
     PX4_AUTO_SUB,
@@ -83,13 +89,19 @@ from hgam_fly.link.px4 import (
     TYPEMASK_YAW_RATE,
 )
 from hgam_fly.sim import autopilot
-from hgam_fly.sim.autopilot import FAILSAFES, FS_NONE, RTL_LAND, STATE_FIELDS
+from hgam_fly.sim.autopilot import FAILSAFES, FS_NONE, MIS_LAND, RTL_LAND, STATE_FIELDS
 from hgam_fly.sim.fleet_api import VehicleSnapshot
+from hgam_fly.sim.navigator import Navigator, NavItem
 
 AUTO, OFFBOARD = PX4_MAIN["AUTO"], PX4_MAIN["OFFBOARD"]
 TAKEOFF, LOITER, RTL, LAND = PX4_AUTO_SUB["TAKEOFF"], PX4_AUTO_SUB["LOITER"], PX4_AUTO_SUB["RTL"], PX4_AUTO_SUB["LAND"]
+MISSION = PX4_AUTO_SUB["MISSION"]
 # Modes that exist in PX4 but need a pilot (sticks) or a mission: known, refused.
 _REFUSED_MAIN = {PX4_MAIN[m] for m in ("MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED")}
+
+_OTHER_FRAMES = (MAV_FRAME_BODY_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_OFFSET_NED)
+_POS_BITS = TYPEMASK_POS[0] | TYPEMASK_POS[1] | TYPEMASK_POS[2]
+_VEL_BITS = TYPEMASK_VEL[0] | TYPEMASK_VEL[1] | TYPEMASK_VEL[2]
 
 WindSpec = None | np.ndarray | Callable[[float], np.ndarray] | tuple[np.ndarray, np.ndarray]
 
@@ -149,6 +161,8 @@ class Fleet:
         self._ob_yaw = np.full(v, np.nan)
         self._ob_yawrate = np.full(v, np.nan)
         self._ob_time = np.full(v, -np.inf)
+        self._mis_nav = np.zeros(v, np.int64)     # AUTO.MISSION: what the current item does (autopilot.MIS_*)
+        self._mis_speed = np.full(v, np.nan)      # AUTO.MISSION: horizontal speed m/s, NaN: MPC_XY_CRUISE
         # the arrays the autopilot kernels work on, in hgam_fly.sim.autopilot.STATE_FIELDS order;
         # every one is updated in place from here on, never rebound
         b = self.bodies
@@ -166,9 +180,10 @@ class Fleet:
             "ob_yawrate": self._ob_yawrate, "ob_time": self._ob_time,
             "pos_sp": b.pos_sp, "vel_sp": b.vel_sp, "acc_sp": b.acc_sp, "yaw_sp": b.yaw_sp,
             "yawrate_sp": b.yawrate_sp, "vxy_max": b.vxy_max, "vz_up": b.vz_up, "vz_dn": b.vz_dn,
-            "motors_on": b.motors_on, "idle": b.idle,
+            "motors_on": b.motors_on, "idle": b.idle, "mis_nav": self._mis_nav, "mis_speed": self._mis_speed,
         }
         self._state = tuple(named[name] for name in STATE_FIELDS)
+        self.navigator = Navigator(self)
         self._place(start_ned_m)
         self.set_wind(wind)
         self._tick()
@@ -236,7 +251,8 @@ class Fleet:
         main, sub = int(self.main_mode[i]), int(self.sub_mode[i])
         if self.landed[i]:
             landed_state = LANDED_ON_GROUND
-        elif main == AUTO and (sub == LAND or (sub == RTL and self._rtl_phase[i] == RTL_LAND)):
+        elif main == AUTO and (sub == LAND or (sub == RTL and self._rtl_phase[i] == RTL_LAND)
+                               or (sub == MISSION and self._mis_nav[i] == MIS_LAND)):
             landed_state = LANDED_LANDING
         elif main == AUTO and sub == TAKEOFF:
             landed_state = LANDED_TAKEOFF
@@ -275,22 +291,82 @@ class Fleet:
             return self._cmd_return(i)
         if command == MAV_CMD_DO_SET_MODE:
             return self._cmd_set_mode(i, p[0], p[1], p[2])
+        if command == MAV_CMD_MISSION_START:
+            return self._cmd_mission_start(i, p[0])
+        if command == MAV_CMD_DO_SET_MISSION_CURRENT:
+            return self._cmd_set_mission_current(i, p[0], p[1])
         return MAV_RESULT_UNSUPPORTED
+
+    # --- missions (AUTO.MISSION; hgam_fly.sim.navigator flies them) ------------------------------
+    def set_mission(self, i: int, items: list[NavItem]) -> None:
+        """Give vehicle ``i`` a mission in the fleet's NED frame (an empty list clears it)."""
+        self._check_index(i)
+        self.navigator.set_mission(i, list(items))
+
+    def mission_progress(self, i: int) -> tuple[int, int, int]:
+        """(current seq, item count, MISSION_STATE) of vehicle ``i``'s mission."""
+        self._check_index(i)
+        return self.navigator.progress(i)
+
+    def set_mission_current(self, i: int, seq: int) -> bool:
+        self._check_index(i)
+        return self.navigator.set_current(i, seq)
+
+    def pop_reached(self, i: int) -> list[int]:
+        """The mission items vehicle ``i`` reached since the last call."""
+        self._check_index(i)
+        return self.navigator.pop_reached(i)
+
+    def _cmd_mission_start(self, i: int, first: float) -> int:
+        """MAV_CMD_MISSION_START as PX4's commander: DENIED without a mission or for an item it does
+        not have (param1 -1: the current one); arms first (TEMPORARILY_REJECTED if it may not)."""
+        n = len(self.navigator.items[i])
+        if n == 0 or not (math.isfinite(first) and -1 <= first < n):
+            return MAV_RESULT_DENIED
+        if not self.armed[i] and self._cmd_arm(i, [1.0] + [math.nan] * 6) != MAV_RESULT_ACCEPTED:
+            return MAV_RESULT_TEMPORARILY_REJECTED
+        return self._mission_result(i, self.navigator.start(i, int(first) if first >= 0 else None))
+
+    def _cmd_set_mission_current(self, i: int, seq: float, reset_jumps: float) -> int:
+        """MAV_CMD_DO_SET_MISSION_CURRENT as PX4's navigator: DENIED for a bad param1 (-1 keeps the
+        item) or param2 (0 or 1), FAILED without a mission or for an item past its end."""
+        reset = 0.0 if math.isnan(reset_jumps) else reset_jumps
+        if not (math.isfinite(seq) and seq >= -1 and reset in (0.0, 1.0)):
+            return MAV_RESULT_DENIED
+        n = len(self.navigator.items[i])
+        if n == 0 or seq >= n:
+            return MAV_RESULT_FAILED
+        if seq >= 0 and int(seq) != self.navigator.current[i]:
+            self.navigator.set_current(i, int(seq))
+        return MAV_RESULT_ACCEPTED
+
+    def _mission_result(self, i: int, result: int) -> int:
+        return self._accepted(i) if result == MAV_RESULT_ACCEPTED else result
 
     def set_position_target_local_ned(self, i: int, frame: int, type_mask: int, pos: np.ndarray,
                                       vel: np.ndarray, acc: np.ndarray, yaw: float, yaw_rate: float) -> bool:
         """Take an offboard setpoint; False (nothing changed) for an unsupported frame or mask,
         NaN/inf in a used field, an axis with nothing used, or a value beyond the limits
-        (MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN, the tilt limit, MC_YAWRATE_MAX)."""
+        (MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN, the tilt limit, MC_YAWRATE_MAX).
+
+        Frames: LOCAL_NED as given. BODY_NED as PX4 reads it: no position, and velocity (all three
+        or none) and acceleration rotated from the heading frame (forward, right, down) by the yaw.
+        LOCAL_OFFSET_NED and BODY_OFFSET_NED as the MAVLink spec defines them (PX4 1.15 drops
+        them): the position is an offset from where the vehicle is, in NED or in the heading
+        frame; BODY_OFFSET_NED rotates velocity and acceleration as BODY_NED does."""
         # Scalar Python on purpose: this runs 20 times a second per vehicle, and numpy on
         # 3-vectors costs more in call overhead than the physics of a vehicle.
         if not 0 <= i < self.n_vehicles:
             self._check_index(i)
-        if frame != MAV_FRAME_LOCAL_NED and frame != MAV_FRAME_BODY_NED:
+        if frame != MAV_FRAME_LOCAL_NED and frame not in _OTHER_FRAMES:
             return False
         mask = int(type_mask)
         if mask & TYPEMASK_FORCE:
             return False
+        if frame == MAV_FRAME_BODY_NED:
+            mask |= _POS_BITS                   # PX4: a body-frame setpoint has no position
+            if mask & _VEL_BITS:
+                mask |= _VEL_BITS               # PX4: velocity all three, or none
         isfinite, nan = math.isfinite, math.nan
         p, v, a = [nan, nan, nan], [nan, nan, nan], [nan, nan, nan]
         for k in range(3):
@@ -316,13 +392,19 @@ class Fleet:
         yaw, yaw_rate = float(yaw), float(yaw_rate)
         if (use_yaw and not isfinite(yaw)) or (use_yr and not isfinite(yaw_rate)):
             return False
-        if frame == MAV_FRAME_BODY_NED:
-            # MAV_FRAME_BODY_NED: positions as LOCAL_NED; velocities and accelerations in the
-            # vehicle's heading frame (forward, right, down), rotated here by the current yaw.
+        if frame != MAV_FRAME_LOCAL_NED:
+            # velocities and accelerations in the vehicle's heading frame (forward, right, down)
+            # are rotated by the current yaw; offsets are added to where the vehicle is
             psi = float(self.bodies.att[i, 2])
             c, s = math.cos(psi), math.sin(psi)
-            v = [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]
-            a = [c * a[0] - s * a[1], s * a[0] + c * a[1], a[2]]
+            if frame != MAV_FRAME_LOCAL_OFFSET_NED:
+                v = [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]
+                a = [c * a[0] - s * a[1], s * a[0] + c * a[1], a[2]]
+            if frame == MAV_FRAME_BODY_OFFSET_NED:
+                p = [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
+            if frame != MAV_FRAME_BODY_NED:
+                here = self.bodies.pos[i]
+                p = [p[k] + float(here[k]) for k in range(3)]     # NaN (unused) stays NaN
         if not self._setpoint_in_limits(i, p, v, a, yaw_rate if use_yr else 0.0):
             return False
         self._ob_pos[i] = p
@@ -421,6 +503,8 @@ class Fleet:
         navigation, controller setpoints): :func:`hgam_fly.sim.autopilot.autopilot_tick`."""
         if not self._wind_constant:
             self._update_wind()
+        if self.navigator.any:
+            self.navigator.tick(self._k * self._h)
         autopilot.autopilot_tick(self._k * self._h, *self._state)
 
     def _write_setpoints(self) -> None:
@@ -533,8 +617,10 @@ class Fleet:
                     self._enter_land(idx)
             elif sub_i == RTL:
                 return self._cmd_return(i)
+            elif sub_i == MISSION:
+                return self._mission_result(i, self.navigator.start(i))
             elif sub_i in PX4_AUTO_SUB.values():
-                return MAV_RESULT_DENIED       # READY, MISSION: no mission to fly
+                return MAV_RESULT_DENIED       # READY: not a mode a vehicle is put in
             else:
                 return MAV_RESULT_UNSUPPORTED
             return self._accepted(i)
@@ -552,7 +638,8 @@ class Fleet:
         return (self.main_mode == main) & (self.sub_mode == sub)
 
     def _landing_now(self) -> np.ndarray:
-        return self._in_mode(AUTO, LAND) | (self._in_mode(AUTO, RTL) & (self._rtl_phase == RTL_LAND))
+        return (self._in_mode(AUTO, LAND) | (self._in_mode(AUTO, RTL) & (self._rtl_phase == RTL_LAND))
+                | (self._in_mode(AUTO, MISSION) & (self._mis_nav == MIS_LAND)))
 
     def _disarm(self, mask: np.ndarray) -> None:
         self.armed[mask] = False

@@ -52,10 +52,22 @@ class FleetApi(Protocol):
 
     def set_position_target_local_ned(self, i: int, frame: int, type_mask: int, pos: np.ndarray,
                                       vel: np.ndarray, acc: np.ndarray, yaw: float, yaw_rate: float) -> bool:
-        """Take an offboard setpoint (MAV_FRAME_LOCAL_NED 1 or MAV_FRAME_BODY_NED 8); ``pos``,
+        """Take an offboard setpoint (MAV_FRAME_LOCAL_NED 1, LOCAL_OFFSET_NED 7, BODY_NED 8 or
+        BODY_OFFSET_NED 9); ``pos``,
         ``vel``, ``acc`` are (3,) arrays or sequences of three floats (the endpoint passes tuples). Returns
         False, changing nothing, for NaN/inf in a used field, an out-of-range value or an
         unsupported frame; the caller counts those rejections."""
+
+    def set_mission(self, i: int, items: list) -> None:
+        """Vehicle i's mission (a list of :class:`hgam_fly.sim.navigator.NavItem`; empty clears it)."""
+
+    def mission_progress(self, i: int) -> tuple[int, int, int]:
+        """(current seq, item count, MISSION_STATE) of vehicle i's mission."""
+
+    def set_mission_current(self, i: int, seq: int) -> bool: ...
+
+    def pop_reached(self, i: int) -> list[int]:
+        """The mission items vehicle i reached since the last call, oldest first."""
 
     def reposition(self, i: int, target_ned_m: np.ndarray, yaw_rad: float) -> int:
         """MAV_CMD_DO_REPOSITION: Hold (AUTO.LOITER) at ``target_ned_m`` (3,); a NaN component keeps

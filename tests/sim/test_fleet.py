@@ -310,7 +310,7 @@ def test_bad_setpoints_are_rejected_and_change_nothing():
     for vel in [(NAN, 0, 0), (0, math.inf, 0), (12.5, 0, 0), (9.0, 9.0, 0), (0, 0, -3.5), (0, 0, 2.0)]:
         assert not send_vel(f, vel), vel
     assert not send_vel(f, (1.0, 0.0, 0.0), yaw=NAN)
-    assert not f.set_position_target_local_ned(0, 7, TYPEMASK_VELOCITY_NED, ZERO, ZERO, ZERO, 0.0, 0.0)   # frame
+    assert not f.set_position_target_local_ned(0, 11, TYPEMASK_VELOCITY_NED, ZERO, ZERO, ZERO, 0.0, 0.0)   # frame
     assert not f.set_position_target_local_ned(0, 1, 0xFFF, ZERO, ZERO, ZERO, 0.0, 0.0)   # nothing used
     assert not f.set_position_target_local_ned(0, 1, 0x9C7 | 512, ZERO, ZERO, ZERO, 0.0, 0.0)   # force
     assert not f.set_position_target_local_ned(0, 1, 0x9C7 & ~2048, ZERO, ZERO, ZERO, 0.0, 10.0)   # yaw rate

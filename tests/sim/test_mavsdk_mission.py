@@ -1,0 +1,116 @@
+"""The real MAVSDK client (``mavsdk`` 4.x from PyPI) flies missions on a simulated vehicle over real
+UDP on 127.0.0.1: upload, download (the same items back), start from the ground (the vehicle climbs
+first, as PX4 inserts a take-off), pause (Hold) and resume, finish, clear; and a global position
+setpoint in offboard."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+mavsdk = pytest.importorskip("mavsdk", minversion="4")
+
+from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.plugins.action import Action  # noqa: E402
+from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
+from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
+
+from hgam_fly.sim.runner import SimConfig, Simulator  # noqa: E402
+from tests.sim.fakes import free_base_port  # noqa: E402
+
+EARTH_M = 6_378_137.0     # the simulator's flat earth (hgam_fly.sim.endpoint.EARTH_RADIUS_M)
+NAN = math.nan
+
+
+def _until(predicate, timeout_s: float, what: str, poll_s: float = 0.05):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll_s)
+    raise AssertionError(f"{what} did not happen within {timeout_s} s")
+
+
+def _lat_lon(home, north_m: float, east_m: float) -> tuple[float, float]:
+    lat = home.latitude_deg + math.degrees(north_m / EARTH_M)
+    lon = home.longitude_deg + math.degrees(east_m / (EARTH_M * math.cos(math.radians(home.latitude_deg))))
+    return lat, lon
+
+
+def _item(home, north_m: float, east_m: float, alt_m: float, loiter_s: float = NAN) -> MissionItem:
+    lat, lon = _lat_lon(home, north_m, east_m)
+    return MissionItem(lat, lon, alt_m, 6.0, math.isnan(loiter_s), NAN, NAN, MissionItem.CameraAction.NONE,
+                       loiter_s, NAN, NAN, NAN, NAN, MissionItem.VehicleAction.NONE)
+
+
+@pytest.fixture
+def vehicle():
+    from hgam_fly.sim.fleet import Fleet
+
+    base = free_base_port(1)
+    cfg = SimConfig(realtime=True, base_port=base, bind_base_port=base + 2000)
+    drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    with Simulator(Fleet(1), cfg) as sim:
+        thread = sim.start_background(max_wall_s=150.0)
+        try:
+            drone.add_any_connection(f"udpin://127.0.0.1:{base}")
+            system = drone.first_autopilot(10.0)
+            assert system is not None
+            telemetry = Telemetry(system)
+            _until(lambda: telemetry.health().is_global_position_ok and telemetry.health().is_armable, 10.0,
+                   "healthy")
+            home = _until(telemetry.home, 5.0, "home position")
+            yield sim, system, telemetry, home
+        finally:
+            drone.destroy()
+            sim.stop()
+            thread.join(10.0)
+
+
+@pytest.mark.slow
+def test_mavsdk_uploads_downloads_flies_pauses_and_clears_a_mission(vehicle):
+    sim, system, telemetry, home = vehicle
+    mission, action = Mission(system), Action(system)
+    legs = [(25.0, 0.0, 12.0, 2.0), (25.0, 20.0, 12.0, NAN), (0.0, 20.0, 8.0, NAN)]
+    plan = MissionPlan([_item(home, n, e, alt, hold) for n, e, alt, hold in legs])
+    mission.upload_mission(plan)
+
+    back = mission.download_mission()
+    assert len(back.mission_items) == 3
+    for got, want in zip(back.mission_items, plan.mission_items, strict=False):
+        assert got.latitude_deg == pytest.approx(want.latitude_deg, abs=2e-7)
+        assert got.longitude_deg == pytest.approx(want.longitude_deg, abs=2e-7)
+        assert got.relative_altitude_m == pytest.approx(want.relative_altitude_m, abs=1e-3)
+
+    action.arm()
+    mission.start_mission()
+    _until(lambda: telemetry.flight_mode() == FlightMode.MISSION, 5.0, "mission mode")
+    # from the ground: straight up first, then north to the first item
+    _until(lambda: telemetry.position_velocity_ned().position.down_m < -5.0, 15.0, "the inserted climb")
+    p = telemetry.position_velocity_ned().position
+    assert math.hypot(p.north_m, p.east_m) < 2.0
+    _until(lambda: mission.mission_progress().current >= 1, 30.0, "first item reached")
+
+    mission.pause_mission()
+    _until(lambda: telemetry.flight_mode() == FlightMode.HOLD, 5.0, "Hold on pause")
+    time.sleep(1.5)
+    a = telemetry.position_velocity_ned().position
+    time.sleep(1.5)
+    b = telemetry.position_velocity_ned().position
+    assert math.hypot(b.north_m - a.north_m, b.east_m - a.east_m) < 0.5          # paused: it holds
+    assert not mission.is_mission_finished()
+
+    mission.start_mission()                                                      # resume at the current item
+    _until(mission.is_mission_finished, 40.0, "mission finished")
+    p = telemetry.position_velocity_ned().position
+    assert math.hypot(p.north_m - 0.0, p.east_m - 20.0) < 3.0 and abs(p.down_m + 8.0) < 1.0
+    assert mission.mission_progress().total == 3
+
+    mission.clear_mission()
+    assert len(mission.download_mission().mission_items) == 0
+    endpoint = sim.endpoints[0]
+    assert endpoint.mission.counters.uploads == 1 and endpoint.mission.counters.uploads_refused == 0
+    assert endpoint.counters.handler_errors == 0
