@@ -12,8 +12,10 @@
     ├── MavlinkError             the MAVLink side that vehicles and agents share (hgam_fly.link)
     │   ├── LinkConfigError      a signing key file or link option is unusable
     │   ├── DialectError         the hgam MAVLink dialect cannot be generated or loaded
+    │   ├── PlanFileError        a QGroundControl .plan file cannot be read as a mission
     │   └── LinkError            a MAVLink client exchange failed
-    │       └── LinkTimeoutError a wait (message, COMMAND_ACK, lockstep) ran past its timeout
+    │       ├── LinkTimeoutError a wait (message, COMMAND_ACK, lockstep) ran past its timeout
+    │       └── MissionTransferError  the vehicle refused a mission upload (its MAV_MISSION_RESULT)
     ├── SimError                 the controller-in-the-loop simulator (hgam_fly.sim)
     │   └── SimConfigError       a port plan, stream rate, clock or run option is unusable
     └── TrainingError            a training run, its seeds or a sweep cannot be run as asked
@@ -84,6 +86,18 @@ class LinkError(MavlinkError, RuntimeError):
 
 class LinkTimeoutError(LinkError, TimeoutError):
     """A wait for a message, an acknowledgement or a lockstep step ran past its timeout."""
+
+
+class PlanFileError(MavlinkError, ValueError):
+    """A QGroundControl ``.plan`` file that is missing, not JSON, or holds items that cannot be flown."""
+
+
+class MissionTransferError(LinkError):
+    """The vehicle refused a mission transfer; ``result`` is its MAV_MISSION_RESULT."""
+
+    def __init__(self, message: str, result: int) -> None:
+        super().__init__(message)
+        self.result = result
 
 
 class SimError(HgamFlyError):

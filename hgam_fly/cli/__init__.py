@@ -7,11 +7,12 @@
     hgam-fly sweep benchmarks/sweep-recipe.yaml --ray         # a search over settings on Ray Tune
     hgam-fly export --checkpoint runs/RUN --out policies/paper-2m1c-hgam
     hgam-fly sim --no-agents --uavs 2m1c     # the vehicles alone, for any MAVLink client
+    hgam-fly plan --seed 0 --out plans/      # the pre-planned routes as QGroundControl .plan files
     hgam-fly fly --connect udpin://0.0.0.0:14540 --role muav --index 0 --arm   # PX4 SITL or a real vehicle
     hgam-fly bench env|sim|learner|agent|safety|gap|relay|team|rollouts
     hgam-fly profiles
 
-One module per command group (``evaluate``, ``train``, ``sim``, ``fly``, ``bench``, ``profiles``),
+One module per command group (``evaluate``, ``train``, ``sim``, ``plan``, ``fly``, ``bench``, ``profiles``),
 each adding its parsers with ``add_commands(sub)``; the parsers import nothing heavy. Errors we
 raise on purpose (:class:`hgam_fly.errors.HgamFlyError`) are printed as one sentence and exit with
 status 2, as argparse's own errors do; anything else is a bug and keeps its traceback.
@@ -33,13 +34,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hgam_fly.cli import bench, evaluate, fly, profiles, sim, train
+    from hgam_fly.cli import bench, evaluate, fly, plan, profiles, sim, train
 
     lines = __doc__.split("\n")
-    parser = _Parser(prog="hgam-fly", description=lines[0], epilog="\n".join(lines[2:12]),
+    parser = _Parser(prog="hgam-fly", description=lines[0], epilog="\n".join(lines[2:13]),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (evaluate, train, bench, sim, fly, profiles):
+    for group in (evaluate, train, bench, sim, plan, fly, profiles):
         group.add_commands(sub)
     return parser
 

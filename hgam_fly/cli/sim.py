@@ -26,13 +26,18 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from hgam_fly.compiling import compile_notes
     from hgam_fly.profile import load_profile
     from hgam_fly.registry import default_policy, policy_profile, resolve
+    from hgam_fly.sim.mission_flight import PLANNER_MISSION, fly_autopilot_missions
     from hgam_fly.sim.team import fly_mission
 
     profile_name = args.profile or "paper-2m1c"
     profile = load_profile(profile_name, team=args.uavs)
     policy = args.policy or default_policy(profile)
-    resolve(policy, profile)       # an unknown name fails here, before any vehicle or agent starts
-    flown = policy_profile(policy, profile)       # in the observation layout the policy reads
+    autopilot = policy == PLANNER_MISSION      # no agents: the plan uploaded as autopilot missions
+    if args.plans is not None and not autopilot:
+        raise HgamFlyError(f"--plans gives the missions of --policy {PLANNER_MISSION}; add that, or drop --plans.")
+    if not autopilot:
+        resolve(policy, profile)   # an unknown name fails here, before any vehicle or agent starts
+    flown = profile if autopilot else policy_profile(policy, profile)   # in the layout the policy reads
     if flown != load_profile(profile_name):
         # another team or layout than the file's: the agents and the mission world read this copy
         import tempfile
@@ -48,7 +53,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     for episode in range(args.episodes):
         seed = args.seed + episode
         console.print(f"[bold]{profile.name}[/bold] episode seed {seed}: {profile.team} team, policy {policy}, "
-                      f"{'real time' if args.realtime else 'lockstep'}; starting vehicles and agents ...")
+                      f"{'real time' if args.realtime else 'lockstep'}; starting vehicles and "
+                      f"{'uploading their missions' if autopilot else 'agents'} ...")
 
         def progress(sim) -> None:
             if sim.mission is not None:
@@ -57,9 +63,17 @@ def cmd_sim(args: argparse.Namespace) -> int:
         relay = {k: v for k, v in (("relay_loss", args.relay_loss), ("relay_latency_s", args.relay_latency))
                  if v is not None}
         with compile_notes(console):
-            result = fly_mission(profile_name, policy=policy, seed=seed, lockstep=not args.realtime, **relay,
-                                 tlog_dir=args.tlog_dir, world=args.world, airframe=args.airframe, progress=progress,
-                                 note=lambda text: console.print(f"  {text}", highlight=False))
+            if autopilot:
+                if relay:
+                    raise HgamFlyError("--relay-loss and --relay-latency degrade the agents' team relay; the "
+                                       f"{PLANNER_MISSION} flies without agents: drop them.")
+                result = fly_autopilot_missions(profile_name, seed=seed, lockstep=not args.realtime,
+                                                tlog_dir=args.tlog_dir, world=args.world, airframe=args.airframe,
+                                                progress=progress, plan_dir=args.plans)
+            else:
+                result = fly_mission(profile_name, policy=policy, seed=seed, lockstep=not args.realtime, **relay,
+                                     tlog_dir=args.tlog_dir, world=args.world, airframe=args.airframe,
+                                     progress=progress, note=lambda text: console.print(f"  {text}", highlight=False))
         m = result.metrics
         out.print(f"episode seed {seed}: {result.steps}/{result.max_steps} steps, {result.cause or 'ended'}; "
                   + "  ".join(f"{METRIC_LABELS[k]} {fmt_metric(m[k])}" for k in METRIC_LABELS)
@@ -193,13 +207,17 @@ def cmd_vehicles_alone(args: argparse.Namespace) -> int:
 def add_commands(sub) -> None:
     sm = sub.add_parser("sim", help="the multirotor simulator: one PX4-style MAVLink endpoint per UAV")
     add_sim_arguments(sm)
-    sm.add_argument("--policy", default=None, metavar="greedy|random|hgam|PATH",
-                    help="the agents' policy (default: the shipped HGAM policy, else greedy)")
+    sm.add_argument("--policy", default=None, metavar="greedy|random|hgam|planner-mission|PATH",
+                    help="the agents' policy (default: the shipped HGAM policy, else greedy); planner-mission: no "
+                         "agents, the pre-planned routes uploaded to the autopilots and flown in AUTO.MISSION")
     sm.add_argument("--episodes", type=positive_int, default=1, help="missions to fly, seeds --seed, --seed+1, ...")
     sm.add_argument("--realtime", action="store_true", help="fly in real time instead of lockstep")
     sm.add_argument("--relay-loss", type=fraction, default=None, metavar="FRACTION",
                     help="fraction of team-relay copies lost (default: the simulator's nominal relay, no loss)")
     sm.add_argument("--relay-latency", type=nonneg_float, default=None, metavar="SECONDS",
                     help="team-relay latency (default: the simulator's nominal 50 ms)")
+    sm.add_argument("--plans", default=None, metavar="DIR",
+                    help="with --policy planner-mission: fly DIR/vehicle-<sysid>.plan (from hgam-fly plan, "
+                         "or QGroundControl) instead of planning the episode")
     sm.add_argument("--json", default=None, metavar="FILE", help="write every episode's metrics as JSON")
     sm.set_defaults(func=cmd_sim)

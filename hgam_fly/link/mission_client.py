@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from hgam_fly.errors import LinkError, LinkTimeoutError
+from hgam_fly.errors import LinkTimeoutError, MissionTransferError
 
 FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT_INT = 2, 6
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
@@ -29,14 +29,6 @@ MISSION_RESULT_NAMES = {0: "ACCEPTED", 1: "ERROR", 2: "UNSUPPORTED_FRAME", 3: "U
                         5: "INVALID", 6: "INVALID_PARAM1", 7: "INVALID_PARAM2", 8: "INVALID_PARAM3",
                         9: "INVALID_PARAM4", 10: "INVALID_PARAM5_X", 11: "INVALID_PARAM6_Y", 12: "INVALID_PARAM7",
                         13: "INVALID_SEQUENCE", 14: "DENIED", 15: "OPERATION_CANCELLED"}
-
-
-class MissionTransferError(LinkError):
-    """The vehicle refused a mission transfer; ``result`` is its MAV_MISSION_RESULT."""
-
-    def __init__(self, message: str, result: int) -> None:
-        super().__init__(message)
-        self.result = result
 
 
 @dataclass(frozen=True)

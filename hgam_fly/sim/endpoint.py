@@ -58,6 +58,7 @@ from hgam_fly.errors import SimConfigError
 from hgam_fly.link.client import LOCKSTEP_GOODBYE
 from hgam_fly.link.dialect import load_dialect
 from hgam_fly.link.framing import IFLAG_SIGNED, MAGIC_V2, FrameDecoder, FramePacker, split_frames
+from hgam_fly.link.geodesy import geodetic_to_ned, ned_to_geodetic
 from hgam_fly.link.px4 import (
     MAV_CMD_DO_REPOSITION,
     MAV_FRAME_GLOBAL,
@@ -116,7 +117,6 @@ _SENSORS_ALWAYS_OK = ("SENSOR_3D_GYRO", "SENSOR_3D_ACCEL", "SENSOR_3D_MAG", "SEN
                       "SENSOR_BATTERY")
 _SENSORS_ESTIMATOR = ("SENSOR_GPS", "AHRS")
 
-EARTH_RADIUS_M = 6_378_137.0
 
 
 @dataclass(frozen=True)
@@ -290,6 +290,7 @@ class VehicleEndpoint:
         self.remote = ports.remote(index)
         self.origin_alt_m = (float(getattr(fleet, "origin_alt_amsl_m", 0.0)) if self.config.home_alt_m is None
                              else float(self.config.home_alt_m))
+        self._origin = (self.config.home_lat_deg, self.config.home_lon_deg, self.origin_alt_m)
         self._m = load_dialect()
         self.mav = self._m.MAVLink(None, srcSystem=self.sysid, srcComponent=AUTOPILOT_COMPONENT)
         self.mav.robust_parsing = True
@@ -627,17 +628,11 @@ class VehicleEndpoint:
 
     def ned_to_geodetic(self, ned: np.ndarray) -> tuple[float, float, float]:
         """(lat_deg, lon_deg, alt_m AMSL) of a point of the shared local NED frame (flat earth)."""
-        c = self.config
-        lat = c.home_lat_deg + math.degrees(float(ned[0]) / EARTH_RADIUS_M)
-        lon = c.home_lon_deg + math.degrees(float(ned[1]) / (EARTH_RADIUS_M * math.cos(math.radians(c.home_lat_deg))))
-        return lat, lon, self.origin_alt_m - float(ned[2])
+        return ned_to_geodetic(ned, self._origin)
 
     def geodetic_to_ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
         """The inverse of :meth:`ned_to_geodetic` (alt_m AMSL); NaN in, NaN out, per coordinate."""
-        c = self.config
-        n = math.radians(lat_deg - c.home_lat_deg) * EARTH_RADIUS_M
-        e = math.radians(lon_deg - c.home_lon_deg) * EARTH_RADIUS_M * math.cos(math.radians(c.home_lat_deg))
-        return np.array([n, e, self.origin_alt_m - alt_m])
+        return np.array(geodetic_to_ned(lat_deg, lon_deg, alt_m, self._origin))
 
     def _reposition(self, msg: Any, params: tuple[float, ...]) -> int:
         """MAV_CMD_DO_REPOSITION as COMMAND_INT (x, y degE7, frame global or global relative-altitude)

@@ -13,8 +13,9 @@ import pytest
 
 from hgam_fly.errors import SimConfigError
 from hgam_fly.link.framing import FramePacker
+from hgam_fly.link.geodesy import EARTH_RADIUS_M
 from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN, decode_custom_mode, encode_custom_mode
-from hgam_fly.sim.endpoint import EARTH_RADIUS_M, EndpointConfig, PortPlan
+from hgam_fly.sim.endpoint import EndpointConfig, PortPlan
 from hgam_fly.sim.runner import SimConfig
 from tests.sim.fakes import Rig
 

@@ -20,7 +20,7 @@ from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 from hgam_fly.sim.runner import SimConfig, Simulator  # noqa: E402
 from tests.sim.fakes import free_base_port  # noqa: E402
 
-EARTH_M = 6_378_137.0     # the simulator's flat earth (hgam_fly.sim.endpoint.EARTH_RADIUS_M)
+EARTH_M = 6_378_137.0     # the simulator's flat earth (hgam_fly.link.geodesy.EARTH_RADIUS_M)
 NAN = math.nan
 
 

@@ -110,8 +110,8 @@ def rehearse_flights(wps, is_stop, n_wp, pos0, poi_pos, poi_data0, poi_ok, e_ini
               tol_stop, tol_via, hover_r, hysteresis, horizon):
     """Simulate the planned flights with the world's rules. Returns dwell (M, W), leg (M, W),
     cuav_target (C, T), battery (T + 1, M), muav_path (T + 1, M, 2), finish (M,) (the step a
-    route ends, or T) and wp_hist (T, M): the waypoint each MUAV works on in each step. Without
-    CUAVs in ``pos0`` it stops once every route has ended."""
+    route ends, or T), wp_hist (T, M): the waypoint each MUAV works on in each step, and
+    cuav_path (T + 1, C, 2). Without CUAVs in ``pos0`` it stops once every route has ended."""
     m = wps.shape[0]
     u = pos0.shape[0]
     c = u - m
@@ -129,10 +129,12 @@ def rehearse_flights(wps, is_stop, n_wp, pos0, poi_pos, poi_data0, poi_ok, e_ini
     tgt_hist = np.full((c, horizon), -1, np.int64)
     batt_hist = np.zeros((horizon + 1, m))
     path_hist = np.zeros((horizon + 1, m, 2))
+    cuav_hist = np.zeros((horizon + 1, c, 2))
     finish = np.full(m, horizon, np.int64)
     wp_hist = np.zeros((horizon, m), np.int64)
     batt_hist[0] = battery
     path_hist[0] = pos[:m]
+    cuav_hist[0] = pos[m:]
     cur = np.full(c, -1, np.int64)
     goal = np.zeros(2)
     moved = np.zeros(m)
@@ -193,9 +195,10 @@ def rehearse_flights(wps, is_stop, n_wp, pos0, poi_pos, poi_data0, poi_ok, e_ini
         apply_energy(demand, target, e0, bmax, battery, e_chg, e_con, stored, wasted, depleted, incoming, stored_m)
         batt_hist[t + 1] = battery
         path_hist[t + 1] = pos[:m]
+        cuav_hist[t + 1] = pos[m:]
         if c == 0 and finish.max() < horizon:
             break
-    return dwell, leg, tgt_hist, batt_hist, path_hist, finish, wp_hist
+    return dwell, leg, tgt_hist, batt_hist, path_hist, finish, wp_hist, cuav_hist
 
 
 @njit(cache=True)

@@ -34,7 +34,8 @@ class MissionPlan:
     workload (M,): planned steps (flight + hover) until each route ends; estimated_workload (M,):
     the estimate the split balanced. cuav_target (C, T): the MUAV each CUAV serves at each step;
     slots (S, 4) int64: the same as ``(cuav, start, end, muav)`` runs, ``end`` exclusive.
-    battery (T + 1, M): the rehearsal's predicted batteries; muav_path (T + 1, M, 2) its positions.
+    battery (T + 1, M): the rehearsal's predicted batteries; muav_path (T + 1, M, 2) and
+    cuav_path (T + 1, C, 2) its positions.
     nodes (N, 2), node_keep (N,), node_dist / node_next (N, N): the known map's visibility graph
     (node clearance, -1 unusable; shortest lengths; next hops), which the CUAV navigates by.
     """
@@ -52,6 +53,7 @@ class MissionPlan:
     slots: np.ndarray
     battery: np.ndarray
     muav_path: np.ndarray
+    cuav_path: np.ndarray
     nodes: np.ndarray
     node_keep: np.ndarray
     node_dist: np.ndarray
@@ -204,7 +206,8 @@ class MissionPlanner:
         routes, is_stop, stop_pois, est, unrouted = best
         for hysteresis in (self.hysteresis, 0.5 * self.hysteresis, 0.0):
             # Should a battery run dry in the rehearsal, the CUAV switches sooner.
-            dwell, leg, target, battery, muav_path, finish, _ = self._fly(w, (routes, is_stop), True, hysteresis)
+            dwell, leg, target, battery, muav_path, finish, _, cuav_path = self._fly(w, (routes, is_stop), True,
+                                                                                   hysteresis)
             if battery.min() > 0.0:
                 break
         return MissionPlan(
@@ -221,6 +224,7 @@ class MissionPlanner:
             slots=_freeze(_slots(target)),
             battery=_freeze(battery),
             muav_path=_freeze(muav_path),
+            cuav_path=_freeze(cuav_path),
             nodes=_freeze(w.nodes),
             node_keep=_freeze(w.node_keep),
             node_dist=_freeze(w.node_dist),
