@@ -95,7 +95,9 @@ class FrameFuzzer:
     def targeted(self) -> bytes:
         """A well-formed message the vehicle acts on, with hostile values."""
         r, mav, t = self.rng, self.mav, self.rng.choice((self.target, self.target, 0, self.target + 1, 255))
-        kind = r.randrange(6)
+        kind = r.randrange(11)
+        if kind >= 6:
+            return self.mission_frame(t)
         if kind == 0:
             msg = mav.command_long_encode(t, r.choice((1, 0, 100)), r.choice(_COMMANDS), r.randrange(256),
                                           *(self._f() for _ in range(7)))
@@ -115,6 +117,39 @@ class FrameFuzzer:
             msg = mav.param_request_read_encode(t, 1, b"COM_OF_LOSS_T", r.choice((-1, 0, 5, 9999, -32768)))
         else:
             msg = mav.hgam_lockstep_encode(r.randrange(2**63), r.randrange(2**32), r.randrange(2**32), t)
+        return msg.pack(mav)
+
+    def mission_frame(self, t: int) -> bytes:
+        """A mission-protocol message with hostile content: counts that lie (0, huge, an upload
+        then abandoned), items out of order, of every frame and command, NaN and out-of-range
+        coordinates, requests past the end, other plan types, clears and set-currents mid-transfer."""
+        r, mav = self.rng, self.mav
+        kind = r.randrange(6)
+        mtype = r.choice((0, 0, 0, 1, 2, 255, 7))
+        if kind == 0:
+            msg = mav.mission_count_encode(t, 1, r.choice((0, 1, 2, 3, 5, 499, 500, 501, 65535)), mtype)
+        elif kind == 1:
+            x = r.choice((0, 473977420, 2**31 - 1, -2**31, r.randrange(-2**31, 2**31)))
+            y = r.choice((0, 85455940, 2**31 - 1, -2**31, r.randrange(-2**31, 2**31)))
+            msg = mav.mission_item_int_encode(t, 1, r.choice((0, 1, 2, 3, r.randrange(65536))),
+                                              r.choice((0, 1, 2, 3, 5, 6, 10, 11, 255)),
+                                              r.choice((16, 19, 20, 21, 22, 93, 178, 183, 177, 0, 65535)),
+                                              r.randrange(3), r.randrange(3), *(self._f() for _ in range(4)),
+                                              x, y, self._f(), mtype)
+        elif kind == 2:
+            msg = mav.mission_item_encode(t, 1, r.randrange(6), r.choice((0, 3, 6, 2)), r.choice((16, 22, 178)),
+                                          0, 1, *(self._f() for _ in range(7)), mtype)
+        elif kind == 3:
+            seq = r.choice((0, 1, 2, 65535, r.randrange(65536)))
+            msg = r.choice((mav.mission_request_int_encode(t, 1, seq, mtype),
+                            mav.mission_request_encode(t, 1, seq, mtype), mav.mission_request_list_encode(t, 1, mtype)))
+        elif kind == 4:
+            msg = r.choice((mav.mission_clear_all_encode(t, 1, mtype),
+                            mav.mission_set_current_encode(t, 1, r.choice((0, 1, 65535))),
+                            mav.mission_ack_encode(t, 1, r.randrange(256), mtype)))
+        else:
+            cmd = r.choice((300, 224))      # MISSION_START, DO_SET_MISSION_CURRENT
+            msg = mav.command_long_encode(t, 1, cmd, 0, *(self._f() for _ in range(7)))
         return msg.pack(mav)
 
     def mutate(self, frame: bytes) -> bytes:
@@ -172,13 +207,18 @@ class FrameFuzzer:
 
 def run_fuzz(n: int = 100_000, seed: int = 0, burst: int = 200, check_every: int = 1000,
              fleet_factory: Callable[[int], FleetApi] | None = None, base_port: int = BENCH_BASE_PORT,
-             max_wall_s: float = 600.0) -> dict[str, Any]:
+             max_wall_s: float = 600.0, after: Callable[[Any], Any] | None = None) -> dict[str, Any]:
     """Send ``n`` fuzz datagrams at vehicle 0 of a 2-vehicle fleet; see the module docstring.
 
     Returns ``sent``, ``control`` (the checks' datagrams), ``received`` (datagrams the vehicle
     read: all of them, sent + control), ``dropped`` (its drop counter),
-    ``counters``, ``pings_answered`` / ``pings_sent``, ``alive`` (answered the final request),
-    ``crashed`` (an exception escaped; it is re-raised), ``frames_per_s``.
+    ``counters``, ``mission`` (the mission protocol's counters), ``pings_answered`` /
+    ``pings_sent``, ``alive`` (answered the final request), ``mission_upload_ok`` (a valid
+    three-item upload right after the fuzz is accepted and held), ``after`` (what
+    ``after(endpoint)`` returned: another client's check at vehicle 0's endpoint, e.g. a MAVSDK
+    upload to ``endpoint.bound``, made while the simulator runs on its own), ``crashed`` (an
+    exception escaped; it is re-raised), ``frames_per_s``. The counters are those of the fuzz
+    and its checks, before the uploads after it.
     """
     from hgam_fly.errors import LinkTimeoutError
     from hgam_fly.link.client import VehicleLink
@@ -236,15 +276,49 @@ def run_fuzz(n: int = 100_000, seed: int = 0, burst: int = 200, check_every: int
                 out["alive"] = True
             except LinkTimeoutError:
                 out["alive"] = False
+            c = ep.counters
+            out.update(sent=sent, control=control, received=c.rx_datagrams, dropped=c.dropped,
+                       counters=c.as_dict(), mission=ep.mission.counters.as_dict(),
+                       frames_per_s=sent / wall if wall > 0 else float("nan"))
+            out["mission_upload_ok"], out["after"] = _upload_after_fuzz(sim, link, after)
         except Exception:
             out["crashed"] = True
             raise
         finally:
             fuzz_sock.close()
-        c = ep.counters
-        out.update(sent=sent, control=control, received=c.rx_datagrams, dropped=c.dropped,
-                   counters=c.as_dict(), frames_per_s=sent / wall if wall > 0 else float("nan"))
     return out
+
+
+def _upload_after_fuzz(sim: Any, link: Any, after: Callable[[Any], Any] | None) -> tuple[bool, Any]:
+    """A valid mission upload over ``link`` (and ``after(endpoint)``) with the simulator serviced by a
+    thread of its own meanwhile; True when vehicle 0 then holds exactly those three items."""
+    import threading
+
+    from hgam_fly.errors import LinkError
+    from hgam_fly.link.mission_client import MissionItemInt, upload_mission
+
+    ep = sim.endpoints[0]
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.is_set():
+            sim.service(0.005)
+            sim.tick()
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    items = [MissionItemInt.takeoff(10.0), MissionItemInt.waypoint(47.3979, 8.5457, 10.0, hold_s=1.0),
+             MissionItemInt.return_to_launch()]
+    try:
+        upload_mission(link, items)
+        ok = [(it.command, it.x, it.y) for it in ep.mission.items] == [(i.command, i.x, i.y) for i in items]
+    except LinkError:
+        ok = False
+    try:
+        extra = after(ep) if after is not None else None
+    finally:
+        stop.set()
+        thread.join(5.0)
+    return ok, extra
 
 
 # ---------------------------------------------------------------------------- lockstep

@@ -17,12 +17,38 @@ def test_the_fuzzer_is_deterministic_and_mixes_kinds():
     assert sum(f[:1] == b"\xfe" for f in frames) > 3                      # MAVLink 1
 
 
+def _mavsdk_upload(endpoint) -> list[int]:
+    """Upload three waypoints with the real MAVSDK client to ``endpoint``; the commands it then holds."""
+    import math
+
+    mavsdk = pytest.importorskip("mavsdk", minversion="4")
+    from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
+
+    drone = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
+    try:
+        drone.add_any_connection(f"udpout://{endpoint.bound[0]}:{endpoint.bound[1]}")
+        system = drone.first_autopilot(10.0)
+        nan = math.nan
+        Mission(system).upload_mission(MissionPlan([
+            MissionItem(47.3979 + 1e-4 * k, 8.5457, 10.0, nan, True, nan, nan, MissionItem.CameraAction.NONE,
+                        nan, nan, nan, nan, nan, MissionItem.VehicleAction.NONE) for k in range(3)]))
+    finally:
+        drone.destroy()
+    return [it.command for it in endpoint.mission.items]
+
+
 @pytest.mark.slow
 def test_fuzzing_never_stops_a_vehicle_and_every_drop_is_counted():
     from hgam_fly.sim.fleet import Fleet
 
-    out = run_fuzz(5_000, seed=1, check_every=500, fleet_factory=Fleet, base_port=free_base_port(2))
+    out = run_fuzz(5_000, seed=1, check_every=500, fleet_factory=Fleet, base_port=free_base_port(2),
+                   after=_mavsdk_upload)
     assert not out["crashed"] and out["alive"]
+    # the mission state machine met lying counts, items out of order, other plan types and refused
+    # items, and a valid upload right after the fuzz is held, by our client and by MAVSDK's
+    m = out["mission"]
+    assert m["uploads_refused"] > 0 and m["items_ignored"] > 0 and m["other_types_refused"] > 0
+    assert out["mission_upload_ok"] and out["after"] == [16, 16, 16]
     assert out["pings_answered"] == out["pings_sent"] == 10
     c = out["counters"]
     assert out["received"] == out["sent"] + out["control"]                # none lost: all read

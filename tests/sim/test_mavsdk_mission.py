@@ -114,3 +114,52 @@ def test_mavsdk_uploads_downloads_flies_pauses_and_clears_a_mission(vehicle):
     endpoint = sim.endpoints[0]
     assert endpoint.mission.counters.uploads == 1 and endpoint.mission.counters.uploads_refused == 0
     assert endpoint.counters.handler_errors == 0
+
+
+@pytest.mark.slow
+def test_mavsdk_imports_a_plan_file_and_uploads_it(vehicle, tmp_path):
+    """A .plan file as ``hgam-fly plan`` writes it, read by MAVSDK's own QGroundControl importer and
+    uploaded with MissionRaw: the vehicle holds the same items."""
+    from mavsdk.plugins.mission_raw import MissionRaw
+
+    from hgam_fly.link.mission_client import MissionItemInt
+    from hgam_fly.link.qgc_plan import write_plan
+
+    sim, system, _, home = vehicle
+    lat, lon = _lat_lon(home, 15.0, 5.0)
+    items = [MissionItemInt.takeoff(10.0), MissionItemInt.speed(5.0),
+             MissionItemInt.waypoint(lat, lon, 10.0, hold_s=1.0, accept_m=1.5),
+             MissionItemInt.loiter_time(lat, lon, 12.0, 3.0)]
+    path = write_plan(tmp_path / "vehicle-1.plan", items, (home.latitude_deg, home.longitude_deg,
+                                                           home.absolute_altitude_m), 5.0)
+    raw = MissionRaw(system)
+    imported = raw.import_qgroundcontrol_mission(str(path))
+    assert [it.command for it in imported.mission_items] == [22, 178, 16, 19]
+    raw.upload_mission(imported.mission_items)
+    held = sim.endpoints[0].mission.items
+    assert [(it.command, it.x, it.y) for it in held[2:]] == [(16, items[2].x, items[2].y), (19, items[3].x, items[3].y)]
+    assert held[2].param1 == 1.0 and held[3].param1 == 3.0 and held[3].z == pytest.approx(12.0)
+
+
+@pytest.mark.slow
+def test_mavsdk_global_position_setpoint_in_offboard(vehicle):
+    """``offboard.set_position_global`` (SET_POSITION_TARGET_GLOBAL_INT, altitude above home): the
+    vehicle flies to the point and holds it."""
+    from mavsdk.plugins.offboard import Offboard, PositionGlobalYaw
+
+    sim, system, telemetry, home = vehicle
+    action, offboard = Action(system), Offboard(system)
+    action.arm()
+    action.takeoff()
+    _until(lambda: telemetry.flight_mode() == FlightMode.HOLD and
+           telemetry.position_velocity_ned().position.down_m < -2.0, 20.0, "take-off to Hold")
+    lat, lon = _lat_lon(home, 20.0, -10.0)
+    target = PositionGlobalYaw(lat, lon, 12.0, 0.0, PositionGlobalYaw.AltitudeType.REL_HOME)
+    offboard.set_position_global(target)
+    offboard.start()
+    _until(lambda: telemetry.flight_mode() == FlightMode.OFFBOARD, 5.0, "offboard")
+    p = _until(lambda: (q := telemetry.position_velocity_ned().position) and
+               math.hypot(q.north_m - 20.0, q.east_m + 10.0) < 1.0 and abs(q.down_m + 12.0) < 1.0 and q,
+               30.0, "arrival at the global setpoint")
+    assert p is not None
+    assert sim.endpoints[0].counters.setpoints_rejected == 0 and sim.endpoints[0].counters.setpoints_accepted > 10
