@@ -38,15 +38,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from hgam_fly.link.px4 import MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, PX4_AUTO_SUB, PX4_MAIN
 from hgam_fly.sim.autopilot import MIS_GOTO, MIS_LAND, MIS_TAKEOFF
-
-if TYPE_CHECKING:
-    from hgam_fly.sim.fleet import Fleet
 
 AUTO, MISSION = PX4_MAIN["AUTO"], PX4_AUTO_SUB["MISSION"]
 KINDS = ("waypoint", "loiter_time", "delay", "takeoff", "land", "return", "speed")
@@ -95,7 +92,7 @@ class Navigator:
     It works on the fleet's own arrays (mode, target, ``mis_nav``, ...), as the fleet's commands
     do; the fleet calls :meth:`tick` every autopilot tick before the controllers run."""
 
-    def __init__(self, fleet: Fleet) -> None:
+    def __init__(self, fleet: Any) -> None:       # a hgam_fly.sim.fleet.Fleet
         v = fleet.n_vehicles
         self._fleet = fleet
         self.items: list[list[NavItem]] = [[] for _ in range(v)]
