@@ -339,6 +339,10 @@ class Profile(_Strict):
             team = parse_team(team)
         return _revalidate(self, {"team": team.model_dump()})
 
+    def without_events(self) -> Profile:
+        """A copy of the static world: the same layout rules, no events."""
+        return _revalidate(self, {"events": ()})
+
     def with_view(self, view: str) -> Profile:
         """A copy with ``observation.view`` set to ``"local"`` or ``"global"``."""
         if view not in ("local", "global"):

@@ -5,8 +5,9 @@
     policy = make_policy("hgam", profile)   # a batch policy, (B, U, 2) headings, for eval and training
     default_policy(profile)                 # what ``sim``, ``fly`` and ``agent`` fly when none is named
 
-A name is, in this order: a baseline (``greedy``, ``greedy-cover``, ``planner``, ``random``); a
-learned policy shipped as ``policies/<profile>-<name>/``; the path of an exported folder (with
+A name is, in this order: a baseline (``greedy``, ``greedy-cover``, ``planner``, ``planner-replan``
+(privileged: it reads the world's state), ``random``); a learned policy shipped as
+``policies/<profile>-<name>/``; the path of an exported folder (with
 ``manifest.json``); the path of a training run folder or checkpoint file. The flying agent builds
 its own one-UAV policies from :func:`resolve` (:mod:`hgam_fly.agent.policy`); batch policies come
 from :func:`make_policy`. This module sits above baselines, runtime and learning, and imports the
@@ -21,7 +22,7 @@ from typing import Literal
 
 from hgam_fly.errors import PolicyError
 
-BASELINES = ("greedy", "greedy-cover", "planner", "random")
+BASELINES = ("greedy", "greedy-cover", "planner", "planner-replan", "random")
 DEFAULT_LEARNED = "hgam"
 FALLBACK = "greedy"
 
@@ -119,6 +120,10 @@ def _baseline(name: str, profile):
         from hgam_fly.baselines.planner import PlannerPolicy
 
         return PlannerPolicy(profile)
+    if name == "planner-replan":
+        from hgam_fly.baselines.planner.replan import ReplanningPlanner
+
+        return ReplanningPlanner(profile)
     from hgam_fly.baselines.base import RandomPolicy
 
     return RandomPolicy(profile)

@@ -226,6 +226,9 @@ def load_agent_policy(spec: str, profile: Profile, index: int, seed: int = 0,
     if source.kind == "baseline":
         if spec in ("greedy", "greedy-cover"):
             return GreedyAgentPolicy(profile, index, seed=seed, cover=spec == "greedy-cover")
+        if spec == "planner-replan":
+            raise PolicyError("planner-replan re-plans from the world's full state, which no UAV senses: it is a "
+                              "reference for evaluation (hgam-fly eval), not a policy an agent can fly; fly planner.")
         if spec == "planner":
             if episode_seed is None:
                 raise PolicyError("the planner plans from the episode's layout: give the episode seed "
