@@ -345,6 +345,8 @@ class MissionPlanner:
         m = self.m
         if m == 1:
             return [tour]
+        if len(tour) == 0:          # nothing left to collect (a re-plan late in a mission)
+            return [tour.copy() for _ in range(m)]
         if m == 2:
             parts = [tour[:cut], tour[cut:][::-1]]
             return parts[::-1] if swap else parts
