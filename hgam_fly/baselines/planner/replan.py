@@ -29,6 +29,7 @@ class ReplanningPlanner(PlannerPolicy):
         super().__init__(profile, **kw)
         self._kw = kw
         self._signature: dict[int, tuple] = {}
+        self._last_t: dict[int, int] = {}
         self._reduced: dict[str, MissionPlanner] = {}
         self.replans = 0
 
@@ -36,12 +37,18 @@ class ReplanningPlanner(PlannerPolicy):
         super().reset(env, envs)
         for b in np.asarray(envs, dtype=np.int64):
             self._signature[int(b)] = self._sign(env.state, int(b))
+            self._last_t[int(b)] = int(env.state.t[b])
 
     def act(self, env, obs) -> np.ndarray:
         if self._b != env.num_envs:
             self.reset(env, np.arange(env.num_envs))
         s = env.state
         for b in range(env.num_envs):
+            t = int(s.t[b])
+            if t < self._last_t.get(b, 0):       # a new episode began (an env that resets itself)
+                self.reset(env, np.array([b]))
+                continue
+            self._last_t[b] = t
             sig = self._sign(s, b)
             if sig != self._signature.get(b):
                 self._signature[b] = sig
@@ -52,7 +59,7 @@ class ReplanningPlanner(PlannerPolicy):
     def _sign(s, b: int) -> tuple:
         """What a plan depends on and an event changes: active PoIs, obstacles, who is flying."""
         return (int(s.poi_on[b].sum()), int(s.cyl_on[b].sum()), int(s.box_on[b].sum()),
-                tuple(bool(a) for a in s.alive[b]), int(s.t[b]) == 0)
+                tuple(bool(a) for a in s.alive[b]))
 
     def _planner_for(self, muavs: int, cuavs: int) -> MissionPlanner:
         if (muavs, cuavs) == (self.m, self.c):
