@@ -169,7 +169,10 @@ def cmd_select(args: argparse.Namespace) -> int:
     for col in ("checkpoint", "env steps", "C", "F", "D", "collisions / depletions"):
         table.add_column(col, justify="left" if col == "checkpoint" else "right")
     for row in report["rows"]:
-        table.add_row(row["checkpoint"], f"{row['env_steps']:,}", f"{row['C']:.3f} ± {row['C_ci95']:.3f}",
+        path = Path(row["checkpoint"])
+        # run/checkpoint: the whole path would be cut short in the column
+        table.add_row(f"{path.parent.name}/{path.name}", f"{row['env_steps']:,}",
+                      f"{row['C']:.3f} ± {row['C_ci95']:.3f}",
                       f"{row['F']:.3f}", f"{row['D']:.3f}", f"{row['collisions']} / {row['depletions']}")
     out.print(table)
     best = report["best"]
