@@ -175,6 +175,37 @@ def claim_mission(d):
         f"the whole mission over MAVLink, policy {d['policy']}, lockstep, one agent process per UAV.")
 
 
+def claim_generalist(d):
+    kinds = {"dynamic": "dynamic world", "team": "other team / world", "zero-shot": "zero-shot team"}
+    rows = []
+    for name, c in d["cases"].items():
+        r = c["results"]
+        h, gc, pl = r["hgam"], r["greedy-cover"], r["planner"]
+        best = max(gc["C"]["mean"], pl["C"]["mean"])
+        upper = num(r["planner-replan"]["C"]["mean"]) if "planner-replan" in r else ""
+        rows.append([name, kinds.get(c["kind"], c["kind"]), c.get("team") or "", stat(h["C"]), num(gc["C"]["mean"]),
+                     num(pl["C"]["mean"]), upper, f"{h['C']['mean'] / best:.2f}" if best else "n/a",
+                     f"{num(h['F']['mean'])} / {num(gc['F']['mean'])}",
+                     f"{h['collisions']:.0f}+{h['depletions']:.0f} / {gc['collisions']:.0f}+{gc['depletions']:.0f}"])
+    return table(["case", "kind", "team", "C hgam", "C greedy-cover", "C planner", "C planner-replan",
+                  "hgam / best of the two", "F hgam / greedy-cover", "collisions+depletions hgam / greedy-cover"],
+                 rows), (
+        f"the shipped generalist (`--policy hgam` where no specialist is shipped), evaluation seeds "
+        f"{d['seed']}..{d['seed'] + d['episodes'] - 1} ({d['episodes']} episodes per case); planner-replan "
+        "re-plans from the full state at every event (privileged: the upper bound). Targets: C >= 1.05 x the "
+        "better of greedy-cover and planner in dynamic worlds; C and F >= greedy-cover's on other teams and worlds.")
+
+
+def claim_planner_mission(d):
+    rows = [[str(e["seed"]), f"{e['steps']}", e["cause"] or "", *[num(e["metrics"][k]) for k, _ in METRICS]]
+            for e in d["episodes"]]
+    sm = d["summary"]
+    rows.append(["mean", "", "", *[stat(sm[k]) for k, _ in METRICS]])
+    return table(["seed", "steps", "ended", *[lab for _, lab in METRICS]], rows), (
+        f"{d['profile']}: the pre-planned routes uploaded over the MAVLink mission protocol and flown in "
+        "AUTO.MISSION, no agents (`--policy planner-mission`), lockstep; target C >= 0.95 on the static world.")
+
+
 def claim_team(d):
     t, sm = d["tables"]["team"], d["tables"].get("sim")
     header = ["metric", "fly --team (team link)"] + (["sim (simulator's relay)", "paired difference, 95%",
@@ -273,6 +304,8 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("The paper's Table 2: HGAM in local view", "table2-local.json", claim_table2, True),
     ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
     ("A world that changes mid-mission", "eval-paper-2m1c-dynamic.json", claim_dynamic, True),
+    ("One HGAM for any team and a changing world", "generalist-eval.json", claim_generalist, True),
+    ("The pre-planned route flown as autopilot missions", "sim-planner-mission.json", claim_planner_mission, True),
     ("The front door: a whole mission over MAVLink", "sim-2m1c.json", claim_mission, False),
     ("The first run after an install", "first-run.json", claim_first_run, True),
     ("The loop flies as the batched world does", "gap-hgam.json", claim_gap, False),
