@@ -942,6 +942,10 @@ class VehicleEndpoint:
         ok = self.fleet.set_position_target_local_ned(
             self.index, int(msg.coordinate_frame), int(msg.type_mask), (msg.x, msg.y, msg.z),
             (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), float(msg.yaw), float(msg.yaw_rate))
+        self._setpoint_taken(ok)
+
+    def _setpoint_taken(self, ok: bool) -> None:
+        """Count a setpoint; in lockstep a setpoint also says the client is done with the step."""
         if ok:
             self.counters.setpoints_accepted += 1
         else:
@@ -970,13 +974,7 @@ class VehicleEndpoint:
         ok = self.fleet.set_position_target_local_ned(
             self.index, MAV_FRAME_LOCAL_NED, mask | (pos_bits if mask & pos_bits else 0), pos,
             (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), float(msg.yaw), float(msg.yaw_rate))
-        if ok:
-            self.counters.setpoints_accepted += 1
-        else:
-            self.counters.setpoints_rejected += 1
-        if self.lockstep_on_setpoint:
-            self.lockstep_ready = True
-            self.client_gone = False
+        self._setpoint_taken(ok)
 
     # ------------------------------------------------------------------ missions
     def _send_message(self, name: str, *fields: Any, to: tuple | None = None) -> None:

@@ -12,26 +12,14 @@ import pytest
 
 mavsdk = pytest.importorskip("mavsdk", minversion="4")
 
-from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 
-from hgam_fly.sim.runner import SimConfig, Simulator  # noqa: E402
-from tests.sim.fakes import free_base_port  # noqa: E402
+from tests.sim.mavsdk_vehicle import mavsdk_vehicle, until  # noqa: E402
 
 EARTH_M = 6_378_137.0     # the simulator's flat earth (hgam_fly.link.geodesy.EARTH_RADIUS_M)
 NAN = math.nan
-
-
-def _until(predicate, timeout_s: float, what: str, poll_s: float = 0.05):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(poll_s)
-    raise AssertionError(f"{what} did not happen within {timeout_s} s")
 
 
 def _lat_lon(home, north_m: float, east_m: float) -> tuple[float, float]:
@@ -48,26 +36,11 @@ def _item(home, north_m: float, east_m: float, alt_m: float, loiter_s: float = N
 
 @pytest.fixture
 def vehicle():
-    from hgam_fly.sim.fleet import Fleet
-
-    base = free_base_port(1)
-    cfg = SimConfig(realtime=True, base_port=base, bind_base_port=base + 2000)
-    drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    with Simulator(Fleet(1), cfg) as sim:
-        thread = sim.start_background(max_wall_s=150.0)
-        try:
-            drone.add_any_connection(f"udpin://127.0.0.1:{base}")
-            system = drone.first_autopilot(10.0)
-            assert system is not None
-            telemetry = Telemetry(system)
-            _until(lambda: telemetry.health().is_global_position_ok and telemetry.health().is_armable, 10.0,
-                   "healthy")
-            home = _until(telemetry.home, 5.0, "home position")
-            yield sim, system, telemetry, home
-        finally:
-            drone.destroy()
-            sim.stop()
-            thread.join(10.0)
+    with mavsdk_vehicle(1) as (sim, system):
+        telemetry = Telemetry(system)
+        until(lambda: telemetry.health().is_global_position_ok and telemetry.health().is_armable, 10.0, "healthy")
+        home = until(telemetry.home, 5.0, "home position")
+        yield sim, system, telemetry, home
 
 
 @pytest.mark.slow
@@ -87,15 +60,15 @@ def test_mavsdk_uploads_downloads_flies_pauses_and_clears_a_mission(vehicle):
 
     action.arm()
     mission.start_mission()
-    _until(lambda: telemetry.flight_mode() == FlightMode.MISSION, 5.0, "mission mode")
+    until(lambda: telemetry.flight_mode() == FlightMode.MISSION, 5.0, "mission mode")
     # from the ground: straight up first, then north to the first item
-    _until(lambda: telemetry.position_velocity_ned().position.down_m < -5.0, 15.0, "the inserted climb")
+    until(lambda: telemetry.position_velocity_ned().position.down_m < -5.0, 15.0, "the inserted climb")
     p = telemetry.position_velocity_ned().position
     assert math.hypot(p.north_m, p.east_m) < 2.0
-    _until(lambda: mission.mission_progress().current >= 1, 30.0, "first item reached")
+    until(lambda: mission.mission_progress().current >= 1, 30.0, "first item reached")
 
     mission.pause_mission()
-    _until(lambda: telemetry.flight_mode() == FlightMode.HOLD, 5.0, "Hold on pause")
+    until(lambda: telemetry.flight_mode() == FlightMode.HOLD, 5.0, "Hold on pause")
     time.sleep(1.5)
     a = telemetry.position_velocity_ned().position
     time.sleep(1.5)
@@ -104,9 +77,11 @@ def test_mavsdk_uploads_downloads_flies_pauses_and_clears_a_mission(vehicle):
     assert not mission.is_mission_finished()
 
     mission.start_mission()                                                      # resume at the current item
-    _until(mission.is_mission_finished, 40.0, "mission finished")
-    p = telemetry.position_velocity_ned().position
-    assert math.hypot(p.north_m - 0.0, p.east_m - 20.0) < 3.0 and abs(p.down_m + 8.0) < 1.0
+    until(mission.is_mission_finished, 40.0, "mission finished")
+    # finished on reaching the last item (within NAV_ACC_RAD, 2 m); it then holds that point in Mission
+    until(lambda: (p := telemetry.position_velocity_ned().position) and math.hypot(p.north_m, p.east_m - 20.0) < 1.0
+          and abs(p.down_m + 8.0) < 1.0, 10.0, "holding the last item")
+    assert telemetry.flight_mode() == FlightMode.MISSION
     assert mission.mission_progress().total == 3
 
     mission.clear_mission()
@@ -151,14 +126,14 @@ def test_mavsdk_global_position_setpoint_in_offboard(vehicle):
     action, offboard = Action(system), Offboard(system)
     action.arm()
     action.takeoff()
-    _until(lambda: telemetry.flight_mode() == FlightMode.HOLD and
+    until(lambda: telemetry.flight_mode() == FlightMode.HOLD and
            telemetry.position_velocity_ned().position.down_m < -2.0, 20.0, "take-off to Hold")
     lat, lon = _lat_lon(home, 20.0, -10.0)
     target = PositionGlobalYaw(lat, lon, 12.0, 0.0, PositionGlobalYaw.AltitudeType.REL_HOME)
     offboard.set_position_global(target)
     offboard.start()
-    _until(lambda: telemetry.flight_mode() == FlightMode.OFFBOARD, 5.0, "offboard")
-    p = _until(lambda: (q := telemetry.position_velocity_ned().position) and
+    until(lambda: telemetry.flight_mode() == FlightMode.OFFBOARD, 5.0, "offboard")
+    p = until(lambda: (q := telemetry.position_velocity_ned().position) and
                math.hypot(q.north_m - 20.0, q.east_m + 10.0) < 1.0 and abs(q.down_m + 12.0) < 1.0 and q,
                30.0, "arrival at the global setpoint")
     assert p is not None

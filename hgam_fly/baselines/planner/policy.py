@@ -71,6 +71,10 @@ class PlannerPolicy(MissionPlanner):
         self.dwelling[b] = False
         self.dwell_left[b] = 0
         self.age[b] = 0
+        self._load_map(b, plan, s)
+
+    def _load_map(self, b: int, plan: MissionPlan, s) -> None:
+        """World ``b``'s known map: the plan's navigation graph and the obstacles standing now."""
         n = len(plan.nodes)
         self.nodes[b] = 0.0
         self.node_keep[b] = -1.0

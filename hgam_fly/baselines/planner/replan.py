@@ -106,14 +106,4 @@ class ReplanningPlanner(PlannerPolicy):
             for k, ci in enumerate(cuavs):
                 sched = plan.cuav_target[k, : max(horizon - t0, 0)]
                 self.cuav_target[b, ci - self.m, t0: t0 + len(sched)] = np.where(sched >= 0, muavs[sched], -1)
-        n = len(plan.nodes)
-        self.nodes[b] = 0.0
-        self.node_keep[b] = -1.0
-        self.node_dist[b] = np.inf
-        self.node_next[b] = -1
-        self.nodes[b, :n] = plan.nodes
-        self.node_keep[b, :n] = plan.node_keep
-        self.node_dist[b, :n, :n] = plan.node_dist
-        self.node_next[b, :n, :n] = plan.node_next
-        self.map_cyl[b], self.map_cyl_on[b] = s.cyl[b], s.cyl_on[b]
-        self.map_box[b], self.map_box_on[b] = s.box[b], s.box_on[b]
+        self._load_map(b, plan, s)
