@@ -64,7 +64,9 @@ def main() -> int:
                        "file": str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)}
     previous = json.loads(Path(args.json).read_text()) if Path(args.json).is_file() and only else {}
     merged = {**previous.get("cases", {}), **cases}
-    write_json(args.json, {"episodes": args.episodes, "seed": args.seed, "cases": merged, "run": provenance()})
+    command = " ".join(["python", "benchmarks/generalist_eval.py", *sys.argv[1:]])
+    write_json(args.json, {"episodes": args.episodes, "seed": args.seed, "cases": merged,
+                           "run": {**provenance([]), "command": command}})
     print(f"wrote {args.json}")
     return 0
 

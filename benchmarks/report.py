@@ -181,19 +181,22 @@ def claim_generalist(d):
     for name, c in d["cases"].items():
         r = c["results"]
         h, gc, pl = r["hgam"], r["greedy-cover"], r["planner"]
-        best = max(gc["C"]["mean"], pl["C"]["mean"])
+        # the target's reference: the better of greedy-cover and planner in a dynamic world, else greedy-cover
+        ref = max(gc["C"]["mean"], pl["C"]["mean"]) if c["kind"] == "dynamic" else gc["C"]["mean"]
         upper = num(r["planner-replan"]["C"]["mean"]) if "planner-replan" in r else ""
         rows.append([name, kinds.get(c["kind"], c["kind"]), c.get("team") or "", stat(h["C"]), num(gc["C"]["mean"]),
-                     num(pl["C"]["mean"]), upper, f"{h['C']['mean'] / best:.2f}" if best else "n/a",
+                     num(pl["C"]["mean"]), upper, f"{h['C']['mean'] / ref:.2f}" if ref else "n/a",
                      f"{num(h['F']['mean'])} / {num(gc['F']['mean'])}",
-                     f"{h['collisions']:.0f}+{h['depletions']:.0f} / {gc['collisions']:.0f}+{gc['depletions']:.0f}"])
+                     f"{h['collisions']:.0f} + {h['depletions']:.0f} / "
+                     f"{gc['collisions']:.0f} + {gc['depletions']:.0f}"])
     return table(["case", "kind", "team", "C hgam", "C greedy-cover", "C planner", "C planner-replan",
-                  "hgam / best of the two", "F hgam / greedy-cover", "collisions+depletions hgam / greedy-cover"],
+                  "C hgam / reference", "F hgam / greedy-cover", "collisions + depletions hgam / greedy-cover"],
                  rows), (
         f"the shipped generalist (`--policy hgam` where no specialist is shipped), evaluation seeds "
         f"{d['seed']}..{d['seed'] + d['episodes'] - 1} ({d['episodes']} episodes per case); planner-replan "
-        "re-plans from the full state at every event (privileged: the upper bound). Targets: C >= 1.05 x the "
-        "better of greedy-cover and planner in dynamic worlds; C and F >= greedy-cover's on other teams and worlds.")
+        "re-plans from the full state at every event (privileged: the upper bound). The reference is the better "
+        "of greedy-cover and planner in a dynamic world (target 1.05) and greedy-cover elsewhere (target 1.00, "
+        "and F at least greedy-cover's).")
 
 
 def claim_planner_mission(d):
