@@ -199,6 +199,17 @@ def claim_generalist(d):
         "and F at least greedy-cover's).")
 
 
+def claim_generalist_time(d):
+    rows = [[f"{v['env_steps']:,}", f"{v['wall_s'] / 60:.1f} min", num(v["C"])] for v in d["validations"]]
+    p = d.get("passed_greedy_cover_at")
+    passed = (f"first above it at {p['env_steps']:,} env steps, {p['wall_s'] / 60:.1f} min" if p else
+              "never above it")
+    return table(["env steps", "wall", "validation C"], rows), (
+        f"the generalist's training ({d['env_steps']:,} env steps in {d['wall_s'] / 60:.1f} min of wall, two "
+        f"trainings side by side on the machine below); greedy-cover on the same {d['validation_episodes']} "
+        f"validation missions of the {d['family']} family: C {num(d['greedy_cover_C'])}, {passed}.")
+
+
 def claim_planner_mission(d):
     rows = [[str(e["seed"]), f"{e['steps']}", e["cause"] or "", *[num(e["metrics"][k]) for k, _ in METRICS]]
             for e in d["episodes"]]
@@ -308,6 +319,7 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
     ("A world that changes mid-mission", "eval-paper-2m1c-dynamic.json", claim_dynamic, True),
     ("One HGAM for any team and a changing world", "generalist-eval.json", claim_generalist, True),
+    ("The generalist's training time", "generalist-time.json", claim_generalist_time, False),
     ("The pre-planned route flown as autopilot missions", "sim-planner-mission.json", claim_planner_mission, True),
     ("The front door: a whole mission over MAVLink", "sim-2m1c.json", claim_mission, False),
     ("The first run after an install", "first-run.json", claim_first_run, True),
