@@ -176,7 +176,6 @@ def claim_mission(d):
 
 
 def claim_generalist(d):
-    kinds = {"dynamic": "dynamic world", "team": "other team / world", "zero-shot": "zero-shot team"}
     rows = []
     for name, c in d["cases"].items():
         r = c["results"]
@@ -184,19 +183,33 @@ def claim_generalist(d):
         # the target's reference: the better of greedy-cover and planner in a dynamic world, else greedy-cover
         ref = max(gc["C"]["mean"], pl["C"]["mean"]) if c["kind"] == "dynamic" else gc["C"]["mean"]
         upper = num(r["planner-replan"]["C"]["mean"]) if "planner-replan" in r else ""
-        rows.append([name, kinds.get(c["kind"], c["kind"]), c.get("team") or "", stat(h["C"]), num(gc["C"]["mean"]),
-                     num(pl["C"]["mean"]), upper, f"{h['C']['mean'] / ref:.2f}" if ref else "n/a",
-                     f"{num(h['F']['mean'])} / {num(gc['F']['mean'])}",
-                     f"{h['collisions']:.0f} + {h['depletions']:.0f} / "
-                     f"{gc['collisions']:.0f} + {gc['depletions']:.0f}"])
-    return table(["case", "kind", "team", "C hgam", "C greedy-cover", "C planner", "C planner-replan",
-                  "C hgam / reference", "F hgam / greedy-cover", "collisions + depletions hgam / greedy-cover"],
-                 rows), (
-        f"the shipped generalist (`--policy hgam` where no specialist is shipped), evaluation seeds "
-        f"{d['seed']}..{d['seed'] + d['episodes'] - 1} ({d['episodes']} episodes per case); planner-replan "
-        "re-plans from the full state at every event (privileged: the upper bound). The reference is the better "
-        "of greedy-cover and planner in a dynamic world (target 1.05) and greedy-cover elsewhere (target 1.00, "
-        "and F at least greedy-cover's).")
+        label = name + (" (zero-shot)" if c["kind"] == "zero-shot" else "")
+        rows.append([label, c.get("team") or "", stat(h["C"]), num(gc["C"]["mean"]), num(pl["C"]["mean"]), upper,
+                     f"{h['C']['mean'] / ref:.2f}" if ref else "n/a", f"{num(h['F']['mean'])} / {num(gc['F']['mean'])}",
+                     f"{h['collisions']:.0f}+{h['depletions']:.0f} / {gc['collisions']:.0f}+{gc['depletions']:.0f}"])
+    return table(["case", "team", "C hgam", "greedy-cover", "planner", "planner-replan", "hgam / ref.",
+                  "F hgam / g-c", "collided+dry hgam / g-c"], rows), (
+        f"C of the shipped generalist (`--policy hgam` wherever no specialist is shipped) and the baselines, "
+        f"evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}. planner-replan re-plans from the full "
+        "state at every event (privileged: the upper bound). ref.: the better of greedy-cover and planner in "
+        "the three dynamic worlds (target 1.05), greedy-cover elsewhere (target 1.00, and F at least its).")
+
+
+def claim_loop_dynamic(d):
+    other = load("sim-dynamic-planner-mission.json")
+    runs = {"hgam agents": d} | ({"planner mission": other} if other else {})
+    header = ["flown by", *[lab for _, lab in METRICS], "collisions / depletions"]
+    rows = []
+    for name, r in runs.items():
+        ends = [e["cause"] for e in r["episodes"]]
+        rows.append([name, *[stat(r["summary"][k]) for k, _ in METRICS],
+                     f"{ends.count('collision')} / {ends.count('depleted')}"])
+    seeds = [e["seed"] for e in d["episodes"]]
+    return table(header, rows), (
+        f"{d['profile']} (new PoIs, a pop-up obstacle, a MUAV lost) flown over MAVLink in lockstep, seeds "
+        f"{min(seeds)}..{max(seeds)}: the HGAM agents (the generalist, one process per UAV) and the pre-planned "
+        "route as autopilot missions (`--policy planner-mission`, no agents; the second file: "
+        "`docs/figures/sim-dynamic-planner-mission.json`).")
 
 
 def claim_generalist_time(d):
@@ -317,10 +330,12 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     # (title, file, renderer, headline in the README)
     ("The paper's Table 2: HGAM in local view", "table2-local.json", claim_table2, True),
     ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
-    ("A world that changes mid-mission", "eval-paper-2m1c-dynamic.json", claim_dynamic, True),
+    ("A world that changes mid-mission: the specialist", "eval-paper-2m1c-dynamic.json", claim_dynamic, False),
     ("One HGAM for any team and a changing world", "generalist-eval.json", claim_generalist, True),
     ("The generalist's training time", "generalist-time.json", claim_generalist_time, False),
-    ("The pre-planned route flown as autopilot missions", "sim-planner-mission.json", claim_planner_mission, True),
+    ("The pre-planned route flown as autopilot missions", "sim-planner-mission.json", claim_planner_mission, False),
+    ("A changing world in the loop: HGAM agents and the planner mission", "sim-dynamic-hgam.json",
+     claim_loop_dynamic, True),
     ("The front door: a whole mission over MAVLink", "sim-2m1c.json", claim_mission, False),
     ("The first run after an install", "first-run.json", claim_first_run, True),
     ("The loop flies as the batched world does", "gap-hgam.json", claim_gap, False),
@@ -329,7 +344,7 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("The batched env against VMAS", "bench-env.json", claim_env, False),
     ("Learner speed", "bench-learner.json", claim_learner, False),
     ("A degraded team relay", "relay-hgam.json", claim_relay, False),
-    ("A team on external autopilots, over the team link", "team-lockstep.json", claim_team, True),
+    ("A team on external autopilots, over the team link", "team-lockstep.json", claim_team, False),
     ("The team link degraded", "team-degraded.json", claim_team, False),
     ("A team member killed mid-mission", "team-kill.json", claim_team_kill, False),
     ("A team in real time", "team-realtime.json", claim_team_realtime, False),
