@@ -117,10 +117,24 @@ def claim_sim(d):
     f, lk, rt, fz, st = d["fleet"], d["lockstep"], d["realtime"], d["fuzz"], d["step_response"]
     rows = [["velocity step 0 → 5 m/s", f"90% at {st['rise_time_s']:.2f} s, overshoot {100 * st['overshoot']:.1f}%"],
             [f"fleet of {f['n_vehicles']}, {f['physics_hz']} Hz physics", f"{f['real_time_factor']:.1f}x real time"],
-            [f"lockstep {lk['team']}, scripted 50 Hz setpoints", f"{lk['realtime_factor']:.1f}x real time"],
-            [f"real time, {rt['n_vehicles']} vehicles, every stream", f"lateness p99 {rt['lateness_p99_ms']:.2f} ms"],
-            [f"{fz['sent']:,} random and mutated frames", f"{'no crash' if not fz['crashed'] else 'CRASHED'}, "
-             f"{fz['dropped']:,} dropped and counted, {fz['pings_answered']}/{fz['pings_sent']} pings answered"]]
+            [f"lockstep {lk['team']}, scripted 50 Hz setpoints (target 100x)",
+             f"{lk['realtime_factor']:.1f}x real time"]]
+    for r in (d.get("realtime_reference"), rt):
+        if r is not None:
+            rows.append([f"real time, {r['n_vehicles']} vehicles, every stream (target p99 5 ms at 254)",
+                         f"lateness p50 {r['lateness_p50_ms']:.2f} ms, p99 {r['lateness_p99_ms']:.2f} ms"])
+    if "mission" in d:
+        m = d["mission"]
+        rows.append([f"`hgam-fly sim --uavs {m['team']}`, agents, lockstep (target 50x)",
+                     f"{m['realtime_factor']:.1f}x real time over the flight; start-up and shutdown "
+                     f"{m['startup_s']:.1f} s apart"])
+    mission = fz.get("mission")
+    rows.append([f"{fz['sent']:,} random and mutated frames",
+                 f"{'no crash' if not fz['crashed'] else 'CRASHED'}, {fz['dropped']:,} dropped and counted, "
+                 f"{fz['pings_answered']}/{fz['pings_sent']} pings answered"
+                 + (f"; the mission protocol refused {mission['uploads_refused']:,} uploads and ignored "
+                    f"{mission['items_ignored']:,} items, and a valid upload right after "
+                    f"{'was held' if fz.get('mission_upload_ok') else 'FAILED'}" if mission else "")])
     return table(["figure", "measured"], rows), "the PX4-like vehicles behind their MAVLink endpoints."
 
 

@@ -503,20 +503,53 @@ def format_link_bench(results: dict[str, dict[str, Any]]) -> str:
                      f"{r['wall_per_step_us']:.0f} us per step, of which the fleet's step and snapshots "
                      f"{r['fleet_step_us'] + r['fleet_snapshots_us']:.0f} us (alone they allow "
                      f"{r['fleet_bound_realtime_factor']:.0f}x)")
-    if "realtime" in results:
-        r = results["realtime"]
-        lines.append(f"real time {r['n_vehicles']} vehicles, {r['period_ms']:.0f} ms loop: lateness p50 "
-                     f"{r['lateness_p50_ms']:.2f} ms, p99 {r['lateness_p99_ms']:.2f} ms, "
-                     f"max {r['lateness_max_ms']:.1f} ms, "
-                     f"{r['messages_per_s']:.0f} msgs/s, fleet step {r['fleet_step_ms']:.2f} ms")
+    for key in ("realtime_reference", "realtime"):
+        if key in results:
+            r = results[key]
+            lines.append(f"real time {r['n_vehicles']} vehicles, {r['period_ms']:.0f} ms loop: lateness p50 "
+                         f"{r['lateness_p50_ms']:.2f} ms, p99 {r['lateness_p99_ms']:.2f} ms, "
+                         f"max {r['lateness_max_ms']:.1f} ms, "
+                         f"{r['messages_per_s']:.0f} msgs/s, fleet step {r['fleet_step_ms']:.2f} ms")
+    if "mission" in results:
+        r = results["mission"]
+        lines.append(f"hgam-fly sim --uavs {r['team']} (policy {r['policy']}, lockstep): {r['sim_time_s']:.0f} s of "
+                     f"flight in {r['flight_wall_s']:.1f} s = {r['realtime_factor']:.1f}x real time; start-up and "
+                     f"shutdown {r['startup_s']:.1f} s apart; C {r['C']:.3f}")
     return "\n".join(lines)
 
 
+def run_mission_bench(team: str = "2m1c", policy: str | None = None, seed: int = 0) -> dict[str, Any]:
+    """``hgam-fly sim --uavs TEAM`` (the whole mission, one agent process per UAV, lockstep): vehicle
+    time over the wall time of the flight, with start-up and shutdown apart."""
+    import tempfile
+
+    from hgam_fly.profile import load_profile
+    from hgam_fly.registry import default_policy
+    from hgam_fly.sim.team import fly_mission
+
+    profile = load_profile("paper-2m1c", team=team)
+    policy = policy or default_policy(profile)
+    with tempfile.TemporaryDirectory() as tmp:
+        r = fly_mission("paper-2m1c", policy=policy, seed=seed, lockstep=True, tlog_dir=tmp)
+    return {"team": team, "policy": policy, "seed": seed, "sim_time_s": r.sim_time_s,
+            "flight_wall_s": r.flight_wall_s, "realtime_factor": r.realtime_factor,
+            "startup_s": r.wall_s - r.flight_wall_s, "steps": r.steps, "C": r.metrics["C"],
+            "load_avg_1m": os.getloadavg()[0]}
+
+
 def run_link_bench(fuzz_frames: int = 100_000, lockstep_steps: int = 3000, realtime_s: float = 10.0,
-                   n_vehicles: int = 64) -> dict[str, dict[str, Any]]:
-    """All three figures, for ``hgam-fly bench`` (print them with :func:`format_link_bench`)."""
-    return {"fuzz": run_fuzz(fuzz_frames), "lockstep": run_lockstep_bench(steps=lockstep_steps),
-            "realtime": run_realtime_jitter_bench(n_vehicles, duration_s=realtime_s)}
+                   n_vehicles: int = 64, mission: bool = True,
+                   reference_vehicles: int = 64) -> dict[str, dict[str, Any]]:
+    """The figures of ``hgam-fly bench sim`` (print them with :func:`format_link_bench`): the fuzz, the
+    lockstep team, real time with ``n_vehicles`` and, beside it in the same run, with
+    ``reference_vehicles`` (the earlier figure's fleet), and the whole mission with agents."""
+    out = {"fuzz": run_fuzz(fuzz_frames), "lockstep": run_lockstep_bench(steps=lockstep_steps)}
+    if n_vehicles != reference_vehicles:
+        out["realtime_reference"] = run_realtime_jitter_bench(reference_vehicles, duration_s=realtime_s)
+    out["realtime"] = run_realtime_jitter_bench(n_vehicles, duration_s=realtime_s)
+    if mission:
+        out["mission"] = run_mission_bench()
+    return out
 
 
 if __name__ == "__main__":

@@ -142,7 +142,7 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
     step = step_response()
     out.print(format_sim_bench(fleet, step))
     link = run_link_bench(fuzz_frames=args.fuzz_frames, lockstep_steps=args.lockstep_steps,
-                          realtime_s=args.realtime_s, n_vehicles=args.vehicles)
+                          realtime_s=args.realtime_s, n_vehicles=args.vehicles, mission=not args.no_mission)
     out.print(format_link_bench(link))
     if args.json:
         save_json(args.json, {"fleet": fleet, "step_response": {k: v for k, v in step.items()
@@ -251,5 +251,7 @@ def add_commands(sub) -> None:
     bs.add_argument("--fuzz-frames", type=nonneg_int, default=100_000)
     bs.add_argument("--lockstep-steps", type=positive_int, default=3000)
     bs.add_argument("--realtime-s", type=positive_float, default=10.0)
+    bs.add_argument("--no-mission", action="store_true",
+                    help="skip the whole mission with agents (hgam-fly sim --uavs 2m1c, timed)")
     bs.add_argument("--json", default=None, metavar="FILE")
     bs.set_defaults(func=cmd_bench_sim)
