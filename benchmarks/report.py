@@ -226,6 +226,15 @@ def claim_loop_dynamic(d):
         "`docs/figures/sim-dynamic-planner-mission.json`).")
 
 
+def claim_generalist_seeds(d):
+    names = [Path(f).name for f in d["folders"]]
+    rows = [[name, c.get("team") or "", f"{num(c['C_mean'])} ({num(c['C_sd'])})",
+             *[num(v["C"]) for v in c["seeds"].values()]] for name, c in d["cases"].items()]
+    return table(["case", "team", "C, mean (sd) of the seeds", *names], rows), (
+        f"the generalist's recipe trained with {len(names)} seeds, each seed's checkpoint chosen by `hgam-fly select` "
+        f"on validation seeds, all evaluated on evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}.")
+
+
 def claim_generalist_time(d):
     rows = [[f"{v['env_steps']:,}", f"{v['wall_s'] / 60:.1f} min", num(v["C"])] for v in d["validations"]]
     p = d.get("passed_greedy_cover_at")
@@ -346,6 +355,7 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
     ("A world that changes mid-mission: the specialist", "eval-paper-2m1c-dynamic.json", claim_dynamic, False),
     ("One HGAM for any team and a changing world", "generalist-eval.json", claim_generalist, True),
+    ("The generalist over three training seeds", "generalist-seeds.json", claim_generalist_seeds, False),
     ("The generalist's training time", "generalist-time.json", claim_generalist_time, False),
     ("The pre-planned route flown as autopilot missions", "sim-planner-mission.json", claim_planner_mission, False),
     ("A changing world in the loop: HGAM agents and the planner mission", "sim-dynamic-hgam.json",
