@@ -334,10 +334,8 @@ def _lockstep_client(ports: list[int], steps: int, ready: Any, result: Any) -> N
 
 def run_lockstep_bench(team: str = "2m1c", steps: int = 3000, period_s: float = 0.02,
                        fleet_factory: Callable[[int], FleetApi] | None = None,
-                       base_port: int = BENCH_BASE_PORT + 100, separate_process: bool = True,
-                       spin_s: float = 0.0) -> dict[str, Any]:
-    """Lockstep speed of ``team`` with a scripted 50 Hz client (see the module docstring);
-    ``spin_s``: the clock's poll before it sleeps (:class:`~hgam_fly.sim.clock.LockstepClock`)."""
+                       base_port: int = BENCH_BASE_PORT + 100, separate_process: bool = True) -> dict[str, Any]:
+    """Lockstep speed of ``team`` with a scripted 50 Hz client (see the module docstring)."""
     from hgam_fly.profile import parse_team
     from hgam_fly.sim.runner import SimConfig, Simulator
     from hgam_fly.sim.scripted import ScriptedLockstepClient, ScriptedPlan
@@ -346,8 +344,7 @@ def run_lockstep_bench(team: str = "2m1c", steps: int = 3000, period_s: float = 
     factory = fleet_factory or _default_fleet
     factory(1).step(period_s)       # compile and warm the dynamics outside the timed run
     fleet = factory(n)
-    cfg = SimConfig(realtime=False, period_s=period_s, base_port=base_port, bind_base_port=base_port + 2000,
-                    lockstep_spin_s=spin_s)
+    cfg = SimConfig(realtime=False, period_s=period_s, base_port=base_port, bind_base_port=base_port + 2000)
     ports = [base_port + i for i in range(n)]
     with Simulator(fleet, cfg) as sim:
         if separate_process:
@@ -375,8 +372,7 @@ def run_lockstep_bench(team: str = "2m1c", steps: int = 3000, period_s: float = 
             alone.snapshot(i)
     snap_s = (time.perf_counter() - t0) / 200
     per_step = report.wall_s / max(report.steps, 1)
-    return {"team": team, "spin_s": spin_s, "steps": report.steps, "sim_time_s": report.sim_time_s,
-            "wall_s": report.wall_s,
+    return {"team": team, "steps": report.steps, "sim_time_s": report.sim_time_s, "wall_s": report.wall_s,
             "realtime_factor": report.realtime_factor, "lockstep_timeouts": report.lockstep_timeouts,
             "client": client, "separate_process": separate_process,
             "dropped": sum(c["dropped"] for c in report.counters), "wall_per_step_us": per_step * 1e6,

@@ -10,8 +10,7 @@ Simulation time is wall time since the start. ``lateness_s`` records how late ea
 instead of bursting to catch up (counted in ``resyncs``).
 
 **Lockstep** (:class:`LockstepClock`): simulation time is ``k * period_s`` and only moves when
-every vehicle's client is done with the current step (polled without sleeping for ``spin_s``
-first, then waited for in ``select``). The protocol, which any MAVLink client
+every vehicle's client is done with the current step. The protocol, which any MAVLink client
 can speak (the hgam dialect's HGAM_LOCKSTEP, id 43103):
 
 1. At the start of step ``k`` each vehicle sends its telemetry due at ``k * period_s``, then
@@ -123,8 +122,6 @@ class LockstepClock:
     period_s: float = 0.02
     timeout_s: float = 5.0
     beacon_s: float = 0.5
-    spin_s: float = 0.0          # poll without sleeping this long first (an answer on another core is
-                                 # read without the wake-up of a blocking select)
     realtime: bool = field(default=False, init=False)
     step: int = field(default=0, init=False)
     timeouts: int = field(default=0, init=False)
@@ -134,9 +131,6 @@ class LockstepClock:
         self.period_s = _check_period(self.period_s)
         if not self.timeout_s > 0.0:
             raise SimConfigError(f"the lockstep timeout must be > 0 seconds, got timeout_s={self.timeout_s}.")
-        if not 0.0 <= self.spin_s < self.timeout_s:
-            raise SimConfigError(
-                f"the lockstep spin must be >= 0 seconds and below the timeout, got spin_s={self.spin_s}.")
 
     def start(self) -> None:
         self.step = 0
@@ -153,10 +147,6 @@ class LockstepClock:
         start = time.perf_counter()
         deadline = start + self.timeout_s
         next_beacon = start + self.beacon_s
-        if self.spin_s > 0.0:
-            spin_until = start + self.spin_s
-            while not (host.all_ready() or host.stop_requested()) and time.perf_counter() < spin_until:
-                host.service(0.0)
         for _ in range(10_000_000):
             if host.all_ready() or host.stop_requested():
                 break

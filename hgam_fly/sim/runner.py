@@ -79,7 +79,6 @@ class SimConfig:
     relay_loss: float = 0.0
     lockstep_timeout_s: float = 5.0
     lockstep_beacon_s: float = 0.5
-    lockstep_spin_s: float = 0.0            # poll for the clients' answers this long before sleeping in select
     lockstep_on_setpoint: bool = True
     geo_origin_deg: tuple[float, float] | None = None   # (lat, lon) of the local NED origin; None: PX4 SITL's
     stop_at_mission_end: bool = True        # with a mission world: the run ends when its episode does
@@ -153,8 +152,7 @@ class Simulator:
             lasers = lasers if lasers is not None else mission.laser_provider()
         period = cfg.period()
         self.clock = RealTimeClock(period) if cfg.realtime else LockstepClock(period, cfg.lockstep_timeout_s,
-                                                                                  cfg.lockstep_beacon_s,
-                                                                                  cfg.lockstep_spin_s)
+                                                                                  cfg.lockstep_beacon_s)
         self.ports = PortPlan.for_team(n, cfg.base_port, cfg.bind_base_port, cfg.port_stride,
                                        remote_host=cfg.remote_host, bind_host=cfg.bind_host)
         self.epoch_us = int(time.time() * 1e6) if epoch_us is None else int(epoch_us)
