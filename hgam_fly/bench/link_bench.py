@@ -214,7 +214,8 @@ def run_fuzz(n: int = 100_000, seed: int = 0, burst: int = 200, check_every: int
     read: all of them, sent + control), ``dropped`` (its drop counter),
     ``counters``, ``mission`` (the mission protocol's counters), ``pings_answered`` /
     ``pings_sent``, ``alive`` (answered the final request), ``mission_upload_ok`` (a valid
-    three-item upload right after the fuzz is accepted and held), ``after`` (what
+    three-item upload right after the fuzz, once a transfer it left open has given way, is
+    accepted and held), ``after`` (what
     ``after(endpoint)`` returned: another client's check at vehicle 0's endpoint, e.g. a MAVSDK
     upload to ``endpoint.bound``, made while the simulator runs on its own), ``crashed`` (an
     exception escaped; it is re-raised), ``frames_per_s``. The counters are those of the fuzz
@@ -308,6 +309,8 @@ def _upload_after_fuzz(sim: Any, link: Any, after: Callable[[Any], Any] | None) 
     thread.start()
     items = [MissionItemInt.takeoff(10.0), MissionItemInt.waypoint(47.3979, 8.5457, 10.0, hold_s=1.0),
              MissionItemInt.return_to_launch()]
+    # a transfer the fuzz left open refuses other stations until it has been silent for stale_s
+    time.sleep(ep.mission.stale_s + 0.2)
     try:
         upload_mission(link, items)
         ok = [(it.command, it.x, it.y) for it in ep.mission.items] == [(i.command, i.x, i.y) for i in items]

@@ -13,7 +13,10 @@ MISSION_ITEM(_INT) ... -> MISSION_ACK ACCEPTED. As PX4 (``mavlink_mission.cpp``)
   vehicle had stays;
 - an item out of order (a duplicate, or one ahead) is ignored: the standing request is re-sent;
 - a MISSION_COUNT again from the same station before its first item re-requests item 0; later,
-  or from another station, it is answered ACK ERROR and the upload goes on;
+  or from another station, it is answered ACK ERROR and the upload goes on. Unlike PX4, a
+  transfer whose station has been silent for ``stale_s`` (1 s: four re-requests unanswered) gives
+  way to a new MISSION_COUNT from any station, so that a dead upload (a station that crashed,
+  hostile input) does not refuse the next one for the whole 5 s timeout;
 - an item that cannot be flown (:func:`check_item`) ends the upload with PX4's MISSION_ACK code
   (UNSUPPORTED_FRAME, UNSUPPORTED, INVALID_PARAMn), and the old mission stays;
 - the last item again after the ACK (the ACK was lost) is answered ACCEPTED again;
@@ -175,6 +178,7 @@ class MissionCounters:
     requests_resent: int = 0
     items_ignored: int = 0         # out of order, or not from the uploading station
     busy_refused: int = 0          # another transfer in progress
+    stale_dropped: int = 0         # a silent transfer that gave way to a new upload
     other_types_refused: int = 0   # fence and rally plans
     clears: int = 0
 
@@ -205,7 +209,7 @@ class MissionProtocol:
     def __init__(self, fleet: Any, index: int, *, send: Callable[..., None],
                  to_ne: Callable[[float, float], tuple[float, float]],
                  say: Callable[[int, str], None] = lambda severity, text: None, retry_s: float = 0.25,
-                 timeout_s: float = 5.0, clock: Callable[[], float] = time.monotonic) -> None:
+                 timeout_s: float = 5.0, stale_s: float = 1.0, clock: Callable[[], float] = time.monotonic) -> None:
         self.fleet = fleet
         self.index = index
         self._send = send
@@ -213,6 +217,7 @@ class MissionProtocol:
         self._say = say
         self.retry_s = retry_s
         self.timeout_s = timeout_s
+        self.stale_s = stale_s
         self._clock = clock
         self.items: list[RawItem] = []
         self.counters = MissionCounters()
@@ -276,6 +281,9 @@ class MissionProtocol:
     # ------------------------------------------------------------------ upload
     def _on_count(self, msg: Any, addr: tuple) -> None:
         count, partner, x = int(msg.count), self._reply_to(msg), self._xfer
+        if x is not None and self._clock() - x.last_rx_s > self.stale_s and not (x.upload and x.partner == partner):
+            self._xfer = x = None                     # a dead transfer gives way (see the module docstring)
+            self.counters.stale_dropped += 1
         if x is not None:
             if x.upload and x.partner == partner and not x.items:
                 self._request(x, 0, self._clock())     # the station did not hear the first request

@@ -193,3 +193,17 @@ def test_fence_and_rally_plans_are_refused_and_clear_all_clears(setup):
     proto.handle(st.mission_clear_all(1, 1, 0), ("gcs", 1))
     assert sent[-1] == ("MISSION_ACK", 255, 190, MAV_MISSION_ACCEPTED, 0)
     assert fleet.navigator.items[0] == [] and proto.items == [] and fleet.mission_progress(0)[1] == 0
+
+
+def test_a_dead_transfer_gives_way_to_a_new_upload_after_a_second_of_silence(setup):
+    fleet, proto, sent, _, clock, st = setup
+    other = Station(sysid=250)
+    proto.handle(other.mission_count(1, 1, 3, 0), ("other", 2))      # an upload that then goes silent
+    clock.t += 0.5
+    proto.handle(st.mission_count(1, 1, 1, 0), ("gcs", 1))
+    assert sent[-1] == ("MISSION_ACK", 255, 190, MAV_MISSION_ERROR, 0)   # still alive: refused
+    clock.t += 0.6                                                     # 1.1 s of silence
+    proto.handle(st.mission_count(1, 1, 1, 0), ("gcs", 1))
+    assert sent[-1] == ("MISSION_REQUEST_INT", 255, 190, 0, 0) and proto.counters.stale_dropped == 1
+    proto.handle(st.item(0, command=22), ("gcs", 1))
+    assert sent[-1] == ("MISSION_ACK", 255, 190, MAV_MISSION_ACCEPTED, 0) and len(fleet.navigator.items[0]) == 1
