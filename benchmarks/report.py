@@ -203,10 +203,9 @@ def claim_generalist(d):
                      f"{h['collisions']:.0f}+{h['depletions']:.0f} / {gc['collisions']:.0f}+{gc['depletions']:.0f}"])
     return table(["case", "team", "C hgam", "greedy-cover", "planner", "planner-replan", "hgam / ref.",
                   "F hgam / g-c", "collided+dry hgam / g-c"], rows), (
-        f"C of the shipped generalist (`--policy hgam` wherever no specialist is shipped) and the baselines, "
-        f"evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}. planner-replan re-plans from the full "
-        "state at every event (privileged: the upper bound). ref.: the better of greedy-cover and planner in "
-        "the three dynamic worlds (target 1.05), greedy-cover elsewhere (target 1.00, and F at least its).")
+        f"the shipped generalist, evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}; planner-replan "
+        "re-plans from the full state (privileged: the upper bound). ref.: the better of greedy-cover and planner "
+        "in the dynamic worlds (target 1.05), else greedy-cover (target 1.00, and F at least its).")
 
 
 def claim_loop_dynamic(d):
@@ -220,10 +219,9 @@ def claim_loop_dynamic(d):
                      f"{ends.count('collision')} / {ends.count('depleted')}"])
     seeds = [e["seed"] for e in d["episodes"]]
     return table(header, rows), (
-        f"{d['profile']} (new PoIs, a pop-up obstacle, a MUAV lost) flown over MAVLink in lockstep, seeds "
-        f"{min(seeds)}..{max(seeds)}: the HGAM agents (the generalist, one process per UAV) and the pre-planned "
-        "route as autopilot missions (`--policy planner-mission`, no agents; the second file: "
-        "`docs/figures/sim-dynamic-planner-mission.json`).")
+        f"{d['profile']} over MAVLink, lockstep, seeds {min(seeds)}..{max(seeds)}: the HGAM agents beside the "
+        "pre-planned route flown as autopilot missions (`--policy planner-mission`; its file: "
+        "`sim-dynamic-planner-mission.json`).")
 
 
 def claim_generalist_seeds(d):
