@@ -69,7 +69,7 @@ from hgam_fly.link.client import FRAME_LOCAL_NED, VehicleLink
 from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN
 from hgam_fly.mission.payload import MISSION_STEP_MESSAGES
 from hgam_fly.profile import load_profile
-from hgam_fly.registry import default_policy
+from hgam_fly.registry import default_policy, policy_profile
 from hgam_fly.safety.cbf import SafetyFilter, SafetyState, mission_safety_params
 
 # SET_POSITION_TARGET_LOCAL_NED: north/east velocity and down position used; x/y position, vz,
@@ -222,7 +222,10 @@ class Agent:
 
     def __init__(self, config: AgentConfig):
         self.config = cfg = config
-        self.profile = load_profile(cfg.profile)
+        profile = load_profile(cfg.profile)
+        policy_name = cfg.policy or default_policy(profile)
+        # in the observation layout the policy reads (the shipped generalist reads the set layout)
+        self.profile = policy_profile(policy_name, profile)
         self.scale = load_world_scale(cfg.world)
         self.airframe = load_airframe(cfg.airframe)
         p = self.profile
@@ -241,7 +244,7 @@ class Agent:
                               pos_std_m=cfg.track_pos_std_m, vel_std_m_s=cfg.track_vel_std_m_s)
         self.perception = Perception(p, cfg.index, self.scale, max_predict_s=cfg.track_max_predict_s, tracking=noise)
         # (``hgam-fly fly`` names its shadow mission's layout episode_seed; the simulator's agents, seed)
-        self.policy = load_agent_policy(cfg.policy or default_policy(p), p, cfg.index, seed=cfg.seed + cfg.index,
+        self.policy = load_agent_policy(policy_name, p, cfg.index, seed=cfg.seed + cfg.index,
                                         episode_seed=getattr(cfg, "episode_seed", cfg.seed))
         if hasattr(self.policy, "bind"):
             self.policy.bind(self.perception)

@@ -114,8 +114,9 @@ def test_with_arm_it_flies_the_shadow_mission(vehicle, tmp_path, capsys):
     """Lockstep: our simulator's clock waits for the agent, so the flight does not depend on load."""
     profile = _profile_copy(tmp_path, max_steps=12)
     run_dir = tmp_path / "armed"
+    # greedy flies at full speed from the first step, which the distance check below counts on
     code = main(["fly", "--connect", vehicle.url, "--role", "muav", "--index", "0", "--arm", "--lockstep",
-                 "--profile", str(profile), "--run-dir", str(run_dir), "--max-wall", "90"])
+                 "--profile", str(profile), "--policy", "greedy", "--run-dir", str(run_dir), "--max-wall", "90"])
     assert code == 0, capsys.readouterr().err[-3000:]
     report = json.loads((run_dir / "agent.json").read_text())
     assert report["exit_reason"] == "mission ended" and report["last_mission_step"] == 12
