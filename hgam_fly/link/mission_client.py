@@ -20,15 +20,19 @@ from dataclasses import dataclass
 from typing import Any
 
 from hgam_fly.errors import LinkTimeoutError, MissionTransferError
-
-FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT_INT = 2, 6
-NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
-DO_CHANGE_SPEED = 178
-MAV_MISSION_ACCEPTED = 0
-MISSION_RESULT_NAMES = {0: "ACCEPTED", 1: "ERROR", 2: "UNSUPPORTED_FRAME", 3: "UNSUPPORTED", 4: "NO_SPACE",
-                        5: "INVALID", 6: "INVALID_PARAM1", 7: "INVALID_PARAM2", 8: "INVALID_PARAM3",
-                        9: "INVALID_PARAM4", 10: "INVALID_PARAM5_X", 11: "INVALID_PARAM6_Y", 12: "INVALID_PARAM7",
-                        13: "INVALID_SEQUENCE", 14: "DENIED", 15: "OPERATION_CANCELLED"}
+from hgam_fly.link.px4 import (
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_LOITER_TIME,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_MISSION,
+    MAV_MISSION_ACCEPTED,
+    MAV_MISSION_INVALID_SEQUENCE,
+    MAV_MISSION_RESULT_NAMES,
+)
 
 
 @dataclass(frozen=True)
@@ -36,7 +40,7 @@ class MissionItemInt:
     """One MISSION_ITEM_INT's content (``x``, ``y`` degE7; ``z`` metres above home)."""
 
     command: int
-    frame: int = FRAME_GLOBAL_RELATIVE_ALT_INT
+    frame: int = MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
     param1: float = 0.0
     param2: float = 0.0
     param3: float = 0.0
@@ -49,28 +53,28 @@ class MissionItemInt:
     @classmethod
     def waypoint(cls, lat_deg: float, lon_deg: float, rel_alt_m: float, *, hold_s: float = 0.0,
                  accept_m: float = 0.0, yaw_deg: float = float("nan")) -> MissionItemInt:
-        return cls(NAV_WAYPOINT, param1=hold_s, param2=accept_m, param4=yaw_deg, x=round(lat_deg * 1e7),
+        return cls(MAV_CMD_NAV_WAYPOINT, param1=hold_s, param2=accept_m, param4=yaw_deg, x=round(lat_deg * 1e7),
                    y=round(lon_deg * 1e7), z=rel_alt_m)
 
     @classmethod
     def loiter_time(cls, lat_deg: float, lon_deg: float, rel_alt_m: float, seconds: float) -> MissionItemInt:
-        return cls(NAV_LOITER_TIME, param1=seconds, x=round(lat_deg * 1e7), y=round(lon_deg * 1e7), z=rel_alt_m)
+        return cls(MAV_CMD_NAV_LOITER_TIME, param1=seconds, x=round(lat_deg * 1e7), y=round(lon_deg * 1e7), z=rel_alt_m)
 
     @classmethod
     def takeoff(cls, rel_alt_m: float) -> MissionItemInt:
-        return cls(NAV_TAKEOFF, z=rel_alt_m)
+        return cls(MAV_CMD_NAV_TAKEOFF, z=rel_alt_m)
 
     @classmethod
     def land(cls, lat_deg: float, lon_deg: float) -> MissionItemInt:
-        return cls(NAV_LAND, x=round(lat_deg * 1e7), y=round(lon_deg * 1e7))
+        return cls(MAV_CMD_NAV_LAND, x=round(lat_deg * 1e7), y=round(lon_deg * 1e7))
 
     @classmethod
     def speed(cls, m_s: float) -> MissionItemInt:
-        return cls(DO_CHANGE_SPEED, frame=FRAME_MISSION, param1=1.0, param2=m_s, param3=-1.0, param4=0.0)
+        return cls(MAV_CMD_DO_CHANGE_SPEED, frame=MAV_FRAME_MISSION, param1=1.0, param2=m_s, param3=-1.0, param4=0.0)
 
     @classmethod
     def return_to_launch(cls) -> MissionItemInt:
-        return cls(NAV_RETURN_TO_LAUNCH, frame=FRAME_MISSION, param4=0.0)
+        return cls(MAV_CMD_NAV_RETURN_TO_LAUNCH, frame=MAV_FRAME_MISSION, param4=0.0)
 
     @classmethod
     def from_message(cls, msg: Any) -> MissionItemInt:
@@ -99,12 +103,14 @@ def upload_mission(link: Any, items: list[MissionItemInt], *, retry_s: float = 0
     while True:
         if msg.get_type() == "MISSION_ACK":
             if msg.type != MAV_MISSION_ACCEPTED:
-                name = MISSION_RESULT_NAMES.get(msg.type, str(msg.type))
+                known = 0 <= msg.type < len(MAV_MISSION_RESULT_NAMES)
+                name = MAV_MISSION_RESULT_NAMES[msg.type] if known else str(msg.type)
                 raise MissionTransferError(f"system {target} refused the mission upload: {name}.", msg.type)
             return
         seq = int(msg.seq)
         if not 0 <= seq < count:
-            raise MissionTransferError(f"system {target} asked for item {seq} of {count}.", 13)
+            raise MissionTransferError(f"system {target} asked for item {seq} of {count}.",
+                                       MAV_MISSION_INVALID_SEQUENCE)
         it = items[seq]
         link.send(link.mav.mission_item_int_encode(
             target, comp, seq, it.frame, it.command, 1 if seq == 0 else 0, it.autocontinue, it.param1, it.param2,

@@ -21,9 +21,9 @@ from pathlib import Path
 
 from hgam_fly.errors import PlanFileError
 from hgam_fly.jsonio import write_json
-from hgam_fly.link.mission_client import FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_MISSION, MissionItemInt
+from hgam_fly.link.mission_client import MissionItemInt
+from hgam_fly.link.px4 import MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV_FRAME_MISSION
 
-FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_AUTOPILOT_PX4, MAV_TYPE_QUADROTOR = 12, 2
 
 
@@ -35,12 +35,12 @@ def plan_document(items: Sequence[MissionItemInt], home: Sequence[float], cruise
     """The JSON document of a plan file for ``items`` (home = lat_deg, lon_deg, alt_m AMSL)."""
     out = []
     for k, it in enumerate(items):
-        global_frame = it.frame == FRAME_GLOBAL_RELATIVE_ALT_INT
+        global_frame = it.frame == MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
         lat, lon = (it.x / 1e7, it.y / 1e7) if global_frame else (0.0, 0.0)
         params = [it.param1, it.param2, it.param3, it.param4, lat, lon, it.z if global_frame else 0.0]
         out.append({
             "type": "SimpleItem", "autoContinue": bool(it.autocontinue), "command": int(it.command),
-            "doJumpId": k + 1, "frame": FRAME_GLOBAL_RELATIVE_ALT if global_frame else FRAME_MISSION,
+            "doJumpId": k + 1, "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT if global_frame else MAV_FRAME_MISSION,
             "params": [_json_number(p) for p in params],
             **({"Altitude": float(it.z), "AltitudeMode": 1, "AMSLAltAboveTerrain": None} if global_frame else {}),
         })
@@ -88,9 +88,9 @@ def read_plan(path: str | Path) -> list[MissionItemInt]:
             frame, command = int(entry["frame"]), int(entry["command"])
         except (KeyError, TypeError, ValueError):
             raise PlanFileError(f"{path}: mission item {k} has a bad \"frame\", \"command\" or \"params\".") from None
-        global_frame = frame != FRAME_MISSION
+        global_frame = frame != MAV_FRAME_MISSION
         items.append(MissionItemInt(
-            command, frame=FRAME_GLOBAL_RELATIVE_ALT_INT if frame == FRAME_GLOBAL_RELATIVE_ALT else frame,
+            command, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT_INT if frame == MAV_FRAME_GLOBAL_RELATIVE_ALT else frame,
             param1=p[0], param2=p[1], param3=p[2], param4=p[3],
             x=round(p[4] * 1e7) if global_frame and math.isfinite(p[4]) else 0,
             y=round(p[5] * 1e7) if global_frame and math.isfinite(p[5]) else 0,

@@ -103,7 +103,7 @@ def read_vehicle_plans(folder: str | Path, n_vehicles: int) -> list:
     take-off item's altitude, else the first waypoint's)."""
     from hgam_fly.baselines.planner.autopilot import AutopilotMission
     from hgam_fly.errors import PlanFileError
-    from hgam_fly.link.mission_client import NAV_TAKEOFF, NAV_WAYPOINT
+    from hgam_fly.link.px4 import MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
     from hgam_fly.link.qgc_plan import read_plan
 
     out = []
@@ -113,7 +113,7 @@ def read_vehicle_plans(folder: str | Path, n_vehicles: int) -> list:
             raise PlanFileError(f"{path} is missing: a team of {n_vehicles} needs vehicle-1.plan .. "
                                 f"vehicle-{n_vehicles}.plan (hgam-fly plan --out {folder} writes them).")
         items = read_plan(path)
-        alts = [it.z for it in items if it.command in (NAV_TAKEOFF, NAV_WAYPOINT)]
+        alts = [it.z for it in items if it.command in (MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT)]
         if not alts:
             raise PlanFileError(f"{path}: no take-off or waypoint gives the vehicle's altitude.")
         out.append(AutopilotMission(i, "muav", tuple(items), float(alts[0]), math.nan, (math.nan,) * 3))

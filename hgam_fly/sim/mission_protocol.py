@@ -43,34 +43,51 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from hgam_fly.link.px4 import (
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_DELAY,
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_LOITER_TIME,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_MISSION,
+    MAV_MISSION_ACCEPTED,
+    MAV_MISSION_ERROR,
+    MAV_MISSION_INVALID_PARAM1,
+    MAV_MISSION_INVALID_PARAM2,
+    MAV_MISSION_INVALID_PARAM5_X,
+    MAV_MISSION_INVALID_PARAM6_Y,
+    MAV_MISSION_INVALID_PARAM7,
+    MAV_MISSION_NO_SPACE,
+    MAV_MISSION_OPERATION_CANCELLED,
+    MAV_MISSION_TYPE_ALL,
+    MAV_MISSION_TYPE_MISSION,
+    MAV_MISSION_UNSUPPORTED,
+    MAV_MISSION_UNSUPPORTED_FRAME,
+)
 from hgam_fly.sim.navigator import NavItem
+from hgam_fly.sim.statustext import CRITICAL as SEVERITY_CRITICAL
+from hgam_fly.sim.statustext import WARNING as SEVERITY_WARNING
 
-# MAV_MISSION_RESULT
-MAV_MISSION_ACCEPTED, MAV_MISSION_ERROR, MAV_MISSION_UNSUPPORTED_FRAME, MAV_MISSION_UNSUPPORTED = 0, 1, 2, 3
-MAV_MISSION_NO_SPACE, MAV_MISSION_INVALID = 4, 5
-MAV_MISSION_INVALID_PARAM1, MAV_MISSION_INVALID_PARAM2, MAV_MISSION_INVALID_PARAM4 = 6, 7, 9
-MAV_MISSION_INVALID_PARAM5_X, MAV_MISSION_INVALID_PARAM6_Y, MAV_MISSION_INVALID_PARAM7 = 10, 11, 12
-MAV_MISSION_INVALID_SEQUENCE, MAV_MISSION_DENIED, MAV_MISSION_OPERATION_CANCELLED = 13, 14, 15
+# the mission items a multicopter flies here, and the navigator's name for each
+ITEM_KINDS = {MAV_CMD_NAV_WAYPOINT: "waypoint", MAV_CMD_NAV_LOITER_TIME: "loiter_time",
+              MAV_CMD_NAV_RETURN_TO_LAUNCH: "return", MAV_CMD_NAV_LAND: "land", MAV_CMD_NAV_TAKEOFF: "takeoff",
+              MAV_CMD_NAV_DELAY: "delay", MAV_CMD_DO_CHANGE_SPEED: "speed"}
+_POSITIONED = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF)
 
-MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_ALL = 0, 255
-
-# MAV_CMD mission items a multicopter flies here
-NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
-NAV_DELAY, DO_CHANGE_SPEED = 93, 178
-ITEM_KINDS = {NAV_WAYPOINT: "waypoint", NAV_LOITER_TIME: "loiter_time", NAV_RETURN_TO_LAUNCH: "return",
-              NAV_LAND: "land", NAV_TAKEOFF: "takeoff", NAV_DELAY: "delay", DO_CHANGE_SPEED: "speed"}
-_POSITIONED = (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF)
-
-# MAV_FRAME of mission items
-FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
-FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT = 5, 6
-_GLOBAL_FRAMES = (FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT)
-_INT_FRAMES = (FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT)
-_RELATIVE_FRAMES = (FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT)
+# the frames of mission items
+_GLOBAL_FRAMES = (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_INT,
+                  MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+_INT_FRAMES = (MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+_RELATIVE_FRAMES = (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 
 MAX_ITEMS = 500
 
-SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_INFO = 2, 4, 6     # MAV_SEVERITY of STATUSTEXT
 _RESULT_NAMES = {MAV_MISSION_ERROR: "error", MAV_MISSION_UNSUPPORTED_FRAME: "unsupported frame",
                  MAV_MISSION_UNSUPPORTED: "unsupported", MAV_MISSION_INVALID_PARAM1: "bad param1",
                  MAV_MISSION_INVALID_PARAM2: "bad param2", MAV_MISSION_INVALID_PARAM5_X: "bad latitude",
@@ -121,21 +138,22 @@ def check_item(item: RawItem) -> int:
     other kind of frame is UNSUPPORTED, as it is for PX4; so is a command this vehicle cannot fly.
     Unlike PX4, NaN or out-of-range coordinates are refused here (INVALID_PARAM5_X / 6_Y / 7)
     instead of being flown."""
-    if item.frame not in (FRAME_MISSION, *_GLOBAL_FRAMES) or (item.frame in _INT_FRAMES and not item.int_coords):
+    if item.frame not in (MAV_FRAME_MISSION, *_GLOBAL_FRAMES) or (item.frame in _INT_FRAMES and not item.int_coords):
         return MAV_MISSION_UNSUPPORTED_FRAME
     if item.command not in ITEM_KINDS:
         return MAV_MISSION_UNSUPPORTED
-    if (item.command in _POSITIONED) != (item.frame != FRAME_MISSION):
+    if (item.command in _POSITIONED) != (item.frame != MAV_FRAME_MISSION):
         return MAV_MISSION_UNSUPPORTED
-    if item.command == DO_CHANGE_SPEED:
+    if item.command == MAV_CMD_DO_CHANGE_SPEED:
         return MAV_MISSION_ACCEPTED if math.isfinite(item.param2) else MAV_MISSION_INVALID_PARAM2
-    if item.command == NAV_RETURN_TO_LAUNCH:
+    if item.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
         return MAV_MISSION_ACCEPTED
-    if item.command == NAV_DELAY:      # param1 < 0 (a time of day) is not flown here
+    if item.command == MAV_CMD_NAV_DELAY:      # param1 < 0 (a time of day) is not flown here
         return MAV_MISSION_ACCEPTED if math.isfinite(item.param1) and item.param1 >= 0 else MAV_MISSION_INVALID_PARAM1
-    if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) and not (math.isfinite(item.param1) and item.param1 >= 0):
+    if item.command in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME) and not (
+            math.isfinite(item.param1) and item.param1 >= 0):
         return MAV_MISSION_INVALID_PARAM1
-    if item.command == NAV_WAYPOINT and math.isfinite(item.param2) and item.param2 < 0:
+    if item.command == MAV_CMD_NAV_WAYPOINT and math.isfinite(item.param2) and item.param2 < 0:
         return MAV_MISSION_INVALID_PARAM2
     lat, lon = item.lat_lon_deg()
     if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
@@ -150,18 +168,18 @@ def check_item(item: RawItem) -> int:
 def to_nav_item(item: RawItem, to_ne: Callable[[float, float], tuple[float, float]]) -> NavItem:
     """The item as the navigator flies it; ``to_ne(lat_deg, lon_deg)`` is the vehicle's geodesy."""
     kind = ITEM_KINDS[item.command]
-    if item.command == DO_CHANGE_SPEED:
+    if item.command == MAV_CMD_DO_CHANGE_SPEED:
         return NavItem(item.seq, kind, speed_m_s=item.param2)
-    if item.command == NAV_RETURN_TO_LAUNCH:
+    if item.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
         return NavItem(item.seq, kind)
-    if item.command == NAV_DELAY:
+    if item.command == MAV_CMD_NAV_DELAY:
         return NavItem(item.seq, kind, hold_s=item.param1)
     north = east = math.nan
-    if not (item.command in (NAV_TAKEOFF, NAV_LAND) and item.unset_position()):
+    if not (item.command in (MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_LAND) and item.unset_position()):
         north, east = to_ne(*item.lat_lon_deg())
     yaw = math.radians(item.param4) if math.isfinite(item.param4) else math.nan
-    hold = item.param1 if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) else 0.0
-    accept = item.param2 if item.command == NAV_WAYPOINT and math.isfinite(item.param2) else 0.0
+    hold = item.param1 if item.command in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME) else 0.0
+    accept = item.param2 if item.command == MAV_CMD_NAV_WAYPOINT and math.isfinite(item.param2) else 0.0
     return NavItem(item.seq, kind, north, east, item.z, alt_amsl=item.frame not in _RELATIVE_FRAMES,
                    hold_s=hold, accept_m=accept, yaw_rad=yaw)
 
@@ -397,7 +415,8 @@ class MissionProtocol:
         x, y, frame = it.x, it.y, it.frame
         if it.int_coords and not want_int:
             x, y = it.x / 1e7, it.y / 1e7
-            frame = {FRAME_GLOBAL_INT: FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT_INT: FRAME_GLOBAL_RELATIVE_ALT}.get(
+            frame = {MAV_FRAME_GLOBAL_INT: MAV_FRAME_GLOBAL,
+                     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: MAV_FRAME_GLOBAL_RELATIVE_ALT}.get(
                 frame, frame)
         elif want_int and not it.int_coords:
             x, y = round(it.x * 1e7), round(it.y * 1e7)

@@ -180,8 +180,6 @@ class Navigator:
             return seq, n, MISSION_STATE_ACTIVE if f.sub_mode[i] == MISSION else MISSION_STATE_PAUSED
         return seq, n, MISSION_STATE_UNKNOWN
 
-    def first_reached(self, i: int) -> bool:
-        return bool(self._any_reached[i])
 
     # ------------------------------------------------------------------ every autopilot tick
     def tick(self, time_s: float) -> None:
