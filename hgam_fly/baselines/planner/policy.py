@@ -58,20 +58,26 @@ class PlannerPolicy(MissionPlanner):
         self.goals = np.zeros((b, self.u, 2))
 
     def _load(self, b: int, plan: MissionPlan, s) -> None:
-        for j in range(self.m):
-            n = len(plan.routes[j])
-            self.n_wp[b, j] = n
-            self.wps[b, j, :n] = plan.routes[j]
-            self.is_stop[b, j, :n] = plan.is_stop[j]
-            self.dwell_plan[b, j, :n] = plan.dwell[j]
-            self.leg_plan[b, j, :n] = plan.leg_steps[j]
+        self._load_routes(b, plan, range(self.m))
         if self.c:
             self.cuav_target[b] = plan.cuav_target
+        self._load_map(b, plan, s)
+
+    def _load_routes(self, b: int, plan: MissionPlan, rows) -> None:
+        """World ``b``'s routes from ``plan``: its MUAV ``k`` is the world's MUAV ``rows[k]`` (the
+        others get none); every MUAV starts at its first waypoint."""
+        self.n_wp[b] = 0
+        for k, j in enumerate(rows):
+            n = len(plan.routes[k])
+            self.n_wp[b, j] = n
+            self.wps[b, j, :n] = plan.routes[k]
+            self.is_stop[b, j, :n] = plan.is_stop[k]
+            self.dwell_plan[b, j, :n] = plan.dwell[k]
+            self.leg_plan[b, j, :n] = plan.leg_steps[k]
         self.idx[b] = 0
         self.dwelling[b] = False
         self.dwell_left[b] = 0
         self.age[b] = 0
-        self._load_map(b, plan, s)
 
     def _load_map(self, b: int, plan: MissionPlan, s) -> None:
         """World ``b``'s known map: the plan's navigation graph and the obstacles standing now."""

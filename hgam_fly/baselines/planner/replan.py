@@ -88,18 +88,7 @@ class ReplanningPlanner(PlannerPolicy):
     def _load_partial(self, b: int, plan: MissionPlan, s, muavs: np.ndarray, cuavs: np.ndarray, t0: int) -> None:
         """Load ``plan`` (made for the flying team ``muavs`` + ``cuavs``) into world ``b``'s rows, its
         schedule starting at step ``t0``; a lost UAV keeps an empty route."""
-        self.n_wp[b] = 0
-        self.idx[b] = 0
-        self.dwelling[b] = False
-        self.dwell_left[b] = 0
-        self.age[b] = 0
-        for k, j in enumerate(muavs):
-            n = len(plan.routes[k])
-            self.n_wp[b, j] = n
-            self.wps[b, j, :n] = plan.routes[k]
-            self.is_stop[b, j, :n] = plan.is_stop[k]
-            self.dwell_plan[b, j, :n] = plan.dwell[k]
-            self.leg_plan[b, j, :n] = plan.leg_steps[k]
+        self._load_routes(b, plan, muavs)
         if self.c:
             self.cuav_target[b] = -1
             horizon = self.cuav_target.shape[2]
