@@ -75,6 +75,7 @@ from hgam_fly.mission.payload import MISSION_STEP_MESSAGES, LaserProvider, Paylo
 from hgam_fly.sim.fleet_api import FleetApi, VehicleSnapshot
 from hgam_fly.sim.mission_protocol import MissionProtocol
 from hgam_fly.sim.navigator import MISSION_STATE_COMPLETE
+from hgam_fly.sim.state_frames import FAST_STREAMS, FrameRun, StateFrameBatch
 from hgam_fly.sim.statustext import StatusReporter
 
 log = logging.getLogger(__name__)
@@ -271,6 +272,20 @@ def _clip_int(x: float, lo: int, hi: int, default: int) -> int:
     return int(min(max(round(x), lo), hi))
 
 
+def _boot_ms(now_s: float) -> int:
+    """time_boot_ms of a message stamped ``now_s`` seconds after boot (wraps as uint32)."""
+    return int(now_s * 1000.0) & 0xFFFFFFFF
+
+
+def _range_cm(r_m: float, max_cm: int) -> int:
+    """OBSTACLE_DISTANCE's value of one range: centimetres clipped to [0, max_cm]; max_cm + 1
+    (free) at or past max_cm, and for a range that is not finite."""
+    if not math.isfinite(r_m):
+        return max_cm + 1
+    cm = round(r_m * 100.0)
+    return max_cm + 1 if cm >= max_cm else max(cm, 0)
+
+
 class VehicleEndpoint:
     """The MAVLink side of vehicle ``index``: a UDP socket, a pymavlink parser, streams, counters."""
 
@@ -299,8 +314,11 @@ class VehicleEndpoint:
                           link_id=self.index & 0xFF)
         self._packer = FramePacker(self.mav)
         self._decoder = FrameDecoder(self.mav)
-        self._outbox: dict[tuple, list[bytes]] = {}
+        self._outbox: dict[tuple, list[bytes | bytearray]] = {}
         self._dests: list[tuple] | None = None
+        self._batch: StateFrameBatch | None = None     # packs the fast streams of a large fleet
+        self._status_key: tuple | None = None
+        self._tlog_queue: list[bytes | FrameRun] = []    # with a batch: frames to log at flush
 
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -337,6 +355,9 @@ class VehicleEndpoint:
             name: 0.0 if name == "HEARTBEAT" or iv is None else phase * iv for name, iv in self._interval_s.items()}
         hb = self._interval_s["HEARTBEAT"]
         self._hb_phase_s: float | None = phase * hb if hb is not None and phase > 0 else None
+        self._sensor_bits = (sum(getattr(m, f"MAV_SYS_STATUS_{n}") for n in _SENSORS_ALWAYS_OK),
+                             sum(getattr(m, f"MAV_SYS_STATUS_{n}") for n in _SENSORS_ESTIMATOR),
+                             m.MAV_SYS_STATUS_PREARM_CHECK)
         self._builders: dict[str, Callable[[VehicleSnapshot, float], list[Any]]] = {
             "HEARTBEAT": self._heartbeat, "SYS_STATUS": self._sys_status, "BATTERY_STATUS": self._battery_status,
             "LOCAL_POSITION_NED": self._local_position, "ATTITUDE": self._attitude,
@@ -402,9 +423,6 @@ class VehicleEndpoint:
     def _now_us(self) -> int:
         return round(self.now_s() * 1e6)
 
-    def _boot_ms(self) -> int:
-        return int(self.now_s() * 1000.0) & 0xFFFFFFFF
-
     def _destinations(self) -> list[tuple]:
         dests = [self.remote, *self.config.extra_remotes]
         if self._peers:
@@ -433,7 +451,13 @@ class VehicleEndpoint:
         self.counters.tx_messages += 1
         self.counters.tx_bytes += len(frame)
         if self.tlog is not None:
-            self.tlog.write(self.epoch_us + self._now_us(), frame)
+            if self._batch is None:
+                self.tlog.write(self.epoch_us + self._now_us(), frame)
+            else:
+                self._tlog_queue.append(frame)      # logged at flush, in order with the batch's frames
+        self._queue(frame, to)
+
+    def _queue(self, frame: bytes | bytearray, to: tuple | None) -> None:
         if to is None:
             if self._dests is None:
                 self._dests = self._destinations()   # once per flush cycle, not per frame
@@ -442,8 +466,36 @@ class VehicleEndpoint:
         else:
             self._outbox.setdefault(to, []).append(frame)
 
+    def attach_batch(self, batch: StateFrameBatch) -> bool:
+        """Pack this vehicle's fast streams with ``batch`` (False, and nothing changes, when the
+        link is signed or the fleet has no ``state_arrays`` / ``status_key``)."""
+        if self.mav.signing.sign_outgoing or not (hasattr(self.fleet, "state_arrays")
+                                                  and hasattr(self.fleet, "status_key")):
+            return False
+        self._batch = batch
+        return True
+
+    def account_frames(self, run: FrameRun) -> None:
+        """The batch filled a run of frames."""
+        self.counters.tx_bytes += len(run)
+
+    def _write_tlog_queue(self) -> None:
+        stamp = self.epoch_us + self._now_us()
+        for item in self._tlog_queue:
+            if isinstance(item, FrameRun):
+                for frame in item.frames():
+                    self.tlog.write(stamp, frame)
+            else:
+                self.tlog.write(stamp, item)
+        self._tlog_queue.clear()
+
     def flush(self) -> None:
         """Send the queued frames: one datagram per destination, split at ``max_datagram_bytes``."""
+        if self._batch is not None:
+            if self._batch.pending:
+                self._batch.fill()      # every endpoint's placeholders, once per step
+            if self._tlog_queue:
+                self._write_tlog_queue()
         self._dests = None
         if not self._outbox:
             return
@@ -475,7 +527,8 @@ class VehicleEndpoint:
     def send_streams(self) -> None:
         """Send every stream due at ``now_s()`` (each at most once), queued PARAM_VALUEs, and an
         immediate HEARTBEAT when the arming state or mode changed; the mission protocol's
-        re-requests, reached items and MISSION_CURRENT when it changed."""
+        re-requests, reached items and MISSION_CURRENT when it changed. The fast streams
+        (:data:`~hgam_fly.sim.state_frames.FAST_STREAMS`) go first in the datagram, then the others."""
         now = self.now_s()
         due_by = now + 1e-9
         mission = self.mission
@@ -485,47 +538,83 @@ class VehicleEndpoint:
             if self._param_queue:
                 self._send_param_batch()
             return  # nothing due: skip the snapshot (the fleet's costliest call for us)
+        snap = None
+        # With a batch, the fast streams need no snapshot: one is taken only when a slow stream
+        # is due, a command came, or the arming state, mode or failsafe changed.
+        key = self.fleet.status_key(self.index) if self._batch is not None else None
+        if self._batch is None or self._state_dirty or key != self._status_key:
+            self._status_key = key
+            snap = self.fleet.snapshot(self.index)
+            if (snap.armed, snap.main_mode, snap.sub_mode) != self._last_hb_key \
+                    and self._interval_s["HEARTBEAT"] is not None:
+                self._next_due["HEARTBEAT"] = now
+                self._earliest_slow = now
+            self.status.vehicle(snap)
         self._state_dirty = False
-        snap = self.fleet.snapshot(self.index)
+        if self._earliest_fast <= due_by:
+            self._earliest_fast, snap = self._send_due(self._fast_on, now, snap)
+        if self._earliest_slow <= due_by:
+            self._earliest_slow, snap = self._send_due(self._slow_on, now, snap)
+        self._earliest_due = min(self._earliest_fast, self._earliest_slow)
+        if self._param_queue:
+            self._send_param_batch()
+
+    def _send_due(self, streams: list[tuple], now: float, snap: VehicleSnapshot | None) -> tuple[float, Any]:
+        """Send the due ones of ``streams`` (name, interval, builder, fast index); returns the earliest
+        time one of them is due next, and the snapshot (taken here if needed and not given)."""
+        due_by = now + 1e-9
         next_due = self._next_due
-        hb_key = (snap.armed, snap.main_mode, snap.sub_mode)
-        if hb_key != self._last_hb_key and self._interval_s["HEARTBEAT"] is not None:
-            next_due["HEARTBEAT"] = now
-        self.status.vehicle(snap)
+        batch = self._batch
         earliest = math.inf
-        for name, interval, builder in self._streams_on:
+        slot = None                 # the batch's placeholder for this call's fast frames
+        for name, interval, builder, fast in streams:
             due = next_due[name]
             if due <= due_by:
                 nxt = due + interval
                 # never burst to catch up: a late stream resumes its rate from now
                 next_due[name] = nxt if nxt > now else now + interval
-                try:
-                    msgs = builder(snap, now)
-                except Exception as err:
-                    self.counters.tx_errors += 1
-                    self._log_once(f"stream {name}", err)
-                    msgs = None
-                if msgs is not None:
-                    for frame in msgs:
-                        self.send(frame)
-                    if name == "HEARTBEAT":
-                        self._last_hb_key = hb_key
-                        if self._hb_phase_s is not None:   # after the first one, heartbeats keep the vehicle's phase
-                            next_due[name] = max(self._hb_phase_s, now + 1e-6)
-                            self._hb_phase_s = None
+                if batch is not None and fast >= 0:
+                    if slot is None:
+                        slot = batch.open(self)
+                        self._queue(slot, None)
+                        if self.tlog is not None:
+                            self._tlog_queue.append(slot)
+                    mav = self.mav
+                    batch.add(fast, self.index, mav.seq, mav.srcSystem, mav.srcComponent, _boot_ms(now))
+                    mav.seq = (mav.seq + 1) & 0xFF
+                    self.counters.tx_messages += 1
+                else:
+                    if snap is None:
+                        snap = self.fleet.snapshot(self.index)
+                    try:
+                        msgs = builder(snap, now)
+                    except Exception as err:
+                        self.counters.tx_errors += 1
+                        self._log_once(f"stream {name}", err)
+                        msgs = None
+                    if msgs is not None:
+                        for frame in msgs:
+                            self.send(frame)
+                        if name == "HEARTBEAT":
+                            self._last_hb_key = (snap.armed, snap.main_mode, snap.sub_mode)
+                            if self._hb_phase_s is not None:   # after the first, heartbeats keep the vehicle's phase
+                                next_due[name] = max(self._hb_phase_s, now + 1e-6)
+                                self._hb_phase_s = None
                 due = next_due[name]
             if due < earliest:
                 earliest = due
-        self._earliest_due = earliest
-        if self._param_queue:
-            self._send_param_batch()
+        return earliest, snap
 
     def _update_earliest_due(self) -> None:
-        """The streams that are on (in DEFAULT_STREAM_HZ order, with their builders) and the earliest
-        time one is due; again after every rate change."""
-        self._streams_on = [(name, iv, self._builders[name]) for name, iv in self._interval_s.items() if iv is not None]
-        dues = [self._next_due[name] for name, _, _ in self._streams_on]
-        self._earliest_due = min(dues) if dues else math.inf
+        """The streams that are on (fast, then the others, each in DEFAULT_STREAM_HZ order, with their
+        builders) and the earliest time one is due; again after every rate change."""
+        on = [(name, iv, self._builders[name], FAST_STREAMS.index(name) if name in FAST_STREAMS else -1)
+              for name, iv in self._interval_s.items() if iv is not None]
+        self._fast_on = [s for s in on if s[3] >= 0]
+        self._slow_on = [s for s in on if s[3] < 0]
+        self._earliest_fast = min((self._next_due[s[0]] for s in self._fast_on), default=math.inf)
+        self._earliest_slow = min((self._next_due[s[0]] for s in self._slow_on), default=math.inf)
+        self._earliest_due = min(self._earliest_fast, self._earliest_slow)
 
     def _send_param_batch(self) -> None:
         batch, self._param_queue = (self._param_queue[:self.config.params_per_call],
@@ -589,10 +678,7 @@ class VehicleEndpoint:
                                           encode_custom_mode(s.main_mode, s.sub_mode), status, 3)]
 
     def _sys_status(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        m = self._m
-        always = sum(getattr(m, f"MAV_SYS_STATUS_{n}") for n in _SENSORS_ALWAYS_OK)
-        estimator = sum(getattr(m, f"MAV_SYS_STATUS_{n}") for n in _SENSORS_ESTIMATOR)
-        prearm = m.MAV_SYS_STATUS_PREARM_CHECK
+        always, estimator, prearm = self._sensor_bits
         present = always | estimator | prearm
         health = always | (estimator if s.healthy else 0) | (prearm if s.armable else 0)
         c = self.counters
@@ -621,10 +707,20 @@ class VehicleEndpoint:
             _clip_int(s.battery_current_a * 100.0, -1, 32767, -1), -1, -1, pct, 0, charge, [0, 0, 0, 0], 0, 0)]
 
     def _local_position(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        return [self._pack("LOCAL_POSITION_NED", self._boot_ms(), *s.pos_ned_m.tolist(), *s.vel_ned_m_s.tolist())]
+        return [self._pack("LOCAL_POSITION_NED", _boot_ms(now), *s.pos_ned_m.tolist(), *s.vel_ned_m_s.tolist())]
 
     def _attitude(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        return [self._pack("ATTITUDE", self._boot_ms(), *s.att_rpy_rad.tolist(), *s.rates_rad_s.tolist())]
+        return [self._pack("ATTITUDE", _boot_ms(now), *s.att_rpy_rad.tolist(), *s.rates_rad_s.tolist())]
+
+    @property
+    def origin(self) -> tuple[float, float, float]:
+        """(lat_deg, lon_deg, alt_m AMSL) of the shared local NED frame's origin."""
+        return self._origin
+
+    @property
+    def dialect(self) -> Any:
+        """The pymavlink dialect module the endpoint speaks."""
+        return self._m
 
     def ned_to_geodetic(self, ned: np.ndarray) -> tuple[float, float, float]:
         """(lat_deg, lon_deg, alt_m AMSL) of a point of the shared local NED frame (flat earth)."""
@@ -655,13 +751,14 @@ class VehicleEndpoint:
         return int(self.fleet.reposition(self.index, target, yaw))
 
     def _global_position(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        lat, lon, alt = self.ned_to_geodetic(s.pos_ned_m)
-        rel = float(s.home_ned_m[2]) - float(s.pos_ned_m[2])
-        v = s.vel_ned_m_s
+        pos = s.pos_ned_m.tolist()
+        lat, lon, alt = ned_to_geodetic(pos, self._origin)
+        rel = float(s.home_ned_m[2]) - pos[2]
+        v = s.vel_ned_m_s.tolist()
         yaw = float(s.att_rpy_rad[2])
         hdg = _clip_int(math.degrees(yaw) % 360.0 * 100.0, 0, 35999, UINT16_MAX) if math.isfinite(yaw) else UINT16_MAX
         return [self._pack("GLOBAL_POSITION_INT",
-            self._boot_ms(), _clip_int(lat * 1e7, -900000000, 900000000, 0),
+            _boot_ms(now), _clip_int(lat * 1e7, -900000000, 900000000, 0),
             _clip_int(lon * 1e7, -1800000000, 1800000000, 0), _clip_int(alt * 1000.0, -2**31, 2**31 - 1, 0),
             _clip_int(rel * 1000.0, -2**31, 2**31 - 1, 0), _clip_int(v[0] * 100.0, -32768, 32767, 0),
             _clip_int(v[1] * 100.0, -32768, 32767, 0), _clip_int(v[2] * 100.0, -32768, 32767, 0), hdg)]
@@ -672,7 +769,7 @@ class VehicleEndpoint:
         return [self._pack("HOME_POSITION",
             _clip_int(lat * 1e7, -900000000, 900000000, 0), _clip_int(lon * 1e7, -1800000000, 1800000000, 0),
             _clip_int(alt * 1000.0, -2**31, 2**31 - 1, 0), float(h[0]), float(h[1]), float(h[2]),
-            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self._now_us())]
+            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, round(now * 1e6))]
 
     def _extended_sys_state(self, s: VehicleSnapshot, now: float) -> list[Any]:
         return [self._pack("EXTENDED_SYS_STATE", self._m.MAV_VTOL_STATE_UNDEFINED, int(s.landed_state) & 0xFF)]
@@ -683,13 +780,11 @@ class VehicleEndpoint:
         scan = self.lasers(self.index, now)
         if scan is None:
             return []
-        r = np.asarray(scan.ranges_m, dtype=np.float64).ravel()[:72]
         max_cm = _clip_int(scan.max_m * 100.0, 1, UINT16_MAX - 2, 4000)
-        cm = np.where(np.isfinite(r), np.round(r * 100.0), np.inf)
-        dist = np.where(cm >= max_cm, max_cm + 1, np.clip(cm, 0, max_cm)).astype(np.int64).tolist()
+        dist = [_range_cm(r, max_cm) for r in np.asarray(scan.ranges_m, dtype=np.float64).ravel()[:72].tolist()]
         dist += [UINT16_MAX] * (72 - len(dist))
         return [self._pack("OBSTACLE_DISTANCE",
-            self._now_us(), self._m.MAV_DISTANCE_SENSOR_LASER, dist, 0,
+            round(now * 1e6), self._m.MAV_DISTANCE_SENSOR_LASER, dist, 0,
             _clip_int(scan.min_m * 100.0, 0, UINT16_MAX, 0), max_cm, float(scan.increment_deg),
             float(scan.angle_offset_deg), int(scan.frame) & 0xFF)]
 
@@ -701,7 +796,7 @@ class VehicleEndpoint:
             return []
         partner = (p.charge_partner + 1) if p.charge_partner >= 0 else 0
         return [self._pack("HGAM_MISSION_STATUS",
-            self._now_us(), int(p.step) & 0xFFFFFFFF, float(p.pos_xy[0]), float(p.pos_xy[1]),
+            round(now * 1e6), int(p.step) & 0xFFFFFFFF, float(p.pos_xy[0]), float(p.pos_xy[1]),
             float(p.data_collected), float(p.energy_remaining), float(p.energy_charged), float(p.energy_consumed),
             float(p.charge_rate), min(len(p.pois), UINT16_MAX), int(p.role) & 0xFF, int(p.charging_state) & 0xFF,
             partner & 0xFF, 1 if p.alive else 0)]
@@ -713,13 +808,17 @@ class VehicleEndpoint:
         if p is None:
             return []
         pois, total, out, per = p.pois, len(p.pois), [], 12
-        stamp = self._now_us()
+        stamp = round(now * 1e6)
+        all_ids = [int(x) & 0xFFFF for x in np.asarray(pois.ids).tolist()]
+        all_xs, all_ys = np.asarray(pois.pos, dtype=np.float64)[:, :2].T.tolist() if total else ([], [])
+        all_rem = np.asarray(pois.remaining, dtype=np.float64).tolist()
         for off in range(0, max(total, 1), per):
             n = min(per, total - off)
-            ids = [int(x) & 0xFFFF for x in pois.ids[off:off + n]] + [UINT16_MAX] * (per - n)
-            xs = [float(x) for x in pois.pos[off:off + n, 0]] + [0.0] * (per - n)
-            ys = [float(y) for y in pois.pos[off:off + n, 1]] + [0.0] * (per - n)
-            rem = [float(d) for d in pois.remaining[off:off + n]] + [0.0] * (per - n)
+            pad = per - n
+            ids = all_ids[off:off + n] + [UINT16_MAX] * pad
+            xs = all_xs[off:off + n] + [0.0] * pad
+            ys = all_ys[off:off + n] + [0.0] * pad
+            rem = all_rem[off:off + n] + [0.0] * pad
             out.append(self._pack("HGAM_POIS_IN_VIEW", stamp, ids, xs, ys, rem, min(total, UINT16_MAX),
                                                          off, max(n, 0)))
         return out

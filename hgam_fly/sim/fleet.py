@@ -244,6 +244,18 @@ class Fleet:
             self._k += m
             n -= m
 
+    def state_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The live (V, 3) arrays telemetry reads: position NED (m), velocity NED (m/s), roll pitch
+        yaw (rad), body rates (rad/s), home NED (m). Read them, never write them; the next step
+        changes them."""
+        b = self.bodies
+        return b.pos, b.vel, b.att, b.rates, self.home_ned_m
+
+    def status_key(self, i: int) -> tuple[bool, int, int, int]:
+        """(armed, main mode, sub mode, failsafe code) of vehicle i: what a snapshot's STATUSTEXT and
+        immediate HEARTBEAT follow, read without building one."""
+        return bool(self.armed[i]), int(self.main_mode[i]), int(self.sub_mode[i]), int(self.failsafe_code[i])
+
     def snapshot(self, i: int) -> VehicleSnapshot:
         self._check_index(i)
         b = self.bodies

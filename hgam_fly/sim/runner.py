@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hgam_fly.agent.collector import IdleCollector
 from hgam_fly.errors import SimConfigError, SimError
 from hgam_fly.link.tlog import TlogWriter, new_run_dir
 from hgam_fly.mission.payload import LaserProvider, PayloadProvider
@@ -46,6 +47,7 @@ from hgam_fly.mission.relay import TeamRelay
 from hgam_fly.sim.clock import LockstepClock, RealTimeClock
 from hgam_fly.sim.endpoint import EndpointConfig, EndpointCounters, PortPlan, VehicleEndpoint
 from hgam_fly.sim.fleet_api import FleetApi
+from hgam_fly.sim.state_frames import StateFrameBatch
 
 if TYPE_CHECKING:
     from hgam_fly.mission.world import MissionOutcome, MissionWorld
@@ -55,6 +57,9 @@ DEFAULT_TLOG_DIR = Path("runs") / "sim"
 MAX_VEHICLES = 254         # system ids 1..254; 255 is the ground station's
 REALTIME_PERIOD_S = 0.01   # 100 Hz loop: commands answered within 10 ms, streams up to 100 Hz
 LOCKSTEP_PERIOD_S = 0.02   # 50 Hz: the control period agents decide at
+# From this many vehicles the fast streams are packed together: below it, the kernel's one-time
+# compile costs a first run more than the packing saves.
+BATCH_FROM_VEHICLES = 16
 
 
 @dataclass
@@ -84,6 +89,13 @@ class SimConfig:
     stop_at_mission_end: bool = True        # with a mission world: the run ends when its episode does
     push_mission_step: bool = True          # with a mission world: each new step's lasers, PoIs and status
                                             # go out at once (VehicleEndpoint.push_mission_step)
+    batch_from_vehicles: int = BATCH_FROM_VEHICLES   # fleets this large pack their fast streams in one
+                                            # kernel call (hgam_fly.sim.state_frames); 0: never
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.batch_from_vehicles, int) and self.batch_from_vehicles >= 0):
+            raise SimConfigError(f"batch_from_vehicles must be a whole number >= 0 (0: never), "
+                                 f"got {self.batch_from_vehicles!r}.")
 
     def period(self) -> float:
         if self.period_s is not None:
@@ -174,6 +186,11 @@ class Simulator:
         except Exception:
             self.close()
             raise
+        self.batch: StateFrameBatch | None = None
+        if cfg.batch_from_vehicles and n >= cfg.batch_from_vehicles and hasattr(fleet, "state_arrays"):
+            self.batch = StateFrameBatch(fleet, self.endpoints[0].origin, self.endpoints[0].dialect)
+            if not any([ep.attach_batch(self.batch) for ep in self.endpoints]):
+                self.batch = None
         self.payload = payload
         self.relay = (TeamRelay(n, cfg.relay_latency_s, cfg.relay_jitter_s, cfg.relay_loss, seed=cfg.seed)
                       if payload is not None else None)
@@ -282,6 +299,10 @@ class Simulator:
         """Run until ``duration_s`` of simulated time, ``max_wall_s`` of wall time or :meth:`stop`."""
         period = self.clock.period_s
         max_steps = round(duration_s / period) if duration_s is not None else 2**62
+        # Python's collector runs right after each step's datagrams have left, never inside a step:
+        # an old collection left to itself stalls a 254-vehicle loop for tens of milliseconds.
+        collector = IdleCollector()
+        collector.start()
         wall0 = time.perf_counter()
         next_progress = wall0 + progress_every_s
         self.start()
@@ -291,6 +312,7 @@ class Simulator:
                 if self._stop.is_set():
                     break
                 self.tick()
+                collector.idle()
                 if self.mission is not None and self.config.stop_at_mission_end and self.mission.episode_done:
                     break
                 now = time.perf_counter()
@@ -302,6 +324,7 @@ class Simulator:
         except KeyboardInterrupt:
             pass  # Ctrl-C ends a run like stop(): the report and the logs are still wanted
         finally:
+            collector.stop()
             for t in self.tlogs:
                 t.flush()
         return self.report(time.perf_counter() - wall0)
