@@ -42,6 +42,7 @@ from hgam_fly.world.step import (
     allocate_scratch,
     allocate_state,
     observe_worlds,
+    step_world_rules,
     step_worlds,
     step_worlds_rules,
 )
@@ -162,7 +163,10 @@ class BatchedEnv:
             out = self.out
             out.reward[envs] = 0.0
             out.terms[envs] = 0.0
-            step_worlds_rules(s, prev, moved, self.world.rules, envs, out, self.scratch)
+            if len(envs) == 1:     # one world (the mission world): no loop kernel to compile
+                step_world_rules(s, int(envs[0]), prev, moved, self.world.rules, out, self.scratch)
+            else:
+                step_worlds_rules(s, prev, moved, self.world.rules, envs, out, self.scratch)
         out = self.out
         running = np.zeros(self.num_envs, bool)
         running[envs] = True

@@ -144,8 +144,8 @@ def _layout_kernel(u, team, start_region, n_cyl, r_lo, r_hi, n_box, h_lo, h_hi, 
     one_b = np.zeros((1, 4))
     yes = np.ones(1, dtype=np.bool_)
     no = np.zeros(1, dtype=np.bool_)
-    placed_c = 0
-    placed_b = 0
+    placed_c = np.int64(0)      # not the literal 0, which compiles _bounding_gap a second time
+    placed_b = np.int64(0)
     while placed_c + placed_b < n_cyl + n_box:
         if k + 4 > n:
             return None

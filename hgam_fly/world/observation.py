@@ -40,6 +40,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
 from numba import njit
 
 from hgam_fly.profile import Profile
@@ -335,7 +336,9 @@ def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, othe
                 dist, order):
     """Neighbour slots (nearest first) and the two graph slots; ``dist``/``order`` (K,) scratch."""
     k = others_pos.shape[0]
-    _sort_known(pos, others_pos, others_role, others_ok, p.view_range, False, dist, order)
+    # link is False here (the slots layout), passed as a runtime bool: numba compiles a separate
+    # specialization for every literal argument (True, False, 0), seconds of a first run each
+    _sort_known(pos, others_pos, others_role, others_ok, p.view_range, p.node_set, dist, order)
     for s in range(p.n_nbr_slots):
         base = at + s * N_NBR
         for f in range(N_NBR):
@@ -352,7 +355,8 @@ def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, othe
         slot = others_role[j]
         if not graph_mask[slot]:
             graph_mask[slot] = True
-            _write_neighbour(graph[slot], 0, p, pos, others_pos[j], others_vel[j], others_batt[j], others_role[j])
+            _write_neighbour(graph[slot], np.int64(0), p, pos, others_pos[j], others_vel[j], others_batt[j],
+                             others_role[j])
 
 
 @njit(cache=True)
@@ -375,7 +379,7 @@ def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
     out[p.m_role + 1] = 0.0
     if p.node_set:
         _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
-                  others_ok, False, scratch_f, scratch_i)
+                  others_ok, not p.node_set, scratch_f, scratch_i)      # link False, as a runtime bool
     else:
         _neighbours(out, p.m_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
                     others_role, others_ok, scratch_f, scratch_i)
@@ -448,7 +452,7 @@ def encode_cuav(out, graph, graph_mask, p, laser, pos, vel, t,
     _write_coverage(out, p.c_cov, visited)
     if p.node_set:
         _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
-                  others_ok, True, scratch_f, scratch_i)
+                  others_ok, p.node_set, scratch_f, scratch_i)          # link True, as a runtime bool
         return
     _neighbours(out, p.c_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
                 others_role, others_ok, scratch_f, scratch_i)

@@ -473,6 +473,11 @@ def step_worlds(s, prev_pos, moved, p, op, dirs, envs, out, w):
         _step_env(s, envs[i], prev_pos, moved, p, op, dirs, out, w)
 
 
+step_world_rules = _rules_env
+"""The rules of one world ``b``: :func:`step_worlds_rules` for a single world, called from Python
+(the mission world beside the simulator's vehicles), which then never compiles the loop over worlds."""
+
+
 @njit(cache=True)
 def step_worlds_rules(s, prev_pos, moved, p, envs, out, w):
     """The rules of :func:`step_worlds` alone, one world after another: collisions, collection,
@@ -497,6 +502,7 @@ __all__ = [
     "allocate_state",
     "observe_worlds",
     "rule_params",
+    "step_world_rules",
     "step_worlds",
     "step_worlds_rules",
 ]
