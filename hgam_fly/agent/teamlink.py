@@ -32,6 +32,7 @@ import math
 import select
 import sys
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -272,12 +273,12 @@ class TeamFlyAgent(FlyAgent):
             self.team.close()
 
     def _goodbye(self) -> None:
-        if self._own_sent < 0 or not self.perception.has_position:
+        """The last record again, flagged GOODBYE: a mate that takes it for that step's record
+        (the original lost, or not yet applied) steps the same world as with the original."""
+        if self._own_sent < 0 or not self._sent:
             return
-        rec = StepRecord(member=self.config.index, step=self._own_sent, time_s=self._vehicle_now_s(),
-                         x=float(self.perception.pos[0]), y=float(self.perception.pos[1]), moved=0.0,
-                         alive=False, flags=GOODBYE, digest_step=self.team_shadow.digest[0],
-                         digest=self.team_shadow.digest[1])
+        step, digest = self.team_shadow.digest
+        rec = replace(self._sent[-1], flags=self._sent[-1].flags | GOODBYE, digest_step=step, digest=digest)
         for _ in range(3):      # a lossy link: say it more than once
             self.team.send("HGAM_TEAM_STEP", *rec.fields())
 

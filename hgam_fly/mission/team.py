@@ -26,7 +26,9 @@ The protocol, per step ``k`` (0 is the start):
    with an **estimate** for each missing member (its tracked position) and counts it in
    ``estimated``: from then on that world may differ from the others.
 4. **Loss.** A member whose records are missing for ``lost_after`` consecutive steps leaves the
-   mission in that world (as a lost UAV), and so does one that said GOODBYE, from the step after.
+   mission in that world (as a lost UAV). One that said GOODBYE (its last record again, flagged)
+   leaves in the step after that record, in every world that heard it by then: whether the
+   GOODBYE came before or after a mate applied the member's last step changes nothing.
    A member that returns later is tracked again by the others' perception (it is still in the
    air), but stays out of their missions: lost UAVs do not come back.
 5. **Checks.** Every digest that comes in is compared with this world's own digest of the same
@@ -145,17 +147,21 @@ class TeamShadow:
             self._pending_digests.append((rec.member, rec.digest_step, rec.digest))
             self._check_digests()
 
-    def in_mission(self) -> np.ndarray:
-        """(U,) bool: members whose records this world still needs."""
+    def in_mission(self, step: int | None = None) -> np.ndarray:
+        """(U,) bool: members whose records this world still needs (of ``step``: not those that
+        said GOODBYE after an earlier step)."""
         if self.members is None:
             return np.zeros(self.world.n_uav, bool)
-        if self.applied < 0:
-            return self.members.copy()
-        return self.members & self.world.env.state.alive[0]
+        need = self.members.copy() if self.applied < 0 else self.members & self.world.env.state.alive[0]
+        if step is not None:
+            for j, last in self.goodbye.items():
+                if last < step:
+                    need[j] = False
+        return need
 
     def missing(self, step: int) -> list[int]:
         have = self.records.get(step, {})
-        return [int(j) for j in np.flatnonzero(self.in_mission()) if j not in have]
+        return [int(j) for j in np.flatnonzero(self.in_mission(step)) if j not in have]
 
     def complete(self, step: int) -> bool:
         return self.started and not self.missing(step)
@@ -170,7 +176,7 @@ class TeamShadow:
         if not self.started or step != self.next_step or (w.episode_done and step > 0):
             return False
         have = self.records.pop(step, {})
-        need = self.in_mission()
+        need = self.in_mission(step)
         xy = self.last_xy.copy()
         moved = np.zeros(w.n_uav)
         for j in range(w.n_uav):
@@ -196,7 +202,7 @@ class TeamShadow:
         self.applied = step
         for j in range(w.n_uav):
             gone = self.goodbye.get(j)
-            if w.env.state.alive[0, j] and ((gone is not None and gone <= step) or self.missed[j] >= self.lost_after):
+            if w.env.state.alive[0, j] and ((gone is not None and gone < step) or self.missed[j] >= self.lost_after):
                 w.lose(j)
         self.digests[step] = w.digest()
         self.digests.pop(step - DIGESTS_KEPT, None)

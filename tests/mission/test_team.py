@@ -116,3 +116,30 @@ def test_a_mate_lost_to_silence_stays_out_of_the_mission_when_it_returns(profile
         assert not shadow.world.env.state.alive[0, 2] and shadow.in_mission()[2] == np.False_
         assert shadow.missed[2] == 0                     # its records came again ...
     assert a.digest == b.digest                          # ... and both worlds agree it stays lost
+
+
+def test_a_goodbye_before_or_after_a_mate_applied_the_last_step_gives_the_same_world(profile):
+    """The member's GOODBYE is its last record again: a mate that hears it before it applies that
+    step and one that hears it after step the same world, and both lose the member in the step after."""
+    early, late = _team(profile, 2)
+    rng = np.random.default_rng(4)
+    last = 5
+    for step in range(last + 3):
+        records = list(_records(early.world, step, rng))
+        for shadow in (early, late):
+            for r in records:
+                if r.member == 1 and step > last:      # member 1 has left after its record of `last`
+                    continue
+                shadow.take(r)
+        goodbye = next(StepRecord(**{**vars(r), "flags": GOODBYE}) for r in records if r.member == 1) \
+            if step == last else None
+        if goodbye is not None:
+            early.take(goodbye)                        # heard before applying step `last`
+        for shadow in (early, late):
+            assert shadow.complete(step)               # nobody waits for the member that left
+            assert shadow.apply(step)
+        if goodbye is not None:
+            late.take(goodbye)                         # heard after it
+        assert early.digest == late.digest
+        assert early.world.env.state.alive[0, 1] == (step <= last)
+    assert early.estimated == late.estimated == 0
