@@ -203,9 +203,9 @@ def claim_generalist(d):
                      f"{h['collisions']:.0f}+{h['depletions']:.0f} / {gc['collisions']:.0f}+{gc['depletions']:.0f}"])
     return table(["case", "team", "C hgam", "greedy-cover", "planner", "planner-replan", "hgam / ref.",
                   "F hgam / g-c", "collided+dry hgam / g-c"], rows), (
-        f"the shipped generalist, evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}; planner-replan "
-        "re-plans from the full state (privileged: the upper bound). ref.: the better of greedy-cover and planner "
-        "in the dynamic worlds (target 1.05), else greedy-cover (target 1.00, and F at least its).")
+        f"the shipped generalist, evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}. planner-replan "
+        "re-plans from the full state: the privileged upper bound. ref.: the better of greedy-cover and planner "
+        "in dynamic worlds (target 1.05), else greedy-cover (target 1.00, F too).")
 
 
 def claim_loop_dynamic(d):
@@ -220,7 +220,7 @@ def claim_loop_dynamic(d):
     seeds = [e["seed"] for e in d["episodes"]]
     return table(header, rows), (
         f"{d['profile']} over MAVLink, lockstep, seeds {min(seeds)}..{max(seeds)}: the HGAM agents beside the "
-        "pre-planned route flown as autopilot missions (`--policy planner-mission`; its file: "
+        "pre-planned route flown as autopilot missions (`--policy planner-mission`, "
         "`sim-dynamic-planner-mission.json`).")
 
 

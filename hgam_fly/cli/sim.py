@@ -48,7 +48,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
         profile_name = str(write_profile(flown, folder / f"{flown.name}-{flown.team}.yaml"))
     profile = flown
     if args.policy is None:
-        console.print(f"policy: {policy} (the default: the shipped HGAM for {profile.name}, else greedy)")
+        from hgam_fly.runtime.actors import shipped_policy_dir
+
+        folder = shipped_policy_dir(policy, profile)
+        which = f"the shipped policies/{folder.name}/" if folder is not None else "greedy: no shipped HGAM fits"
+        console.print(f"policy: {policy} (the default: {which})")
     summaries = []
     for episode in range(args.episodes):
         seed = args.seed + episode
