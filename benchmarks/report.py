@@ -244,6 +244,25 @@ def claim_generalist_time(d):
         f"validation missions of the {d['family']} family: C {num(d['greedy_cover_C'])}, {passed}.")
 
 
+ABLATION_LABELS = {"hgam": "hgam: graph attention over the set", "maddpg": "maddpg: an MLP over the padded set",
+                   "mean": "mean: a mean over the set", "none": "none: no neighbour input",
+                   "pure-rl": "hgam, pure RL: no teacher, no shield", "greedy-cover": "greedy-cover (the teacher)"}
+
+
+def claim_ablation(d):
+    rows = []
+    for name, r in d["results"].items():
+        wall = d["train_wall_s"].get(name)
+        rows.append([ABLATION_LABELS.get(name, name), stat(r["C"]), stat(r["F"]),
+                     f"{r['collisions']:.0f} / {r['depletions']:.0f}", f"{wall / 60:.0f} min" if wall else ""])
+    lo, hi = d["eval_seeds"]
+    return table(["variant", "C", "F", "collisions / depletions", "training"], rows), (
+        f"the {d['family']} family, one training seed each, {d['budget']:,} env steps of the same recipe (DAgger "
+        f"from greedy-cover, then CTDE fine-tuning; two trainings side by side), the last checkpoint of each; "
+        f"evaluation seeds {lo}..{hi} of the family, mean ± 95% interval over episodes. Curves: "
+        "`docs/figures/curves-family-ablation.png`.")
+
+
 def claim_planner_mission(d):
     rows = [[str(e["seed"]), f"{e['steps']}", e["cause"] or "", *[num(e["metrics"][k]) for k, _ in METRICS]]
             for e in d["episodes"]]
@@ -355,6 +374,7 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("One HGAM for any team and a changing world", "generalist-eval.json", claim_generalist, True),
     ("The generalist over three training seeds", "generalist-seeds.json", claim_generalist_seeds, False),
     ("The generalist's training time", "generalist-time.json", claim_generalist_time, False),
+    ("Does attention help? An ablation on the family", "ablation-family.json", claim_ablation, False),
     ("The pre-planned route flown as autopilot missions", "sim-planner-mission.json", claim_planner_mission, False),
     ("A changing world in the loop: HGAM agents and the planner mission", "sim-dynamic-hgam.json",
      claim_loop_dynamic, True),
