@@ -138,7 +138,7 @@ def apply_setting(cfg: TrainConfig, item: str) -> None:
         except ValueError:
             raise ValueError(f"{key} takes a number, got {text!r}") from None
     elif kind is str:
-        value = None if text.lower() == "none" else text
+        value = text            # "none" is a value here (e.g. ddpg.set_encoder=none), not a missing one
     else:
         raise ValueError(f"{key} cannot be set from the command line")
     setattr(target, name, value)

@@ -27,6 +27,8 @@ def test_settings_are_converted_to_the_fields_type():
     assert cfg.bc_floor_cuav == 0.5 and isinstance(cfg.bc_floor_cuav, float)
     apply_setting(cfg, "bc_floor_cuav=none")
     assert cfg.bc_floor_cuav is None
+    apply_setting(cfg, "ddpg.set_encoder=none")                  # a word of a field that is never None
+    assert cfg.ddpg.set_encoder == "none"
 
 
 def test_the_imitation_weight_decays_to_each_roles_floor():
