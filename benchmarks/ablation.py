@@ -41,12 +41,11 @@ VARIANTS = {
 PURE_RL = ["--algo", "hgam", "--from-scratch", "--set", "shield=false"]
 
 
-def _train_all(jobs: dict[str, list[str]], out: Path, family: str, budget: int, parallel: int) -> dict[str, float]:
-    """Run ``hgam-fly train`` for every job, ``parallel`` at a time; wall seconds per job."""
+def _train_all(jobs: dict[str, list[str]], out: Path, family: str, budget: int, parallel: int) -> None:
+    """Run ``hgam-fly train`` for every job, ``parallel`` at a time (a finished one resumes and ends at once)."""
     env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
     pending = list(jobs.items())
-    running: dict[str, tuple[subprocess.Popen, float]] = {}
-    walls: dict[str, float] = {}
+    running: dict[str, subprocess.Popen] = {}
     while pending or running:
         while pending and len(running) < parallel:
             name, extra = pending.pop(0)
@@ -56,15 +55,23 @@ def _train_all(jobs: dict[str, list[str]], out: Path, family: str, budget: int, 
             if (run / "checkpoint.pt").is_file():
                 cmd.append("--resume")
             log = open(out / f"{name}.log", "a")
-            running[name] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env), time.perf_counter())
+            running[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
         time.sleep(5)
-        for name, (proc, t0) in list(running.items()):
+        for name, proc in list(running.items()):
             if proc.poll() is not None:
                 if proc.returncode != 0:
                     raise SystemExit(f"training {name} failed (exit {proc.returncode}); see {out / name}.log")
-                walls[name] = time.perf_counter() - t0
                 del running[name]
-    return walls
+
+
+def _train_wall(run: Path) -> float | None:
+    """The run's own training wall time (seconds, the last row of its progress.csv): a resumed job
+    counts the time of every part, not only the last."""
+    rows = (run / "progress.csv").read_text().strip().splitlines() if (run / "progress.csv").is_file() else []
+    if len(rows) < 2:
+        return None
+    header, last = rows[0].split(","), rows[-1].split(",")
+    return float(last[header.index("wall_s")])
 
 
 def _evaluate(policies: list[str], family: str, episodes: int, json_path: Path) -> dict:
@@ -89,14 +96,15 @@ def main() -> int:
     jobs = dict(VARIANTS)
     if args.pure_rl:
         jobs["pure-rl"] = PURE_RL
-    walls = _train_all(jobs, out, args.family, args.budget, args.parallel)
+    _train_all(jobs, out, args.family, args.budget, args.parallel)
+    walls = {name: _train_wall(out / name) for name in jobs}
     evaluated = _evaluate([str(out / n) for n in jobs] + ["greedy-cover"], args.family, args.episodes,
                           out / "eval.json")
     results = {name: evaluated["results"][str(out / name)] for name in jobs}
     results["greedy-cover"] = evaluated["results"]["greedy-cover"]
     report = {"family": args.family, "budget": args.budget, "seed": 0, "episodes": args.episodes,
               "eval_seeds": [0, args.episodes - 1], "results": results,
-              "train_wall_s": {k: round(v, 1) for k, v in walls.items()},
+              "train_wall_s": {k: (round(v, 1) if v is not None else None) for k, v in walls.items()},
               "run": {**provenance([]), "command": " ".join(["python", "benchmarks/ablation.py", *sys.argv[1:]])}}
     if args.json:
         write_json(args.json, report)
