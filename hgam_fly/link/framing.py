@@ -40,12 +40,18 @@ _CRC = struct.Struct("<H")
 _START = re.compile(b"[\xfd\xfe]")
 
 
+def crc16_byte(crc: int, b: int) -> int:
+    """One byte into CRC-16/MCRF4XX (MAVLink's X.25 checksum); plain arithmetic, so numba compiles
+    it too (:mod:`hgam_fly.sim.state_frames`)."""
+    tmp = (b ^ crc) & 0xFF
+    tmp = (tmp ^ (tmp << 4)) & 0xFF
+    return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+
+
 def _crc16_python(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/MCRF4XX (MAVLink's X.25 checksum)."""
+    """CRC-16/MCRF4XX of ``data``."""
     for b in data:
-        tmp = b ^ (crc & 0xFF)
-        tmp = (tmp ^ (tmp << 4)) & 0xFF
-        crc = (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
+        crc = crc16_byte(crc, b)
     return crc
 
 

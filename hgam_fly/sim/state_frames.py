@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from hgam_fly.link.framing import crc16_byte
 from hgam_fly.link.geodesy import EARTH_RADIUS_M
 
 FAST_STREAMS = ("LOCAL_POSITION_NED", "ATTITUDE", "GLOBAL_POSITION_INT")
@@ -78,12 +79,7 @@ def _clip_int(x: float, lo: int, hi: int, default: int) -> int:
     return int(r)
 
 
-@njit(cache=True, inline="always")
-def _x25_byte(crc: int, b: int) -> int:
-    """One byte into CRC-16/MCRF4XX (MAVLink's X.25 checksum)."""
-    tmp = (b ^ crc) & 0xFF
-    tmp = (tmp ^ (tmp << 4)) & 0xFF
-    return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+_x25_byte = njit(cache=True, inline="always")(crc16_byte)   # the frames' checksum, one byte at a time
 
 
 @njit(cache=True)
