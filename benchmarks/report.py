@@ -263,6 +263,40 @@ def claim_ablation(d):
         "`docs/figures/curves-family-ablation.png`.")
 
 
+def claim_shield_variants(d):
+    rows = []
+    for r in d["rows"]:
+        cells = []
+        for block in r["blocks"].values():
+            cells.append(" / ".join(num(x["C"]) for x in block))
+        coll = sum(x["collisions"] for b in r["blocks"].values() for x in b)
+        dry = sum(x["depletions"] for b in r["blocks"].values() for x in b)
+        rows.append([r["variant"], *cells, str(coll), str(dry)])
+    blocks = list(d["rows"][0]["blocks"])
+    n = len(blocks) * len(d["policies"]) * d["episodes_per_block"]
+    return table(["shield", *[f"C s0 / s1 / s2, seeds {b}" for b in blocks], "collisions", "dry endings"], rows), (
+        f"{d['profile']}, the specialists {', '.join(d['policies'])} with the action shield's flight stages varied "
+        f"(`hgam_fly/baselines/shield.py`), {d['episodes_per_block']} validation episodes per block and policy "
+        f"({n} in all per row); collisions and dry endings summed over them.")
+
+
+def claim_fresh_blocks(d):
+    rows = []
+    for block, res in d["blocks"].items():
+        seeds = [s for s in ("hgam-s0", "hgam-s1", "hgam-s2") if s in res]
+        vals = {k: statistics.mean(res[s][k]["mean"] for s in seeds) for k, _ in METRICS}
+        fails = sum(res[s]["collisions"] + res[s]["depletions"] for s in seeds)
+        shipped = res.get("hgam")
+        rows.append([block, *[num(vals[k]) for k, _ in METRICS], f"{fails} of {len(seeds) * d['episodes']}",
+                     num(shipped["C"]["mean"]) if shipped else "",
+                     f"{shipped['collisions'] + shipped['depletions']:.0f} of {d['episodes']}" if shipped else ""])
+    return table(["evaluation seeds", *[f"{label} (3 seeds)" for _, label in METRICS], "failed missions (3 seeds)",
+                  "C shipped hgam", "failed, shipped hgam"], rows), (
+        f"{d['profile']}, local view, the three HGAM seeds and the shipped `hgam` as they ship (action shield with "
+        "brake and battery hold) on disjoint blocks of evaluation seeds; a failed mission ends in a collision or "
+        "with a MUAV run dry. Targets: C, ω ≥ 0.93, D ≥ 0.61, F ≥ 0.97, failed missions ≤ 3%.")
+
+
 def claim_planner_mission(d):
     rows = [[str(e["seed"]), f"{e['steps']}", e["cause"] or "", *[num(e["metrics"][k]) for k, _ in METRICS]]
             for e in d["episodes"]]
@@ -369,6 +403,8 @@ def claim_sweep_recheck(d):
 CLAIMS: list[tuple[str, str, Callable, bool]] = [
     # (title, file, renderer, headline in the README)
     ("The paper's Table 2: HGAM in local view", "table2-local.json", claim_table2, True),
+    ("Table 2 on fresh blocks of seeds, and failed missions", "table2-fresh.json", claim_fresh_blocks, True),
+    ("The shield's flight stages, chosen on validation seeds", "shield-variants.json", claim_shield_variants, False),
     ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
     ("A world that changes mid-mission: the specialist", "eval-paper-2m1c-dynamic.json", claim_dynamic, False),
     ("One HGAM for any team and a changing world", "generalist-eval.json", claim_generalist, True),

@@ -124,7 +124,7 @@ class ExportedActorPolicy:
     """
 
     def __init__(self, folder: str | Path, profile: Profile, index: int, name: str | None = None):
-        from hgam_fly.baselines.steering import Shield
+        from hgam_fly.baselines.shield import Shield
         from hgam_fly.runtime.actors import read_manifest, verified_file
         from hgam_fly.runtime.numpy_actor import load_numpy_actor
 
@@ -170,7 +170,7 @@ class ExportedActorPolicy:
             with self._torch.inference_mode():
                 out = self._actor(*self._inputs).numpy().astype(np.float64)
         # the action shield the manifest names, as ExportedActors.act_role applies it
-        return (out if self.shield is None else self.shield(self._obs.astype(np.float64), out))[0]
+        return (out if self.shield is None else self.shield(self._obs.astype(np.float64), out, self.role))[0]
 
 
 class PlannerAgentPolicy:

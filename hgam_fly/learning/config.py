@@ -59,7 +59,7 @@ class TrainConfig:
     dagger_updates: int = 2000         # ...then this many cloning updates on every label so far
     critic_warmup: int = 2000          # critic-only updates on the learner's own data before RL starts
     shield: bool = True                # the learned actors' headings pass through the obstacle steering
-                                       # shield (hgam_fly.baselines.steering.Shield) before the env
+                                       # shield (hgam_fly.baselines.shield.Shield) before the env
     validate_every: int = 100_000      # env steps between validations of the deterministic actors...
     validate_episodes: int = 32        # ...on this many validation episodes (seeds 10000..); the best
                                        # C so far is kept as checkpoint-best.pt

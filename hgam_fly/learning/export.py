@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hgam_fly.baselines.steering import Shield
+from hgam_fly.baselines.shield import Shield
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.errors import PolicyError
 from hgam_fly.jsonio import write_json
@@ -125,7 +125,7 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
                    "meaning": "heading in [-1, 1]^2; the UAV flies step_length per step along it when its norm is "
                               "at least full_step_norm, a linear fraction of it between hover_below_norm and "
                               "full_step_norm, and hovers below hover_below_norm",
-                   **({"shield": Shield.from_profile(profile).to_dict()} if cfg.get("shield", False) else {})},
+                   **({"shield": Shield.from_profile(profile, flight=True).to_dict()} if cfg.get("shield", False) else {})},
         "inputs": ({"obs": "(K, D) float32",
                     "nbr": f"(K, S, Dn) float32: every other UAV known, nearest first, S any number up to "
                            f"max_uavs - 1, features {list(NODE_FEATURES)}",

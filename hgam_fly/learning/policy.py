@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hgam_fly.baselines.steering import Shield
+from hgam_fly.baselines.shield import Shield
 from hgam_fly.errors import PolicyError
 from hgam_fly.learning.algos import make_learner
 from hgam_fly.learning.ddpg import DdpgSettings
@@ -41,7 +41,7 @@ class CheckpointPolicy:
                 f"view {cfg.get('view')}) and does not fit profile {profile.name!r} ({profile.team}): {err}"
             ) from None
         self.agent.eval()
-        self.shield = Shield.from_profile(profile) if cfg.get("shield", False) else None
+        self.shield = Shield.from_profile(profile, flight=True) if cfg.get("shield", False) else None
         self.name = f"{cfg['algo']}@{path.name}"
 
     def reset(self, env, envs: np.ndarray) -> None:

@@ -32,7 +32,7 @@ class RolloutWorker:
     def __init__(self, cfg_dict: dict, index: int, first_episode: int = 0):
         import torch
 
-        from hgam_fly.baselines.steering import Shield
+        from hgam_fly.baselines.shield import Shield
         from hgam_fly.env.batched import BatchedEnv
         from hgam_fly.learning.algos import make_learner
         from hgam_fly.learning.collect import discounts, make_teacher

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hgam_fly.baselines.steering import Shield
+from hgam_fly.baselines.shield import Shield
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.errors import TrainingError
 from hgam_fly.jsonio import write_json

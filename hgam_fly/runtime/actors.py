@@ -102,7 +102,7 @@ class ExportedActors:
     """The TorchScript actors of one exported policy folder."""
 
     def __init__(self, folder: Path, manifest: dict, actors: dict):
-        from hgam_fly.baselines.steering import Shield
+        from hgam_fly.baselines.shield import Shield
 
         self.folder = folder
         self.manifest = manifest
@@ -120,7 +120,7 @@ class ExportedActors:
                                     torch.from_numpy(np.ascontiguousarray(nbr, np.float32)),
                                     torch.from_numpy(np.ascontiguousarray(mask, bool)))
         out = out.numpy().astype(np.float64)
-        return out if self.shield is None else self.shield(np.asarray(obs, np.float64), out)
+        return out if self.shield is None else self.shield(np.asarray(obs, np.float64), out, role)
 
 
 def read_manifest(folder: str | Path, profile) -> dict:

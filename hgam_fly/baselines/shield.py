@@ -1,0 +1,155 @@
+"""The action shield: fixed last stages behind a learned actor, from what the UAV itself senses.
+
+    shield = Shield.from_profile(profile)                 # steering only: how the actors train
+    shield = Shield.from_profile(profile, flight=True)    # + brake and battery hold: how they fly
+    headings = shield(obs, actions, role="muav")          # obs (..., D), actions (..., 2)
+
+Stages, in order (each reads only the UAV's own observation, so the flying agent applies the
+same code as the batched evaluation):
+
+1. **steering** (:func:`hgam_fly.baselines.steering.steer`): the actor's heading turned off
+   obstacles closer than ``safe`` units, its magnitude kept (hovering stays hovering);
+2. **battery hold** (MUAVs): below ``hold_below`` of a full battery the MUAV hovers where it is
+   and waits for a charger. In the mission world hovering spends no flight energy, so the
+   battery cannot run dry; a CUAV that reaches it recharges it and the actor takes over again.
+3. **brake**: every laser that sees something gives a surface point; the step the heading asks
+   for (``step_fraction(|a|) * step_length``) is tried whole, then at 1/2 and 1/4, and the first
+   whose end keeps every such point farther than ``radius + margin`` from the UAV's centre is
+   flown; if none does, the UAV hovers. Steering alone leaves the UAV to be squeezed between two
+   surfaces (a wall and a box, a corridor narrower than its repulsion): the brake is what keeps
+   it from touching either.
+
+The stages a policy flies with are written in its manifest (``action.shield``, :meth:`to_dict`);
+a manifest without ``brake`` or ``battery_hold`` flies without them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hgam_fly.baselines.steering import steer
+
+BRAKE_MARGIN = 0.08       # units of clearance beyond the UAV radius the brake keeps (chosen on validation seeds)
+HOLD_BELOW = 0.05         # battery fraction under which a MUAV holds position (chosen on validation seeds)
+BRAKE_SCALES = (1.0, 0.5, 0.25)
+
+
+@njit(cache=True)
+def _brake_rows(actions, ranges, dirs, view, radius, step, hover, full, margin, out):
+    """The brake of the module docstring for K rows: actions (K, 2), ranges (K, N) in units,
+    dirs (N, 2) beam unit vectors; writes out (K, 2)."""
+    keep2 = (radius + margin) * (radius + margin)
+    for k in range(actions.shape[0]):
+        ax, ay = actions[k, 0], actions[k, 1]
+        norm = math.sqrt(ax * ax + ay * ay)
+        frac = min(max((norm - hover) / (full - hover), 0.0), 1.0)
+        out[k, 0] = ax
+        out[k, 1] = ay
+        if frac <= 0.0:
+            continue
+        ux, uy = ax / norm, ay / norm
+        flown = False
+        for scale in BRAKE_SCALES:
+            f = frac * scale
+            mx, my = ux * f * step, uy * f * step
+            clear = True
+            for b in range(ranges.shape[1]):
+                r = ranges[k, b]
+                if r >= view - 1e-6:            # the beam sees nothing within the view range
+                    continue
+                hx, hy = r * dirs[b, 0] - mx, r * dirs[b, 1] - my
+                if hx * hx + hy * hy <= keep2:
+                    clear = False
+                    break
+            if clear:
+                if scale < 1.0:                 # the action norm whose step is f of a full one
+                    n_new = hover + f * (full - hover)
+                    out[k, 0] = ux * n_new
+                    out[k, 1] = uy * n_new
+                flown = True
+                break
+        if not flown:
+            out[k, 0] = 0.0
+            out[k, 1] = 0.0
+
+
+class Shield:
+    """The stages of the module docstring. ``brake``: None or a dict with ``radius``,
+    ``step_length``, ``hover_below_norm``, ``full_step_norm`` (the profile's ``uav`` block) and
+    ``margin``; ``battery_hold``: None or ``{"below": fraction, "energy_at": index}``, the index
+    of the remaining-energy feature in the MUAV observation."""
+
+    def __init__(self, laser_beams: int, view_range: float, safe: float, brake: dict | None = None,
+                 battery_hold: dict | None = None):
+        from hgam_fly.world.geometry import beam_directions
+
+        self.beams = int(laser_beams)
+        self.view = float(view_range)
+        self.safe = float(safe)
+        self.dirs = beam_directions(self.beams)
+        self.brake = None if brake is None else {k: float(brake[k]) for k in
+                                                  ("radius", "step_length", "hover_below_norm", "full_step_norm",
+                                                   "margin")}
+        self.hold = None if battery_hold is None else (float(battery_hold["below"]), int(battery_hold["energy_at"]))
+
+    @classmethod
+    def from_profile(cls, profile, flight: bool = False) -> Shield:
+        """Steering for ``profile``; with ``flight``, the brake and the battery hold too."""
+        brake = hold = None
+        if flight:
+            from hgam_fly.world.observation import observation_specs
+
+            u = profile.uav
+            brake = {"radius": u.radius, "step_length": u.step_length, "hover_below_norm": u.hover_below_norm,
+                     "full_step_norm": u.full_step_norm, "margin": BRAKE_MARGIN}
+            hold = {"below": HOLD_BELOW, "energy_at": observation_specs(profile)["muav"].offset("energy")}
+        return cls(profile.sensors.laser_beams, profile.view_range, 2.5 * profile.uav.radius + profile.uav.step_length,
+                   brake, hold)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Shield:
+        return cls(d["laser_beams"], d["view_range"], d["safe"], d.get("brake"), d.get("battery_hold"))
+
+    def to_dict(self) -> dict:
+        d = {"laser_beams": self.beams, "view_range": self.view, "safe": self.safe,
+             "meaning": "heading = steer(actor heading, laser ranges) * min(|actor heading|, 1): the actor's "
+                        "heading turned off obstacles closer than `safe` units, its magnitude kept"}
+        if self.hold is not None:
+            d["battery_hold"] = {"below": self.hold[0], "energy_at": self.hold[1],
+                                 "meaning": "a MUAV whose observation[energy_at] (remaining / battery_max) is "
+                                            "below `below` hovers"}
+        if self.brake is not None:
+            d["brake"] = {**self.brake, "meaning": "the step is shortened to 1/2, 1/4 or hover until its end keeps "
+                                                   "every laser hit point farther than radius + margin"}
+        return d
+
+    def __call__(self, obs: np.ndarray, actions: np.ndarray, role: str = "muav") -> np.ndarray:
+        ranges = obs[..., : self.beams] * self.view
+        mag = np.minimum(np.linalg.norm(actions, axis=-1, keepdims=True), 1.0)
+        out = steer(actions, ranges, self.dirs, self.safe) * mag
+        if self.hold is not None and role == "muav":
+            out = np.where(obs[..., self.hold[1], None] < self.hold[0], 0.0, out)
+        if self.brake is not None:
+            b = self.brake
+            lead = out.shape[:-1]
+            rows = np.ascontiguousarray(out.reshape(-1, 2), np.float64)
+            braked = np.empty_like(rows)
+            _brake_rows(rows, np.ascontiguousarray(ranges.reshape(-1, self.beams), np.float64), self.dirs, self.view,
+                        b["radius"], b["step_length"], b["hover_below_norm"], b["full_step_norm"], b["margin"], braked)
+            out = braked.reshape(*lead, 2)
+        return out
+
+    def team(self, obs, actions: np.ndarray) -> np.ndarray:
+        """Shield a whole team's actions (B, U, 2) from an env Observation (MUAVs first)."""
+        m = obs.muav.shape[1]
+        out = np.empty_like(actions, dtype=np.float64)
+        out[:, :m] = self(obs.muav, actions[:, :m], "muav")
+        if actions.shape[1] > m:
+            out[:, m:] = self(obs.cuav, actions[:, m:], "cuav")
+        return out
+
+
+__all__ = ["BRAKE_MARGIN", "HOLD_BELOW", "Shield"]
