@@ -287,7 +287,7 @@ def claim_fresh_blocks(d):
         vals = {k: statistics.mean(res[s][k]["mean"] for s in seeds) for k, _ in METRICS}
         fails = sum(res[s]["collisions"] + res[s]["depletions"] for s in seeds)
         shipped = res.get("hgam")
-        rows.append([block, *[num(vals[k]) for k, _ in METRICS], f"{fails} of {len(seeds) * d['episodes']}",
+        rows.append([block, *[num(vals[k]) for k, _ in METRICS], f"{fails:.0f} of {len(seeds) * d['episodes']}",
                      num(shipped["C"]["mean"]) if shipped else "",
                      f"{shipped['collisions'] + shipped['depletions']:.0f} of {d['episodes']}" if shipped else ""])
     return table(["evaluation seeds", *[f"{label} (3 seeds)" for _, label in METRICS], "failed missions (3 seeds)",
@@ -403,7 +403,7 @@ def claim_sweep_recheck(d):
 CLAIMS: list[tuple[str, str, Callable, bool]] = [
     # (title, file, renderer, headline in the README)
     ("The paper's Table 2: HGAM in local view", "table2-local.json", claim_table2, True),
-    ("Table 2 on fresh blocks of seeds, and failed missions", "table2-fresh.json", claim_fresh_blocks, True),
+    ("Table 2 on fresh blocks of seeds, and failed missions", "table2-fresh.json", claim_fresh_blocks, False),
     ("The shield's flight stages, chosen on validation seeds", "shield-variants.json", claim_shield_variants, False),
     ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
     ("A world that changes mid-mission: the specialist", "eval-paper-2m1c-dynamic.json", claim_dynamic, False),
