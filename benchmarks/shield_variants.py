@@ -76,7 +76,7 @@ def main() -> int:
                 res = json.loads(out.read_text())["results"]
                 row["blocks"][f"{first}..{first + EPISODES - 1}"] = [
                     {"seed": s, "C": r["C"]["mean"], "collisions": int(r["collisions"]),
-                     "depletions": int(r["depletions"])} for s, r in zip((0, 1, 2), res.values())]
+                     "depletions": int(r["depletions"])} for s, r in zip((0, 1, 2), res.values(), strict=True)]
             rows.append(row)
             cells = "; ".join(" / ".join(f"{x['C']:.3f} ({x['collisions']}+{x['depletions']})" for x in b)
                               for b in row["blocks"].values())

@@ -35,6 +35,7 @@ from hgam_fly.baselines.steering import steer
 BRAKE_MARGIN = 0.08       # units of clearance beyond the UAV radius the brake keeps (chosen on validation seeds)
 HOLD_BELOW = 0.05         # battery fraction under which a MUAV holds position (chosen on validation seeds)
 BRAKE_SCALES = (1.0, 0.5, 0.25)
+STAGES = ("flight", "steering")   # what an exported policy flies with: every stage, or the steering alone
 
 
 @njit(cache=True)
@@ -152,4 +153,4 @@ class Shield:
         return out
 
 
-__all__ = ["BRAKE_MARGIN", "HOLD_BELOW", "Shield"]
+__all__ = ["BRAKE_MARGIN", "HOLD_BELOW", "STAGES", "Shield"]

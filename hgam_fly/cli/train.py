@@ -11,6 +11,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from hgam_fly.argtypes import nonneg_int, positive_float, positive_int, seed_list, team
 from hgam_fly.cli.common import console, fmt_metric, out, save_json
 
+SHIELD_STAGES = ("flight", "steering")   # hgam_fly.baselines.shield.STAGES, without importing numba here
+
 
 def cmd_train(args: argparse.Namespace) -> int:
     try:
@@ -144,7 +146,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from hgam_fly.learning.export import export_actors
 
     manifest = export_actors(args.checkpoint, args.out, profile_name=args.profile, parity_samples=args.samples,
-                             max_uavs=args.max_uavs)
+                             max_uavs=args.max_uavs, shield=args.shield)
     out.print(f"exported {', '.join(manifest['files'])} and manifest.json to {args.out}")
     out.print(f"parity: max |eager - scripted| = {manifest['parity_max_abs_diff']:.2e} over "
               f"{manifest['parity_samples']} recorded observations (tolerance 1e-05)")
@@ -161,6 +163,7 @@ def cmd_select(args: argparse.Namespace) -> int:
                   TimeElapsedColumn(), console=console, transient=False) as bar:
         task = bar.add_task(f"checkpoints on {args.validation_episodes} validation episodes", total=total)
         report = select_checkpoint(args.runs, episodes=args.validation_episodes, seed=args.seed, rule=args.rule,
+                                   shield=args.shield,
                                    progress=lambda done, _t, _row: bar.update(task, completed=done))
     lo, hi = report["seeds"]
     how = ("highest C, then fewest failed missions, then highest F" if args.rule == "c" else
@@ -182,7 +185,7 @@ def cmd_select(args: argparse.Namespace) -> int:
     if args.export:
         from hgam_fly.learning.export import export_actors
 
-        export_actors(best["checkpoint"], args.export, max_uavs=args.max_uavs)
+        export_actors(best["checkpoint"], args.export, max_uavs=args.max_uavs, shield=args.shield)
         out.print(f"exported it to {args.export}")
     return 0
 
@@ -262,6 +265,9 @@ def add_commands(sub) -> None:
     ex.add_argument("--max-uavs", type=positive_int, default=12,
                     help="the largest team a set-layout policy is exported for (recorded in the manifest; a larger "
                          "team is refused)")
+    ex.add_argument("--shield", choices=SHIELD_STAGES, default="flight",
+                    help="the action shield the policy flies with: flight (steering, brake and battery hold) "
+                         "or steering alone, as it trained")
     ex.set_defaults(func=cmd_export)
 
     se = sub.add_parser("select", help="choose the checkpoint to ship, on validation seeds only")
@@ -276,6 +282,9 @@ def add_commands(sub) -> None:
     se.add_argument("--json", default=None, metavar="FILE", help="write every candidate's scores and the choice")
     se.add_argument("--export", default=None, metavar="FOLDER", help="export the chosen checkpoint's actors here")
     se.add_argument("--max-uavs", type=positive_int, default=12, help="as export's, for a set-layout policy")
+    se.add_argument("--shield", choices=SHIELD_STAGES, default="flight",
+                    help="the action shield the candidates (and the export) fly with: flight (steering, brake "
+                         "and battery hold) or steering alone, as they trained")
     se.set_defaults(func=cmd_select)
 
     cu = sub.add_parser("curves", help="training curves of run folders (C, episode length, reward; paper Fig. 6)")

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hgam_fly.baselines.shield import Shield
+from hgam_fly.baselines.shield import STAGES, Shield
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.errors import PolicyError
 from hgam_fly.jsonio import write_json
@@ -70,7 +70,7 @@ def run_profile(cfg: dict, profile_name: str | None = None):
 
 
 def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | None = None,
-                  parity_samples: int = 10_000, max_uavs: int = DEFAULT_MAX_UAVS) -> dict:
+                  parity_samples: int = 10_000, max_uavs: int = DEFAULT_MAX_UAVS, shield: str = "flight") -> dict:
     ckpt_path = Path(checkpoint)
     ckpt_file = ckpt_path / "checkpoint.pt" if ckpt_path.is_dir() else ckpt_path
     if not ckpt_file.is_file():
@@ -81,7 +81,9 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
     in_set = profile.observation.layout == "set"
     if in_set and max_uavs < profile.team.size:
         raise PolicyError(f"--max-uavs {max_uavs} is below the {profile.team.size} UAVs the run trained with.")
-    policy = CheckpointPolicy(ckpt_file, profile)
+    if shield not in STAGES:
+        raise PolicyError(f"--shield {shield!r}: expected one of {', '.join(STAGES)}.")
+    policy = CheckpointPolicy(ckpt_file, profile, shield)
     agent = policy.agent
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -125,7 +127,8 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
                    "meaning": "heading in [-1, 1]^2; the UAV flies step_length per step along it when its norm is "
                               "at least full_step_norm, a linear fraction of it between hover_below_norm and "
                               "full_step_norm, and hovers below hover_below_norm",
-                   **({"shield": Shield.from_profile(profile, flight=True).to_dict()} if cfg.get("shield", False) else {})},
+                   **({"shield": Shield.from_profile(profile, flight=shield == "flight").to_dict()}
+                      if cfg.get("shield", False) else {})},
         "inputs": ({"obs": "(K, D) float32",
                     "nbr": f"(K, S, Dn) float32: every other UAV known, nearest first, S any number up to "
                            f"max_uavs - 1, features {list(NODE_FEATURES)}",

@@ -21,9 +21,11 @@ from hgam_fly.world.observation import learner_sizes
 
 
 class CheckpointPolicy:
-    """Deterministic actions (no exploration noise) of a training checkpoint's actors."""
+    """Deterministic actions (no exploration noise) of a training checkpoint's actors, behind the
+    action shield the run trained with: ``shield="flight"`` adds the stages an export flies with
+    (:mod:`hgam_fly.baselines.shield`), ``"steering"`` keeps the steering alone."""
 
-    def __init__(self, path: str | Path, profile):
+    def __init__(self, path: str | Path, profile, shield: str = "flight"):
         path = Path(path)
         ckpt = path / "checkpoint.pt" if path.is_dir() else path
         if not ckpt.is_file():
@@ -41,7 +43,7 @@ class CheckpointPolicy:
                 f"view {cfg.get('view')}) and does not fit profile {profile.name!r} ({profile.team}): {err}"
             ) from None
         self.agent.eval()
-        self.shield = Shield.from_profile(profile, flight=True) if cfg.get("shield", False) else None
+        self.shield = (Shield.from_profile(profile, flight=shield == "flight") if cfg.get("shield", False) else None)
         self.name = f"{cfg['algo']}@{path.name}"
 
     def reset(self, env, envs: np.ndarray) -> None:

@@ -42,7 +42,7 @@ def candidates(run: Path) -> list[Path]:
     return found
 
 
-def score_checkpoint(ckpt: Path, episodes: int, seed: int) -> dict:
+def score_checkpoint(ckpt: Path, episodes: int, seed: int, shield: str = "flight") -> dict:
     """Validation metrics of one checkpoint: its means, endings and the env steps it had trained."""
     from hgam_fly.evaluation.runner import evaluate, evaluate_family
     from hgam_fly.learning.export import run_profile
@@ -51,7 +51,7 @@ def score_checkpoint(ckpt: Path, episodes: int, seed: int) -> dict:
     state = torch.load(ckpt, weights_only=False, map_location="cpu")
     cfg = state["config"]
     profile = run_profile(cfg)
-    policy = CheckpointPolicy(ckpt, profile)
+    policy = CheckpointPolicy(ckpt, profile, shield)
     if cfg.get("family"):
         from hgam_fly.family import load_family
 
@@ -79,10 +79,12 @@ def rank_key(row: dict, rule: str = "c") -> tuple:
 
 
 def select_checkpoint(runs: list[str | Path], episodes: int = 100, seed: int = VALIDATION_SEED_BASE,
-                      progress: Callable[[int, int, dict], None] | None = None, rule: str = "c") -> dict:
+                      progress: Callable[[int, int, dict], None] | None = None, rule: str = "c",
+                      shield: str = "flight") -> dict:
     """Score every candidate of ``runs`` on validation episodes ``seed .. seed + episodes - 1`` and
     rank them; ``progress(done, total, row)`` after each. Returns ``{"rows": [...], "best": row,
-    "episodes", "seeds"}`` with rows in rank order."""
+    "episodes", "seeds"}`` with rows in rank order. ``shield``: the stages the candidates fly with, as
+    :class:`~hgam_fly.learning.policy.CheckpointPolicy` takes them."""
     # an unknown rule fails before any checkpoint is flown
     rank_key({"C": 0.0, "omega": 0.0, "D": 0.0, "F": 0.0, "collisions": 0, "depletions": 0}, rule)
     lo, hi = VALIDATION_SEEDS
@@ -93,7 +95,7 @@ def select_checkpoint(runs: list[str | Path], episodes: int = 100, seed: int = V
     todo = [c for run in runs for c in candidates(Path(run))]
     rows = []
     for i, ckpt in enumerate(todo):
-        rows.append(score_checkpoint(ckpt, episodes, seed))
+        rows.append(score_checkpoint(ckpt, episodes, seed, shield))
         if progress is not None:
             progress(i + 1, len(todo), rows[-1])
     rows.sort(key=lambda r: rank_key(r, rule))

@@ -105,3 +105,10 @@ def test_the_shipped_paper_specialists_fly_with_brake_and_hold():
         assert shield.brake is not None and shield.hold is not None, name
         energy = next(f for f in manifest["observation"]["muav"]["fields"] if f["name"] == "energy")
         assert shield.hold[1] == energy["start"], name
+
+
+def test_the_cli_offers_the_shields_stage_sets():
+    from hgam_fly.baselines.shield import STAGES
+    from hgam_fly.cli.train import SHIELD_STAGES
+
+    assert SHIELD_STAGES == STAGES

@@ -117,3 +117,6 @@ def test_every_learned_baseline_exports_and_carries_the_shield(tmp_path, algo):
     manifest = export_actors(tmp_path / "run", tmp_path / "actors", parity_samples=500)
     assert manifest["algo"] == algo and manifest["parity_max_abs_diff"] <= 1e-5
     assert manifest["action"]["shield"]["laser_beams"] == load_profile("paper-2m1c").sensors.laser_beams
+    assert {"brake", "battery_hold"} <= set(manifest["action"]["shield"])       # the flight stages by default
+    steering = export_actors(tmp_path / "run", tmp_path / "steering", parity_samples=200, shield="steering")
+    assert not {"brake", "battery_hold"} & set(steering["action"]["shield"])
