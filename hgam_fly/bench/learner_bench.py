@@ -93,6 +93,7 @@ def run_learner_bench(algo: str = "hgam", batch: int = 256, updates: int = 200, 
         clock = _GraphClock(agent) if hasattr(agent, "phase_hook") else _PhaseClock(agent)
         for _ in range(WARMUP_UPDATES):
             _one_update(agent, replay, batch, n_roles, clock, dev)
+        flops = _update_flops(agent, replay, batch, n_roles, clock, dev)
         clock.reset()
         _sync(dev)
         start = time.perf_counter()
@@ -111,7 +112,13 @@ def run_learner_bench(algo: str = "hgam", batch: int = 256, updates: int = 200, 
         "phase_s": dict(clock.phase_s), "phase_fraction": {k: v / total for k, v in clock.phase_s.items()},
         "torch_threads": 1,
         "parameters": {"actors": _count(agent.actors), "critics": _count(agent.critics)},
+        "gflop_per_update": flops / 1e9, "gflop_per_s": flops / 1e9 * updates / elapsed,
     }
+
+
+# One reference step's arithmetic, counted as FlopCounterMode counts the learner's (2 FLOP a
+# multiply-add): forward and weight gradients of the three layers, input gradients of the last two
+REFERENCE_GFLOP = 2 * 256 * (2 * (148 * 256 + 256 * 256 + 256 * 2) + (256 * 256 + 256 * 2)) / 1e9
 
 
 def reference_steps_per_s(seconds: float = 3.0, seed: int = 0) -> float:
@@ -153,8 +160,14 @@ def with_reference(run, seconds: float = 3.0) -> dict[str, Any]:
     result = run()
     after = reference_steps_per_s(seconds)
     ref = 0.5 * (before + after)
-    return {**result, "reference_steps_per_s": ref, "reference_before_after": [before, after],
-            "vs_reference": result["updates_per_s"] / ref}
+    out = {**result, "reference_steps_per_s": ref, "reference_before_after": [before, after],
+           "vs_reference": result["updates_per_s"] / ref}
+    if result.get("gflop_per_update"):
+        # the updates/s the learner would reach at the reference's own arithmetic rate, over the reference
+        ref_gflop_s = REFERENCE_GFLOP * ref
+        out["reference_gflop_per_s"] = ref_gflop_s
+        out["vs_reference_at_reference_rate"] = ref_gflop_s / result["gflop_per_update"] / ref
+    return out
 
 
 def format_learner_bench(result: dict[str, Any]) -> str:
@@ -170,6 +183,13 @@ def format_learner_bench(result: dict[str, Any]) -> str:
     if "vs_reference" in result:
         lines.append(f"  reference workload {result['reference_steps_per_s']:,.1f} steps/s beside it: "
                      f"{result['vs_reference']:.3f} of the reference")
+    if result.get("gflop_per_update"):
+        line = (f"  arithmetic: {result['gflop_per_update']:.3f} GFLOP per update (torch's FlopCounterMode), "
+                f"{result['gflop_per_s']:.1f} GFLOP/s")
+        if "reference_gflop_per_s" in result:
+            line += (f"; the reference runs {result['reference_gflop_per_s']:.1f} GFLOP/s, so at its rate the "
+                     f"learner would reach {result['vs_reference_at_reference_rate']:.3f} of the reference")
+        lines.append(line)
     for phase in result["phase_s"]:
         ms = 1000.0 * result["phase_s"][phase] / result["updates"]
         lines.append(f"  {phase:<{width}}  {ms:8.3f} ms  {100 * result['phase_fraction'][phase]:5.1f} %")
@@ -177,6 +197,16 @@ def format_learner_bench(result: dict[str, Any]) -> str:
 
 
 # --- internals ------------------------------------------------------------------------
+def _update_flops(agent, replay, batch: int, n_roles: int, clock, dev) -> float:
+    """FLOPs of one more (untimed) update, as torch's FlopCounterMode counts them (matrix products
+    and the like; elementwise work is not counted)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        _one_update(agent, replay, batch, n_roles, clock, dev)
+    return float(counter.get_total_flops())
+
+
 def _fill(replay, shapes: dict, n: int, rng: np.random.Generator) -> None:
     """Fill the replay with ``n`` plausible transitions and spread-out priorities on every tree."""
     block = min(FILL_BLOCK, n)
