@@ -20,6 +20,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
             raise HgamFlyError("--relay-loss and --relay-latency degrade the team relay between flying agents; "
                                "drop them with --no-agents (the vehicles alone keep the nominal relay).")
         return cmd_vehicles_alone(args)
+    vehicles_only = _vehicles_only_options(args)
+    if vehicles_only:
+        raise HgamFlyError(f"{', '.join(vehicles_only)}: only the vehicles alone take "
+                           f"{'it' if len(vehicles_only) == 1 else 'them'} (add --no-agents), or drop "
+                           f"{'it' if len(vehicles_only) == 1 else 'them'}; a mission's episode is --seed.")
     from hgam_fly.agent.launcher import AgentLauncher
 
     AgentLauncher().prepare()   # the agents' fork server loads their modules while this process loads its own
@@ -66,18 +71,23 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
         relay = {k: v for k, v in (("relay_loss", args.relay_loss), ("relay_latency_s", args.relay_latency))
                  if v is not None}
+        ports = {"base_port": args.base_port, "bind_base_port": args.bind_base_port}
         with compile_notes(console):
             if autopilot:
                 if relay:
                     raise HgamFlyError("--relay-loss and --relay-latency degrade the agents' team relay; the "
                                        f"{PLANNER_MISSION} flies without agents: drop them.")
+                if args.period is not None:
+                    raise HgamFlyError(f"--period sets the agents' loop; the {PLANNER_MISSION} flies without "
+                                       "agents: drop it.")
                 result = fly_autopilot_missions(profile_name, seed=seed, lockstep=not args.realtime,
                                                 tlog_dir=args.tlog_dir, world=args.world, airframe=args.airframe,
-                                                progress=progress, plan_dir=args.plans)
+                                                progress=progress, plan_dir=args.plans, **ports)
             else:
                 result = fly_mission(profile_name, policy=policy, seed=seed, lockstep=not args.realtime, **relay,
                                      tlog_dir=args.tlog_dir, world=args.world, airframe=args.airframe,
-                                     progress=progress, note=lambda text: console.print(f"  {text}", highlight=False))
+                                     period_s=args.period, progress=progress, **ports,
+                                     note=lambda text: console.print(f"  {text}", highlight=False))
         m = result.metrics
         out.print(f"episode seed {seed}: {result.steps}/{result.max_steps} steps, {result.cause or 'ended'}; "
                   + "  ".join(f"{METRIC_LABELS[k]} {fmt_metric(m[k])}" for k in METRIC_LABELS)
@@ -97,6 +107,15 @@ def cmd_sim(args: argparse.Namespace) -> int:
         save_json(args.json, {"profile": profile.name, "policy": policy, "episodes": summaries,
                               "summary": summarize([e["metrics"] for e in summaries])})
     return 0
+
+
+def _vehicles_only_options(args: argparse.Namespace) -> list[str]:
+    """The options given that only ``sim --no-agents`` (the vehicles alone) reads."""
+    given = (("--duration", args.duration is not None), ("--episode-seed", args.episode_seed != 0),
+             ("--port-stride", args.port_stride != 1), ("--bind", args.bind != "127.0.0.1"),
+             ("--remote-host", args.remote_host != "127.0.0.1"), ("--gcs", bool(args.gcs)),
+             ("--signing-key", args.signing_key is not None), ("--stream-rate", bool(args.stream_rate)))
+    return [name for name, is_given in given if is_given]
 
 
 def _host_port(text: str) -> tuple[str, int]:
