@@ -87,7 +87,8 @@ class BatchedEnv:
     """B worlds of one profile, stepped together."""
 
     def __init__(self, profile: Profile, num_envs: int = 1, seed: int = 0,
-                 motion: str = "kinematic", auto_reset: bool = True, observe: bool = True, first_episode: int = 0):
+                 motion: str = "kinematic", auto_reset: bool = True, observe: bool = True, first_episode: int = 0,
+                 layouts_in_python: bool = False):
         if num_envs < 1:
             raise EnvUsageError(f"num_envs must be at least 1, got {num_envs}.")
         if not 0 <= int(seed) < 2**20:
@@ -99,6 +100,9 @@ class BatchedEnv:
         # observe=False: the rules alone, no lasers, observations or rewards (obs None, rewards 0),
         # for a world whose UAVs sense and decide for themselves; its kernels compile in seconds
         self.observe = observe
+        # layouts_in_python: draw layouts with the layout kernel's Python source (the same layouts;
+        # for a world that resets once, it saves the kernel's compile on a first run)
+        self.layouts_in_python = layouts_in_python
         self.world = World(profile)
         self.specs = self.world.specs
         self.motion = make_motion(motion, profile)
@@ -251,7 +255,7 @@ class BatchedEnv:
         self.episode_seed[b] = seed
         rng = episode_rng(seed)
         self._rngs[b] = rng
-        lay = sample_layout(self.profile, rng)
+        lay = sample_layout(self.profile, rng, python=self.layouts_in_python)
         s, p = self.state, self.profile
         kc, kb = len(lay.cylinders), len(lay.boxes)
         s.pos[b] = lay.start

@@ -73,13 +73,17 @@ def points_clearance(points: np.ndarray, cylinders: np.ndarray, boxes: np.ndarra
     return best
 
 
-def sample_layout(profile: Profile, rng: np.random.Generator) -> Layout:
+def sample_layout(profile: Profile, rng: np.random.Generator, python: bool = False) -> Layout:
     """Draw one episode's layout.
 
     The random numbers come from ``rng`` in one block that a numba kernel consumes by rejection
     sampling; a block that runs out is replaced by a larger one drawn next from the same stream,
     so the result is still a function of the seed alone. Raises :class:`ProfileError` when the
     profile asks for more obstacles or PoIs than fit.
+
+    ``python``: run the kernel's Python source instead (the same layout, bit for bit: the same
+    operations on the same random block; ~20 ms a layout instead of a few seconds of compile on a
+    first run). For a caller that draws one layout, such as the mission world of ``sim`` and ``fly``.
     """
     width, height, _ = profile.world.size
     obs, pois = profile.obstacles, profile.pois
@@ -93,9 +97,10 @@ def sample_layout(profile: Profile, rng: np.random.Generator) -> Layout:
     steps = np.array([r[5] for r in regions], dtype=np.int64)
     n_obstacles = obs.cylinders.count + obs.boxes.count
     budget = 64 + 2 * profile.team.size + 32 * 4 * n_obstacles + 6 * int(counts.sum())
+    kernel = _layout_kernel.py_func if python else _layout_kernel
     for _ in range(5):
         u = rng.random(budget)
-        out = _layout_kernel(
+        out = kernel(
             u, profile.team.size, np.array(profile.world.start_region, dtype=np.float64),
             obs.cylinders.count, obs.cylinders.radius[0], obs.cylinders.radius[1],
             obs.boxes.count, obs.boxes.half_size[0], obs.boxes.half_size[1],
