@@ -153,4 +153,13 @@ class Shield:
         return out
 
 
-__all__ = ["BRAKE_MARGIN", "HOLD_BELOW", "STAGES", "Shield"]
+def warm_up(profile) -> None:
+    """Compile (or load from numba's cache) the stages' kernels for the arguments the flying agents
+    pass them: one UAV's observation and heading."""
+    from hgam_fly.world.observation import observation_specs
+
+    obs = np.ones((1, observation_specs(profile)["muav"].size))
+    Shield.from_profile(profile, flight=True)(obs, np.array([[1.0, 0.0]]), "muav")
+
+
+__all__ = ["BRAKE_MARGIN", "HOLD_BELOW", "STAGES", "Shield", "warm_up"]

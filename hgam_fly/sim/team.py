@@ -208,6 +208,12 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         warmer = None if cached("hgam_fly.sim.autopilot", "autopilot_tick") else subprocess.Popen(
             [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe)],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        if not cached("hgam_fly.baselines.shield", "_brake_rows"):
+            # the agents' action shield (steering and brake) compiled here first, where the load is
+            # lightest: the fork server, which has the most to compile, then loads it from the cache
+            from hgam_fly.baselines.shield import warm_up as warm_shield
+
+            warm_shield(load_profile(profile))
         mission = MissionWorld(profile, seed, world=world,
                                on_station_m=float(load_airframe(airframe).autopilot.NAV_MC_ALT_RAD))
         if warmer is not None:
