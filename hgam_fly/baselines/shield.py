@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from hgam_fly.baselines.steering import steer
+from hgam_fly.errors import PolicyError
 
 BRAKE_MARGIN = 0.08       # units of clearance beyond the UAV radius the brake keeps (chosen on validation seeds)
 HOLD_BELOW = 0.05         # battery fraction under which a MUAV holds position (chosen on validation seeds)
@@ -77,6 +78,19 @@ def _brake_rows(actions, ranges, dirs, view, radius, step, hover, full, margin, 
             out[k, 1] = 0.0
 
 
+BRAKE_KEYS = ("radius", "step_length", "hover_below_norm", "full_step_norm", "margin")
+
+
+def _require(stage: dict | None, keys: tuple[str, ...], name: str) -> None:
+    """PolicyError naming what a manifest's ``action.shield.<name>`` lacks."""
+    if stage is None:
+        return
+    missing = [k for k in keys if k not in stage]
+    if missing:
+        raise PolicyError(f"action.shield.{name} in the manifest lacks {', '.join(missing)}; re-export the "
+                          "policy with `hgam-fly export`.")
+
+
 class Shield:
     """The stages of the module docstring. ``brake``: None or a dict with ``radius``,
     ``step_length``, ``hover_below_norm``, ``full_step_norm`` (the profile's ``uav`` block) and
@@ -91,9 +105,9 @@ class Shield:
         self.view = float(view_range)
         self.safe = float(safe)
         self.dirs = beam_directions(self.beams)
-        self.brake = None if brake is None else {k: float(brake[k]) for k in
-                                                  ("radius", "step_length", "hover_below_norm", "full_step_norm",
-                                                   "margin")}
+        _require(brake, BRAKE_KEYS, "brake")
+        _require(battery_hold, ("below", "energy_at"), "battery_hold")
+        self.brake = None if brake is None else {k: float(brake[k]) for k in BRAKE_KEYS}
         self.hold = None if battery_hold is None else (float(battery_hold["below"]), int(battery_hold["energy_at"]))
 
     @classmethod

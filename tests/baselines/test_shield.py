@@ -112,3 +112,12 @@ def test_the_cli_offers_the_shields_stage_sets():
     from hgam_fly.cli.train import SHIELD_STAGES
 
     assert SHIELD_STAGES == STAGES
+
+
+def test_a_manifest_stage_missing_a_field_is_refused_by_name():
+    from hgam_fly.errors import PolicyError
+
+    d = Shield.from_profile(load_profile("paper-2m1c"), flight=True).to_dict()
+    del d["brake"]["margin"]
+    with pytest.raises(PolicyError, match=r"action\.shield\.brake .* lacks margin"):
+        Shield.from_dict(d)
