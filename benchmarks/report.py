@@ -148,12 +148,17 @@ def claim_env(d):
 
 def claim_learner(d):
     rows = [[a, r.get("layout", "slots"), str(r["batch"]), f"{r['updates_per_s']:.1f}", f"{r['ms_per_update']:.1f}",
-             num(r.get("vs_reference"), 3)] for a, r in d.items() if isinstance(r, dict) and "updates_per_s" in r]
-    return table(["learner", "layout", "batch", "updates/s", "ms per update", "of the reference"], rows), (
+             num(r.get("gflop_per_update"), 2), num(r.get("vs_reference"), 3),
+             num(r.get("vs_reference_at_reference_rate"), 3)]
+            for a, r in d.items() if isinstance(r, dict) and "updates_per_s" in r]
+    return table(["learner", "layout", "batch", "updates/s", "ms per update", "GFLOP per update", "of the reference",
+                  "of the reference at its arithmetic rate"], rows), (
         "one update: one critic and one actor gradient step for every role on a batch (paper-2m1c, 2m1c), one "
         "torch thread; beside each, the fixed torch workload of `shared/bench/torch_ref.py` (a 148-256-256-2 MLP, "
         "batch 256, one thread) timed before and after it in the same process, which normalises the machine. "
-        "Target: HGAM at batch 256 >= 0.37 of the reference.")
+        "GFLOP as torch's FlopCounterMode counts them; the last column is the ratio an update would reach at the "
+        "reference's own GFLOP/s, the ceiling for these network widths. Target: HGAM at batch 256 >= 0.37 of "
+        "the reference.")
 
 
 def claim_relay(d):
