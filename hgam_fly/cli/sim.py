@@ -22,9 +22,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
         return cmd_vehicles_alone(args)
     vehicles_only = _vehicles_only_options(args)
     if vehicles_only:
-        raise HgamFlyError(f"{', '.join(vehicles_only)}: only the vehicles alone take "
-                           f"{'it' if len(vehicles_only) == 1 else 'them'} (add --no-agents), or drop "
-                           f"{'it' if len(vehicles_only) == 1 else 'them'}; a mission's episode is --seed.")
+        them = "it" if len(vehicles_only) == 1 else "them"
+        raise HgamFlyError(f"{', '.join(vehicles_only)}: only the vehicles alone take {them} (add --no-agents), "
+                           f"or drop {them}; a mission's episode is --seed.")
     from hgam_fly.agent.launcher import AgentLauncher
 
     AgentLauncher().prepare()   # the agents' fork server loads their modules while this process loads its own

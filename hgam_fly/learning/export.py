@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hgam_fly.baselines.shield import STAGES, Shield
 from hgam_fly.env.batched import BatchedEnv
 from hgam_fly.errors import PolicyError
 from hgam_fly.jsonio import write_json
@@ -81,8 +80,6 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
     in_set = profile.observation.layout == "set"
     if in_set and max_uavs < profile.team.size:
         raise PolicyError(f"--max-uavs {max_uavs} is below the {profile.team.size} UAVs the run trained with.")
-    if shield not in STAGES:
-        raise PolicyError(f"--shield {shield!r}: expected one of {', '.join(STAGES)}.")
     policy = CheckpointPolicy(ckpt_file, profile, shield)
     agent = policy.agent
     out = Path(out)
@@ -127,8 +124,7 @@ def export_actors(checkpoint: str | Path, out: str | Path, profile_name: str | N
                    "meaning": "heading in [-1, 1]^2; the UAV flies step_length per step along it when its norm is "
                               "at least full_step_norm, a linear fraction of it between hover_below_norm and "
                               "full_step_norm, and hovers below hover_below_norm",
-                   **({"shield": Shield.from_profile(profile, flight=shield == "flight").to_dict()}
-                      if cfg.get("shield", False) else {})},
+                   **({"shield": policy.shield.to_dict()} if policy.shield is not None else {})},
         "inputs": ({"obs": "(K, D) float32",
                     "nbr": f"(K, S, Dn) float32: every other UAV known, nearest first, S any number up to "
                            f"max_uavs - 1, features {list(NODE_FEATURES)}",

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hgam_fly.baselines.shield import Shield
+from hgam_fly.baselines.shield import STAGES, Shield
 from hgam_fly.errors import PolicyError
 from hgam_fly.learning.algos import make_learner
 from hgam_fly.learning.ddpg import DdpgSettings
@@ -26,6 +26,8 @@ class CheckpointPolicy:
     (:mod:`hgam_fly.baselines.shield`), ``"steering"`` keeps the steering alone."""
 
     def __init__(self, path: str | Path, profile, shield: str = "flight"):
+        if shield not in STAGES:
+            raise PolicyError(f"--shield {shield!r}: expected one of {', '.join(STAGES)}.")
         path = Path(path)
         ckpt = path / "checkpoint.pt" if path.is_dir() else path
         if not ckpt.is_file():
@@ -43,7 +45,7 @@ class CheckpointPolicy:
                 f"view {cfg.get('view')}) and does not fit profile {profile.name!r} ({profile.team}): {err}"
             ) from None
         self.agent.eval()
-        self.shield = (Shield.from_profile(profile, flight=shield == "flight") if cfg.get("shield", False) else None)
+        self.shield = Shield.from_profile(profile, flight=shield == "flight") if cfg.get("shield", False) else None
         self.name = f"{cfg['algo']}@{path.name}"
 
     def reset(self, env, envs: np.ndarray) -> None:
