@@ -88,7 +88,7 @@ class BatchedEnv:
 
     def __init__(self, profile: Profile, num_envs: int = 1, seed: int = 0,
                  motion: str = "kinematic", auto_reset: bool = True, observe: bool = True, first_episode: int = 0,
-                 layouts_in_python: bool = False):
+                 light_compile: bool = False):
         if num_envs < 1:
             raise EnvUsageError(f"num_envs must be at least 1, got {num_envs}.")
         if not 0 <= int(seed) < 2**20:
@@ -100,9 +100,11 @@ class BatchedEnv:
         # observe=False: the rules alone, no lasers, observations or rewards (obs None, rewards 0),
         # for a world whose UAVs sense and decide for themselves; its kernels compile in seconds
         self.observe = observe
-        # layouts_in_python: draw layouts with the layout kernel's Python source (the same layouts;
-        # for a world that resets once, it saves the kernel's compile on a first run)
-        self.layouts_in_python = layouts_in_python
+        # light_compile: for one world stepped from outside (the mission world), draw layouts with
+        # the layout kernel's Python source and step the rules with the rules kernel's Python
+        # source over its compiled helpers. The same numbers, and seconds less to compile on a
+        # first run: that world resets once, and its rules cost microseconds a step either way.
+        self.light_compile = light_compile
         self.world = World(profile)
         self.specs = self.world.specs
         self.motion = make_motion(motion, profile)
@@ -168,7 +170,8 @@ class BatchedEnv:
             out.reward[envs] = 0.0
             out.terms[envs] = 0.0
             if len(envs) == 1:     # one world (the mission world): no loop kernel to compile
-                step_world_rules(s, int(envs[0]), prev, moved, self.world.rules, out, self.scratch)
+                rules = step_world_rules.py_func if self.light_compile else step_world_rules
+                rules(s, int(envs[0]), prev, moved, self.world.rules, out, self.scratch)
             else:
                 step_worlds_rules(s, prev, moved, self.world.rules, envs, out, self.scratch)
         out = self.out
@@ -255,7 +258,7 @@ class BatchedEnv:
         self.episode_seed[b] = seed
         rng = episode_rng(seed)
         self._rngs[b] = rng
-        lay = sample_layout(self.profile, rng, python=self.layouts_in_python)
+        lay = sample_layout(self.profile, rng, python=self.light_compile)
         s, p = self.state, self.profile
         kc, kb = len(lay.cylinders), len(lay.boxes)
         s.pos[b] = lay.start

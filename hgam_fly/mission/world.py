@@ -122,7 +122,7 @@ class MissionWorld:
         # The vehicles' agents sense and decide for themselves: the world steps the rules alone
         # unless ``observe`` (its own observations in env.out, to check an agent's perception against)
         self.env = BatchedEnv(self.profile, num_envs=1, seed=0, motion="external", auto_reset=False, observe=observe,
-                              layouts_in_python=True)
+                              light_compile=True)
         self.motion: ExternalMotion = self.env.motion   # type: ignore[assignment]
         # One throw-away step before the episode starts: the step kernels' first call (loading
         # numba's cache, ~40 ms) then happens here, not inside the simulator's real-time loop.

@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-PARITY_TOLERANCE = 1e-5
+PARITY_TOLERANCE = 1e-5     # headings in [-1, 1]: a numpy forward's largest error against float64
+MAX_TOLERANCE = 1e-4        # ... however much torch's own float32 result rounds
 
 
 def _leaky(x: np.ndarray, slope: float) -> np.ndarray:
@@ -200,21 +201,23 @@ def _set_one(obs, nodes, mask, w, role, kind, out):
                 for j in range(hid):
                     g[j] /= count
         else:
-            dst = np.float32(0.0)
-            src = np.float32(0.0)
+            # the scores, softmax and weighted sum in float64, as _dense sums: float32 sums over
+            # the hidden width drift from the float64 outputs by more than torch's own rounding
+            dst = 0.0
+            src = 0.0
             for j in range(hid):
-                dst += wh_self[j] * a_dst[j]
-                src += wh_self[j] * a_src[j]
+                dst += np.float64(wh_self[j]) * np.float64(a_dst[j])
+                src += np.float64(wh_self[j]) * np.float64(a_src[j])
             e_self = dst + src
-            e_self = e_self if e_self > 0 else np.float32(0.2) * e_self
-            e = np.full(n_slots, -np.inf, np.float32)
+            e_self = e_self if e_self > 0 else 0.2 * e_self
+            e = np.full(n_slots, -np.inf, np.float64)
             top = e_self
             for s in range(n_slots):
                 if mask[s]:
                     v = dst
                     for j in range(hid):
-                        v += wh[s, j] * a_src[j]
-                    e[s] = v if v > 0 else np.float32(0.2) * v
+                        v += np.float64(wh[s, j]) * np.float64(a_src[j])
+                    e[s] = v if v > 0 else 0.2 * v
                     top = max(top, e[s])
             a_self = np.exp(e_self - top)
             total = a_self
@@ -225,9 +228,9 @@ def _set_one(obs, nodes, mask, w, role, kind, out):
                 else:
                     e[s] = 0.0
             for j in range(hid):
-                acc = a_self / total * wh_self[j]
+                acc = a_self / total * np.float64(wh_self[j])
                 for s in range(n_slots):
-                    acc += e[s] / total * wh[s, j]
+                    acc += e[s] / total * np.float64(wh[s, j])
                 g[j] = acc
     cat = np.empty(2 * hid, np.float32)
     for j in range(hid):
@@ -279,10 +282,9 @@ def _forward_for(w: dict[str, np.ndarray], role: int, kind: int = 0) -> Callable
 
 
 def _reference(module, obs_dim: int, nbr_dim: int, seed: int, slots: int = 2) -> tuple[np.ndarray, ...]:
-    """64 random inputs and the TorchScript module's outputs for them, computed in float64 (a
-    copy of the module): the function both float32 forwards approximate. (Torch's own float32
-    result lies up to ~2e-5 from it on these inputs; the numba forward, summing in float64,
-    within ~5e-6.)"""
+    """64 random inputs, the TorchScript module's outputs for them computed in float64 (a copy of
+    the module): the function both float32 forwards approximate, and the tolerance a numpy
+    forward is held to (:func:`_tolerance`)."""
     import copy
 
     import torch
@@ -294,17 +296,26 @@ def _reference(module, obs_dim: int, nbr_dim: int, seed: int, slots: int = 2) ->
     exact = copy.deepcopy(module).double()
     with torch.no_grad():
         ref = exact(torch.from_numpy(obs).double(), torch.from_numpy(nbr).double(), torch.from_numpy(mask)).numpy()
-    return obs, nbr, mask, ref
+        own = module(torch.from_numpy(obs), torch.from_numpy(nbr), torch.from_numpy(mask)).numpy()
+    return obs, nbr, mask, ref, _tolerance(float(np.abs(own - ref).max()))
 
 
-def _checked(forward: Callable | None, obs, nbr, mask, ref) -> Callable | None:
-    if forward is None:
+def _tolerance(torch_error: float) -> float:
+    """How far a numpy forward may lie from the float64 outputs: PARITY_TOLERANCE, or twice as far
+    as the TorchScript module's own float32 result lies on the same inputs (wide or large weights
+    round more; the numpy forward is then held to being as faithful as the actor it stands in
+    for), at most MAX_TOLERANCE."""
+    return min(max(PARITY_TOLERANCE, 2.0 * torch_error), MAX_TOLERANCE)
+
+
+def _checked(forward: Callable | None, obs, nbr, mask, ref, tol: float) -> Callable | None:
+    if forward is None or not 0.0 < tol <= MAX_TOLERANCE:
         return None
     try:
         got = forward(obs, nbr, mask)
     except (KeyError, ValueError):
         return None
-    if got.shape != ref.shape or not np.all(np.abs(got - ref) <= PARITY_TOLERANCE):
+    if got.shape != ref.shape or not np.all(np.abs(got - ref) <= tol):
         return None
     return forward
 
@@ -315,9 +326,9 @@ def _weights(module) -> tuple[dict[str, np.ndarray], int, int]:
 
 
 def numpy_actor(module, obs_dim: int, nbr_dim: int, seed: int = 0, slots: int = 2) -> Callable | None:
-    """A numpy forward equal to the TorchScript ``module`` (within PARITY_TOLERANCE of its float64
-    outputs on random inputs of ``slots`` neighbour slots, float32 weights), or None when the
-    architecture is unknown or the check fails."""
+    """A numpy forward equal to the TorchScript ``module`` (within :func:`_tolerance` of its
+    float64 outputs on random inputs of ``slots`` neighbour slots, float32 weights), or None when
+    the architecture is unknown or the check fails."""
     w, role, kind = _weights(module)
     return _checked(_forward_for(w, role, kind), *_reference(module, obs_dim, nbr_dim, seed, slots))
 
@@ -329,25 +340,27 @@ def write_numpy_actor(module, path: str | Path, obs_dim: int, nbr_dim: int, seed
     """Write the TorchScript ``module``'s weights and 64 reference inputs with its outputs to
     ``path`` (an .npz, written to a temporary name and moved into place), for
     :func:`load_numpy_actor`; False (nothing written) when the numpy forward does not know the
-    architecture or does not reproduce the module within PARITY_TOLERANCE."""
+    architecture or does not reproduce the module within :func:`_tolerance`."""
     w, role, kind = _weights(module)
-    obs, nbr, mask, ref = _reference(module, obs_dim, nbr_dim, seed, slots)
-    if _checked(_forward_for(w, role, kind), obs, nbr, mask, ref) is None:
+    obs, nbr, mask, ref, tol = _reference(module, obs_dim, nbr_dim, seed, slots)
+    if _checked(_forward_for(w, role, kind), obs, nbr, mask, ref, tol) is None:
         return False
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.npz")
     np.savez(tmp, role=np.int64(role), kind=np.int64(kind), check_obs=obs, check_nbr=nbr, check_mask=mask,
-             check_out=ref, **{_WEIGHT + k: v for k, v in w.items()})
+             check_out=ref, check_tol=np.float64(tol), **{_WEIGHT + k: v for k, v in w.items()})
     os.replace(tmp, path)
     return True
 
 
 def load_numpy_actor(path: str | Path) -> Callable | None:
     """The forward written by :func:`write_numpy_actor`, without torch: it must reproduce the
-    TorchScript outputs recorded beside the weights within PARITY_TOLERANCE, else None."""
+    float64 outputs recorded beside the weights within the tolerance recorded with them
+    (PARITY_TOLERANCE in files that record none), else None."""
     with np.load(path) as data:
         w = {k[len(_WEIGHT):]: np.ascontiguousarray(data[k]) for k in data.files if k.startswith(_WEIGHT)}
         role = int(data["role"])
         kind = int(data["kind"]) if "kind" in data.files else 0
-        check = (data["check_obs"], data["check_nbr"], data["check_mask"], data["check_out"])
+        tol = float(data["check_tol"]) if "check_tol" in data.files else PARITY_TOLERANCE
+        check = (data["check_obs"], data["check_nbr"], data["check_mask"], data["check_out"], tol)
     return _checked(_forward_for(w, role, kind), *check)

@@ -10,7 +10,9 @@ ever be one the policy was trained on.
 
 from __future__ import annotations
 
+import types
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 from numba import njit
@@ -81,9 +83,10 @@ def sample_layout(profile: Profile, rng: np.random.Generator, python: bool = Fal
     so the result is still a function of the seed alone. Raises :class:`ProfileError` when the
     profile asks for more obstacles or PoIs than fit.
 
-    ``python``: run the kernel's Python source instead (the same layout, bit for bit: the same
-    operations on the same random block; ~20 ms a layout instead of a few seconds of compile on a
-    first run). For a caller that draws one layout, such as the mission world of ``sim`` and ``fly``.
+    ``python``: run the kernel's Python source, and its helpers' (:func:`_python_kernel`), instead
+    (the same layout, bit for bit: the same operations on the same random block; ~5 ms a layout
+    instead of seconds of compile on a first run). For a caller that draws one layout, such as the
+    mission world of ``sim`` and ``fly``.
     """
     width, height, _ = profile.world.size
     obs, pois = profile.obstacles, profile.pois
@@ -97,7 +100,7 @@ def sample_layout(profile: Profile, rng: np.random.Generator, python: bool = Fal
     steps = np.array([r[5] for r in regions], dtype=np.int64)
     n_obstacles = obs.cylinders.count + obs.boxes.count
     budget = 64 + 2 * profile.team.size + 32 * 4 * n_obstacles + 6 * int(counts.sum())
-    kernel = _layout_kernel.py_func if python else _layout_kernel
+    kernel = _python_kernel() if python else _layout_kernel
     for _ in range(5):
         u = rng.random(budget)
         out = kernel(
@@ -117,6 +120,16 @@ def sample_layout(profile: Profile, rng: np.random.Generator, python: bool = Fal
         "lower obstacles.*.count, obstacles.spacing, obstacles.clearance_from_start or "
         "pois.clearance."
     )
+
+
+@cache
+def _python_kernel() -> types.FunctionType:
+    """The layout kernel's Python source calling its helpers' Python source too, so that drawing
+    one layout compiles nothing."""
+    fn = _layout_kernel.py_func
+    scope = {**fn.__globals__, "obstacle_distance": obstacle_distance.py_func,
+             "_bounding_gap": _bounding_gap.py_func}
+    return types.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__, fn.__closure__)
 
 
 @njit(cache=True)

@@ -111,3 +111,47 @@ def test_a_changed_npz_is_refused_by_its_hash(tmp_path):
         fh.write(b"\0")
     with pytest.raises(PolicyError, match=r"cuav\.npz: sha256"):
         ExportedActorPolicy(folder, load_profile("paper-2m1c"), index=2)
+
+
+def _large_set_actor(seed: int, scale: float = 0.5):
+    """A set-layout CUAV actor with weights ~N(0, scale): activations large enough that float32
+    rounding shows (trained actors get there too)."""
+    from hgam_fly.learning.set_networks import SetActor
+
+    torch.manual_seed(seed)
+    actor = SetActor(87, 12, role=1, hidden=64)
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.normal_(0.0, scale)
+    return torch.jit.script(actor).eval()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 3])
+def test_a_numpy_forward_is_held_to_torchs_own_rounding(tmp_path, seed):
+    from hgam_fly.runtime.numpy_actor import MAX_TOLERANCE, PARITY_TOLERANCE, load_numpy_actor, write_numpy_actor
+
+    module = _large_set_actor(seed)
+    path = tmp_path / "cuav.npz"
+    assert write_numpy_actor(module, path, 87, 12, slots=8)
+    with np.load(path) as data:
+        tol = float(data["check_tol"])
+        obs, nbr, mask, ref = data["check_obs"], data["check_nbr"], data["check_mask"], data["check_out"]
+    with torch.no_grad():
+        own = module(torch.from_numpy(obs), torch.from_numpy(nbr), torch.from_numpy(mask)).numpy()
+    torch_error = float(np.abs(own - ref).max())
+    assert tol == pytest.approx(min(max(PARITY_TOLERANCE, 2 * torch_error), MAX_TOLERANCE))
+    fast = load_numpy_actor(path)
+    assert fast is not None
+    assert np.abs(fast(obs, nbr, mask) - ref).max() <= tol
+
+
+def test_a_recorded_tolerance_past_the_cap_is_refused(tmp_path):
+    from hgam_fly.runtime.numpy_actor import load_numpy_actor, write_numpy_actor
+
+    path = tmp_path / "cuav.npz"
+    assert write_numpy_actor(_large_set_actor(0), path, 87, 12, slots=8)
+    with np.load(path) as data:
+        items = {k: data[k] for k in data.files}
+    items["check_tol"] = np.float64(1.0)
+    np.savez(tmp_path / "loose.npz", **items)
+    assert load_numpy_actor(tmp_path / "loose.npz") is None
