@@ -38,11 +38,9 @@ mission step, units per step, from the positions at the last two steps observed 
 filter's predictions), not the velocity measured at the instant; a multirotor's velocity lags
 its setpoint, so the two differ while it turns or ramps.
 
-:meth:`Perception.observe` runs :func:`hgam_fly.world.observation.encode_muav` /
-``encode_cuav`` on arrays of the same dtypes and shapes as the batched env passes, so an
-observation from telemetry equals the env's for the same state (``tests/agent``). It runs their
-Python source over their compiled parts (``ENCODERS_LIGHT``): the same numbers, ~15 us more a
-call, and seconds less for a first run to compile than the encoders whole.
+:meth:`Perception.observe` calls :func:`hgam_fly.world.observation.encode_muav` /
+``encode_cuav`` unchanged, on arrays of the same dtypes and shapes as the batched env passes, so
+an observation from telemetry equals the env's for the same state (``tests/agent``).
 """
 
 from __future__ import annotations
@@ -59,7 +57,8 @@ from hgam_fly.dynamics.airframe import WorldScale, load_airframe
 from hgam_fly.mission.payload import LaserScan, MissionPayload
 from hgam_fly.profile import Profile
 from hgam_fly.world.observation import (
-    ENCODERS_LIGHT,
+    encode_cuav,
+    encode_muav,
     graph_shape,
     mark_visited,
     obs_params,
@@ -388,13 +387,13 @@ class Perception:
         team_pos = pred[: self.n_muav]
         self._mates_chg[: self.n_muav] = self.team_energy[:, 1] / p.battery_max
         if self.role == "muav":
-            ENCODERS_LIGHT["muav"](self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
+            encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
                         self.t, self.energy,
                         pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
                         self.mates_ok, self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f,
                         self._scratch_i)
         else:
-            ENCODERS_LIGHT["cuav"](self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
+            encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
                         self.t,
                         pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
                         self.mates_ok, np.ascontiguousarray(team_pos), self.team_energy, self.team_ok, self.visited,

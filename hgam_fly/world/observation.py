@@ -360,17 +360,40 @@ def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, othe
 
 
 @njit(cache=True)
-def _poi_block(out, p, pos, poi_pos, poi_data, poi_ok, best_d, best_i):
-    """A MUAV's PoI sectors and its list of the nearest PoIs with data in view, written into
-    ``out``; ``best_d`` / ``best_i``: work arrays of ``poi_slots + 1`` entries. Returns the index
-    of the nearest such PoI, or -1."""
+def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
+                others_pos, others_vel, others_batt, others_chg, others_role, others_ok,
+                poi_pos, poi_data, poi_ok, visited, scratch_f, scratch_i):
+    """Write one MUAV's observation into ``out`` (Dm,) and its local graph into ``graph``
+    (2, Dn) / ``graph_mask`` (2,) (the slots layout) or its node set (S, N_NODE) / (S,) (the set
+    layout; ``others_chg`` (K,) is read only over a CUAV's link). Returns the index of the nearest
+    PoI with data in view, or -1.
+
+    ``scratch_f`` / ``scratch_i``: float and int work arrays of at least
+    ``max(K, poi_slots + 1)`` entries (:func:`scratch_size`), so the hot path allocates nothing.
+    """
+    _write_common(out, p, p.m_laser, p.m_pos, p.m_vel, p.m_time, laser, pos, vel, t)
+    out[p.m_energy] = energy[0] / p.battery_max
+    out[p.m_energy + 1] = energy[1] / p.battery_max
+    out[p.m_energy + 2] = energy[2] / p.battery_max
+    out[p.m_role] = 1.0
+    out[p.m_role + 1] = 0.0
+    if p.node_set:
+        _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
+                  others_ok, not p.node_set, scratch_f, scratch_i)      # link False, as a runtime bool
+    else:
+        _neighbours(out, p.m_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
+                    others_role, others_ok, scratch_f, scratch_i)
+
     n = poi_pos.shape[0]
     k = p.n_poi_slots
-    for s in range(p.n_sectors):
-        out[p.m_sec + s] = 0.0
+    best_d = scratch_f
+    best_i = scratch_i
     for s in range(k + 1):
         best_d[s] = math.inf
         best_i[s] = -1
+    for s in range(p.n_sectors):
+        out[p.m_sec + s] = 0.0
+    _write_coverage(out, p.m_cov, visited)
     sector_width = 2.0 * math.pi / max(p.n_sectors, 1)
     view2 = p.view_range * p.view_range
     for i in range(n):
@@ -414,34 +437,6 @@ def _poi_block(out, p, pos, poi_pos, poi_data, poi_ok, best_d, best_i):
 
 
 @njit(cache=True)
-def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
-                others_pos, others_vel, others_batt, others_chg, others_role, others_ok,
-                poi_pos, poi_data, poi_ok, visited, scratch_f, scratch_i):
-    """Write one MUAV's observation into ``out`` (Dm,) and its local graph into ``graph``
-    (2, Dn) / ``graph_mask`` (2,) (the slots layout) or its node set (S, N_NODE) / (S,) (the set
-    layout; ``others_chg`` (K,) is read only over a CUAV's link). Returns the index of the nearest
-    PoI with data in view, or -1.
-
-    ``scratch_f`` / ``scratch_i``: float and int work arrays of at least
-    ``max(K, poi_slots + 1)`` entries (:func:`scratch_size`), so the hot path allocates nothing.
-    """
-    _write_common(out, p, p.m_laser, p.m_pos, p.m_vel, p.m_time, laser, pos, vel, t)
-    out[p.m_energy] = energy[0] / p.battery_max
-    out[p.m_energy + 1] = energy[1] / p.battery_max
-    out[p.m_energy + 2] = energy[2] / p.battery_max
-    out[p.m_role] = 1.0
-    out[p.m_role + 1] = 0.0
-    if p.node_set:
-        _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
-                  others_ok, not p.node_set, scratch_f, scratch_i)      # link False, as a runtime bool
-    else:
-        _neighbours(out, p.m_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
-                    others_role, others_ok, scratch_f, scratch_i)
-    _write_coverage(out, p.m_cov, visited)
-    return _poi_block(out, p, pos, poi_pos, poi_data, poi_ok, scratch_f, scratch_i)
-
-
-@njit(cache=True)
 def encode_cuav(out, graph, graph_mask, p, laser, pos, vel, t,
                 others_pos, others_vel, others_batt, others_chg, others_role, others_ok,
                 team_pos, team_energy, team_ok, visited, scratch_f, scratch_i):
@@ -475,9 +470,3 @@ def encode_cuav(out, graph, graph_mask, p, laser, pos, vel, t,
         else:
             for f in range(N_TEAM):
                 out[base + f] = 0.0
-
-
-# The encoders' Python source over their compiled parts, for a process that encodes one UAV at a
-# time (the flying agent): the same numbers, ~15 us more a call, and a first run compiles the
-# small parts (~3 s) instead of each encoder whole (~5 s).
-ENCODERS_LIGHT = {"muav": encode_muav.py_func, "cuav": encode_cuav.py_func}
