@@ -216,6 +216,12 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             warm_shield(load_profile(profile))
         mission = MissionWorld(profile, seed, world=world,
                                on_station_m=float(load_airframe(airframe).autopilot.NAV_MC_ALT_RAD))
+        if mission.n_cuav and not cached("hgam_fly.world.observation", "encode_cuav"):
+            # the CUAV's encoder, which the fork server compiles last (the longest chain of a first
+            # run), compiled here while this process waits for the vehicles' kernels
+            from hgam_fly.agent.perception import Perception
+
+            Perception(mission.profile, mission.n_muav, mission.scale).observe()
         if warmer is not None:
             try:
                 warmer.wait(WARM_TIMEOUT_S)
