@@ -180,11 +180,16 @@ def claim_safety(d):
 
 
 def claim_first_run(d):
-    rows = [["`pip install .` (fresh environment)", f"{d['install_s']:.0f} s"],
-            ["first `hgam-fly sim --uavs 2m1c` (compiles numba kernels)", f"{d['first_s']:.1f} s"],
-            ["second `hgam-fly sim --uavs 2m1c`", f"{d['second_s']:.1f} s"],
-            ["first / second", f"{d['first_over_second']:.2f} (target ≤ {d['target_first_over_second']:.0f})"]]
-    return table(["step", "wall"], rows), "whole commands, start-up included, one after another on a quiet machine."
+    trials = d.get("trials") or [d]      # one trial per fresh install
+    rows = [[str(k + 1), f"{t['install_s']:.0f} s", f"{t['first_s']:.1f} s", f"{t['second_s']:.1f} s",
+             f"{t['first_over_second']:.2f}",
+             f"{100 * t['first_steal']:.0f}% / {100 * t['second_steal']:.0f}%" if "first_steal" in t else ""]
+            for k, t in enumerate(trials)]
+    worst = max(t["first_over_second"] for t in trials)
+    return table(["install", "`pip install .`", "first `hgam-fly sim --uavs 2m1c` (compiles numba kernels)",
+                  "second", "first / second", "CPU stolen by the host, first / second"], rows), (
+        f"whole commands, start-up included, one after another, each install fresh; worst first / second "
+        f"{worst:.2f} (target ≤ {d['target_first_over_second']:.0f}).")
 
 
 def claim_mission(d):

@@ -385,3 +385,26 @@ def test_a_world_without_observations_steps_the_same_rules(profile):
     assert len(records[id(full)]) == 2
     for ra, rb in zip(records[id(full)], records[id(bare)], strict=True):
         assert ra.metrics == rb.metrics and ra.cause == rb.cause
+
+
+@pytest.mark.parametrize("name", ["paper-2m1c", "paper-2m1c-dynamic"])
+def test_one_world_with_a_light_compile_steps_the_same_rules(name):
+    """light_compile (the mission world: one world, its rules run by the kernel's Python source
+    over the compiled helpers) gives the compiled kernel's state, bit for bit, to the end."""
+    profile = load_profile(name)
+    envs = [BatchedEnv(profile, num_envs=1, seed=0, auto_reset=False, observe=False, light_compile=light)
+            for light in (False, True)]
+    for env in envs:
+        env.reset(seeds=[10_007])
+    rng = np.random.default_rng(1)
+    for _ in range(profile.world.max_steps):
+        actions = rng.uniform(-1, 1, (1, profile.team.size, 2))
+        a, b = (env.step(actions) for env in envs)
+        for key in ("pos", "poi_data", "poi_on", "e_rem", "e_chg", "e_con", "c_stored", "c_wasted", "c_active",
+                    "alive", "visited", "hist", "n_hist", "collected", "t"):
+            np.testing.assert_array_equal(getattr(envs[0].state, key), getattr(envs[1].state, key), err_msg=key)
+        np.testing.assert_array_equal(a.terminated, b.terminated)
+        if envs[0].done.all():
+            break
+    assert envs[0].done.all() and envs[1].done.all()
+    assert a.episodes[0].metrics == b.episodes[0].metrics
