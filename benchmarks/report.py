@@ -186,10 +186,10 @@ def claim_first_run(d):
              f"{100 * t['first_steal']:.0f}% / {100 * t['second_steal']:.0f}%" if "first_steal" in t else ""]
             for k, t in enumerate(trials)]
     worst = max(t["first_over_second"] for t in trials)
-    return table(["install", "`pip install .`", "first `hgam-fly sim --uavs 2m1c` (compiles numba kernels)",
-                  "second", "first / second", "CPU stolen by the host, first / second"], rows), (
-        f"whole commands, start-up included, one after another, each install fresh; worst first / second "
-        f"{worst:.2f} (target ≤ {d['target_first_over_second']:.0f}).")
+    return table(["install", "`pip install .`", "first `sim --uavs 2m1c` (compiles)", "second", "first / second",
+                  "CPU stolen by the host"], rows), (
+        f"`pip install .` in a fresh environment, then `hgam-fly sim --uavs 2m1c` twice, whole commands; "
+        f"worst first / second {worst:.2f} (target ≤ {d['target_first_over_second']:.0f}).")
 
 
 def claim_mission(d):
