@@ -103,7 +103,7 @@ class BatchedEnv:
         # light_compile: for one world stepped from outside (the mission world), draw layouts with
         # the layout kernel's Python source and step the rules with the rules kernel's Python
         # source over its compiled helpers. The same numbers, and seconds less to compile on a
-        # first run: that world resets once, and its rules cost microseconds a step either way.
+        # first run: that world resets once, and its rules cost tens of microseconds a step either way.
         self.light_compile = light_compile
         self.world = World(profile)
         self.specs = self.world.specs

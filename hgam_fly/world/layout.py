@@ -125,7 +125,7 @@ def sample_layout(profile: Profile, rng: np.random.Generator, python: bool = Fal
 @cache
 def _python_kernel() -> types.FunctionType:
     """The layout kernel's Python source calling its helpers' Python source too, so that drawing
-    one layout compiles nothing."""
+    one layout compiles neither the kernel nor its helpers."""
     fn = _layout_kernel.py_func
     scope = {**fn.__globals__, "obstacle_distance": obstacle_distance.py_func,
              "_bounding_gap": _bounding_gap.py_func}
