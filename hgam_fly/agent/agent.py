@@ -136,6 +136,9 @@ class AgentConfig:
     profile: str = "paper-2m1c"
     policy: str | None = None                # None: the shipped HGAM for the profile, else greedy
     lockstep: bool = False
+    # lockstep: between decisions, hold the setpoint (HGAM_LOCKSTEP.hold_until_step) so that the
+    # clock does not wait for this agent at every period; the same trajectories either way
+    lockstep_hold: bool = True
     world: str = "paper"
     airframe: str = "sih-quad"               # limits used when the vehicle does not answer a parameter read
     seed: int = 0
@@ -173,6 +176,7 @@ class AgentReport:
     bad_actions: int = 0
     mode_losses: int = 0
     steps_answered: int = 0
+    steps_held: int = 0                      # lockstep steps answered in advance by a hold
     steps_pushed: int = 0                    # decisions on a step the vehicle pushed whole (no requests)
     last_mission_step: int = -1
     offboard_at_s: float = math.nan          # vehicle time OFFBOARD was reported
@@ -367,7 +371,25 @@ class Agent:
             self._tick(now_s)
             self._answered = step
             self.report.steps_answered += 1
+            hold = self._lockstep_hold()
+            if hold > step:
+                self.link.lockstep_done(step, hold)
+                self._answered = hold          # the steps up to it are answered by the hold
+                self.report.steps_held += hold - step
             self._collector.idle()
+
+    def _lockstep_hold(self) -> int:
+        """The last lockstep step through which the setpoint just sent stands (0: none). In the
+        mission, with the vehicle pushing every mission step, each period until the next step only
+        sends the same setpoint again; the hold ends two periods before that step can arrive (the
+        agent then answers one period as usual and decides at the next)."""
+        if not self.config.lockstep_hold or self.phase != _MISSION or not self.report.steps_pushed:
+            return 0
+        lock = self.link.latest.get("HGAM_LOCKSTEP")
+        period_s = lock.period_us / 1e6 if lock is not None else 0.0
+        if not period_s > 0.0 or not math.isfinite(self._next_poll_s):
+            return 0
+        return math.ceil(self._next_poll_s / period_s) - 2
 
     def _run_realtime(self) -> None:
         link = self.link

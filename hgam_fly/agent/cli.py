@@ -45,6 +45,8 @@ def add_agent_arguments(parser: argparse.ArgumentParser, connect: str = "udpin:/
                              "(--actor is the same option; default: the shipped HGAM for the profile, else greedy)")
     parser.add_argument("--lockstep", action="store_true",
                         help="answer the simulator's lockstep clock (HGAM_LOCKSTEP) instead of streaming in real time")
+    parser.add_argument("--no-lockstep-hold", action="store_true",
+                        help="lockstep: answer every period, instead of holding the setpoint between decisions")
     parser.add_argument("--world", default="paper",
                         help="sim world file: mission units and steps in metres and seconds")
     parser.add_argument("--airframe", default="sih-quad",
@@ -68,7 +70,8 @@ def add_agent_arguments(parser: argparse.ArgumentParser, connect: str = "udpin:/
 
 def _agent_fields(args: argparse.Namespace) -> dict:
     return dict(connect=args.connect, index=args.index, role=args.role, profile=args.profile,
-                policy=args.policy, lockstep=args.lockstep, world=args.world, airframe=args.airframe,
+                policy=args.policy, lockstep=args.lockstep, lockstep_hold=not args.no_lockstep_hold,
+                world=args.world, airframe=args.airframe,
                 seed=args.seed, setpoint_hz=args.setpoint_hz, safety_margin_m=args.safety_margin_m,
                 safety=not args.no_safety, startup_timeout_s=args.startup_timeout,
                 link_timeout_s=args.link_timeout, max_wall_s=args.max_wall, report_path=args.report,

@@ -243,6 +243,10 @@ class FlyAgent(Agent):
 
     # ------------------------------------------------------------------ what goes to the vehicle
 
+    def _lockstep_hold(self) -> int:
+        """No holds: the shadow world steps on the team's records, which may come at any period."""
+        return 0
+
     def _send_setpoint(self) -> None:
         if self.config.dry_run or self.phase == "connect":
             if self.config.lockstep and self._lockstep_step >= 0:

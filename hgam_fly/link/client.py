@@ -284,9 +284,11 @@ class VehicleLink:
             0, self.target_system, 1, FRAME_LOCAL_NED, mask, north_m, east_m, down_m, 0.0, 0.0, 0.0,
             0.0, 0.0, 0.0, yaw, 0.0))
 
-    def lockstep_done(self, step: int) -> None:
-        """Tell the vehicle this client is done with lockstep step ``step``."""
-        self.send_frame("HGAM_LOCKSTEP", 0, step & 0xFFFFFFFF, 0, self.target_system)
+    def lockstep_done(self, step: int, hold_until_step: int = 0) -> None:
+        """Tell the vehicle this client is done with lockstep step ``step``; with
+        ``hold_until_step`` (> step), that its setpoints stand unchanged through that step and it
+        sends nothing before then (see :mod:`hgam_fly.sim.clock`)."""
+        self.send_frame("HGAM_LOCKSTEP", 0, step & 0xFFFFFFFF, 0, self.target_system, hold_until_step & 0xFFFFFFFF)
 
     def lockstep_goodbye(self) -> None:
         """Tell the vehicle this client leaves: its lockstep clock stops waiting for it at once."""

@@ -234,6 +234,7 @@ class EndpointCounters:
     handler_errors: int = 0        # a handler raised on some input (logged once per type)
     lockstep_acks: int = 0
     lockstep_goodbyes: int = 0
+    lockstep_holds: int = 0        # answers that held the client's setpoints for later steps
     tx_messages: int = 0
     tx_datagrams: int = 0
     tx_bytes: int = 0
@@ -404,6 +405,10 @@ class VehicleEndpoint:
         self.lockstep_step = -1
         self.lockstep_ready = False
         self.lockstep_on_setpoint = True
+        # a client's hold (HGAM_LOCKSTEP.hold_until_step): done through that step unless the
+        # vehicle's status changes; -1: none
+        self.lockstep_hold_until = -1
+        self._hold_status: tuple | None = None
         # the client said goodbye, or was silent through a whole lockstep timeout: not waited for
         # until it answers again
         self.client_gone = False
@@ -656,6 +661,11 @@ class VehicleEndpoint:
         """Start lockstep step ``step``: tell the clients, wait for them to be done with it."""
         self.lockstep_step = step
         self.lockstep_ready = False
+        if self.lockstep_hold_until >= step:
+            if self.fleet.status_key(self.index) == self._hold_status:
+                self.lockstep_ready = True      # held: the client's setpoint stands through this step
+            else:
+                self.lockstep_hold_until = -1   # armed, mode or failsafe changed: wait for the client again
         self.send_lockstep_beacon(period_s)
 
     def send_lockstep_beacon(self, period_s: float) -> None:
@@ -1186,3 +1196,24 @@ class VehicleEndpoint:
         self.client_gone = False               # (back after a goodbye or a silence)
         if msg.step >= self.lockstep_step >= 0:
             self.lockstep_ready = True
+        until = int(getattr(msg, "hold_until_step", 0))
+        if until > msg.step and self._take_hold(int(msg.step), until) and until >= self.lockstep_step >= 0:
+            # A client answers a step with its setpoint, then with the hold: when the setpoint
+            # alone let the clock go on, the hold comes during the next step, which it covers.
+            self.lockstep_ready = True
+
+    def _take_hold(self, step: int, until: int) -> bool:
+        """A client done with ``step`` whose setpoints stand through ``until``: not waited for
+        until then, at most half of COM_OF_LOSS_T after ``step`` (the vehicle keeps offboard
+        without new setpoints that long), and only while the vehicle's status stays as it is now.
+        Returns whether the hold was taken."""
+        self.lockstep_hold_until = -1
+        if not hasattr(self.fleet, "status_key") or not self._beacon_period_s > 0:
+            return False
+        loss_s = self.fleet.get_param(self.index, "COM_OF_LOSS_T")
+        if loss_s is None or not loss_s > 0:
+            return False
+        self.lockstep_hold_until = min(until, step + int(0.5 * loss_s / self._beacon_period_s))
+        self._hold_status = self.fleet.status_key(self.index)
+        self.counters.lockstep_holds += 1
+        return self.lockstep_hold_until >= self.lockstep_step

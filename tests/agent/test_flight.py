@@ -187,3 +187,24 @@ def test_hgam_fly_sim_front_door_flies_a_short_mission_with_the_default_policy(t
 
 def _refuse(constant: str):
     raise ValueError(f"{constant} is not JSON")
+
+
+@pytest.mark.slow
+def test_holding_the_setpoint_between_decisions_flies_the_same_mission(tmp_path):
+    """The agents' lockstep holds (HGAM_LOCKSTEP.hold_until_step) leave the clock free between
+    decisions; the vehicles fly the same course, to the last bit of their final positions."""
+    profile = _profile_copy(tmp_path, max_steps=40)
+    runs = {}
+    for hold in (False, True):
+        base = free_base_port(3)
+        runs[hold] = fly_mission(profile, policy="hgam", seed=0, lockstep=True, base_port=base,
+                                 bind_base_port=base + 2000, tlog_dir=tmp_path / f"runs-{hold}", max_wall_s=120.0,
+                                 agent_args=() if hold else ("--no-lockstep-hold",))
+    plain, held = runs[False], runs[True]
+    assert plain.steps == held.steps == 40 and plain.lockstep_timeouts == held.lockstep_timeouts == 0
+    assert plain.metrics == held.metrics
+    assert [v["pos_ned_m"] for v in plain.final_vehicles] == [v["pos_ned_m"] for v in held.final_vehicles]
+    assert all(rep["steps_held"] == 0 for rep in plain.agents)
+    # 10 periods a mission step: the hold answers 8 of them after every decision but the last
+    assert all(rep["steps_held"] >= 8 * 38 for rep in held.agents)
+    assert sum(c["lockstep_holds"] for c in held.sim.counters) >= 3 * 38

@@ -120,3 +120,48 @@ def test_lockstep_runs_with_the_same_seed_give_the_same_tlog_positions(tmp_path)
     track = np.array(first["vehicle-1.tlog"])
     assert track[:, 3].min() < -1.0                                   # took off
     assert np.hypot(track[-1, 4], track[-1, 5]) == pytest.approx(3.0, rel=0.15)
+
+
+def _serve_until(sim: Simulator, ready: bool = True, timeout_s: float = 2.0) -> None:
+    deadline = time.perf_counter() + timeout_s
+    while sim.all_ready() != ready and time.perf_counter() < deadline:
+        sim.service(0.02)
+
+
+def test_a_hold_answers_the_steps_it_covers_until_the_vehicle_status_changes():
+    from hgam_fly.link.px4 import ARM_DISARM_FORCE, MAV_CMD_COMPONENT_ARM_DISARM
+    from hgam_fly.sim.fleet import Fleet
+
+    base = free_base_port(1)
+    cfg = SimConfig(realtime=False, base_port=base, bind_base_port=base + 2000)   # 20 ms steps
+    with Simulator(Fleet(1), cfg) as sim, VehicleLink(base) as a:
+        ep = sim.endpoints[0]
+        sim.start()                                      # step 0 announced
+        _wait_step(a, 0)
+        a.lockstep_done(0, hold_until_step=3)
+        _serve_until(sim)
+        for _ in range(3):                               # steps 1..3: held, nobody answers
+            sim.tick()
+            assert sim.all_ready()
+        sim.tick()                                       # step 4: waited for again
+        assert not sim.all_ready()
+        # a hold longer than half of COM_OF_LOSS_T (1 s: 25 steps) is cut there
+        a.lockstep_done(4, hold_until_step=1000)
+        _serve_until(sim)
+        assert ep.lockstep_hold_until == 4 + 25
+        sim.tick()
+        assert sim.all_ready()
+        # the vehicle's status changes (armed): the hold ends at the next step
+        assert sim.fleet.command_long(0, MAV_CMD_COMPONENT_ARM_DISARM,
+                                      (1.0, float(ARM_DISARM_FORCE), 0.0, 0.0, 0.0, 0.0, 0.0)) == 0
+        sim.tick()
+        assert not sim.all_ready() and ep.lockstep_hold_until == -1
+        # a setpoint answers step 6 and the clock goes on; the hold sent after it covers step 7
+        a.set_velocity_ned(0.0, 0.0, 0.0)
+        _serve_until(sim)
+        sim.tick()
+        assert not sim.all_ready()
+        a.lockstep_done(6, hold_until_step=9)
+        _serve_until(sim)
+        assert sim.all_ready() and ep.lockstep_hold_until == 9
+        assert ep.counters.lockstep_holds == 3
