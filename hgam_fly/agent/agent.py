@@ -66,7 +66,7 @@ from hgam_fly.dynamics.airframe import load_airframe, load_world_scale
 from hgam_fly.errors import HgamFlyError, LinkError, LinkTimeoutError
 from hgam_fly.jsonio import write_json
 from hgam_fly.link.client import FRAME_LOCAL_NED, VehicleLink
-from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN
+from hgam_fly.link.px4 import MAV_MODE_FLAG_SAFETY_ARMED, PX4_AUTO_SUB, PX4_MAIN
 from hgam_fly.mission.payload import MISSION_STEP_MESSAGES
 from hgam_fly.profile import load_profile
 from hgam_fly.registry import default_policy, policy_profile
@@ -79,6 +79,11 @@ PHASES = ("connect", "healthy", "armed", "takeoff", "streaming", "offboard", "mi
 _CONNECT, _HEALTHY, _ARMED, _TAKEOFF, _STREAMING, _OFFBOARD, _MISSION, _ENDED = PHASES
 log = logging.getLogger(__name__)
 STREAM_BEFORE_OFFBOARD_S = 0.3    # vehicle seconds of setpoints before asking for OFFBOARD (PX4 wants a stream)
+
+
+def _status_of(heartbeat: Any) -> tuple[int, int]:
+    """(armed flag, custom mode) of a HEARTBEAT: what a lockstep hold lasts through."""
+    return int(heartbeat.base_mode) & MAV_MODE_FLAG_SAFETY_ARMED, int(heartbeat.custom_mode)
 
 
 class AgentError(HgamFlyError):
@@ -274,6 +279,7 @@ class Agent:
         self._v_cmd = np.zeros(2)
         self._lockstep_step = -1                  # the lockstep step being answered
         self._hb: Any = None
+        self._held: tuple[int, tuple[int, int]] | None = None   # (step, status) a hold was sent at
         self._sys_status: Any = None
         self._rx_wall = time.monotonic()
         self._pos_rx_wall = math.nan
@@ -375,6 +381,7 @@ class Agent:
             if hold > step:
                 self.link.lockstep_done(step, hold)
                 self._answered = hold          # the steps up to it are answered by the hold
+                self._held = (step, _status_of(self._hb))
                 self.report.steps_held += hold - step
             self._collector.idle()
 
@@ -383,7 +390,8 @@ class Agent:
         mission, with the vehicle pushing every mission step, each period until the next step only
         sends the same setpoint again; the hold ends two periods before that step can arrive (the
         agent then answers one period as usual and decides at the next)."""
-        if not self.config.lockstep_hold or self.phase != _MISSION or not self.report.steps_pushed:
+        if not self.config.lockstep_hold or self.phase != _MISSION or not self.report.steps_pushed \
+                or self._hb is None:
             return 0
         lock = self.link.latest.get("HGAM_LOCKSTEP")
         period_s = lock.period_us / 1e6 if lock is not None else 0.0
@@ -429,6 +437,10 @@ class Agent:
                 self._lockstep_pending = (int(msg.step), msg.time_usec / 1e6)
         elif kind == "HEARTBEAT":
             self._hb = msg
+            if self._held is not None and _status_of(msg) != self._held[1]:
+                # armed or mode changed: the simulator ends the hold, so answer the steps again
+                self._answered = min(self._answered, self._held[0])
+                self._held = None
         elif kind == "SYS_STATUS":
             self._sys_status = msg
         elif kind == "LOCAL_POSITION_NED":

@@ -21,8 +21,9 @@ can speak (the hgam dialect's HGAM_LOCKSTEP, id 43103):
    so a client that streams one setpoint per step needs no custom message at all.
    A client whose setpoints stand unchanged for the next steps may say so in its answer
    (``hold_until_step`` > ``k``) and send nothing until then: the clock does not wait for it
-   through that step (at most half of COM_OF_LOSS_T ahead), unless the vehicle's arming state,
-   mode or failsafe changes first. The flying agent holds between decisions, so 8 of every 10
+   through that step (at most half of COM_OF_LOSS_T ahead), unless the vehicle's arming state
+   or mode changes first (the HEARTBEAT sent with that step tells the client, which then answers
+   again). The flying agent holds between decisions, so 8 of every 10
    periods of a mission step need no answer; the vehicle flies the same setpoint either way, so
    the trajectories are the same.
 3. When every vehicle is done the simulator steps the physics by ``period_s`` and goes to 1

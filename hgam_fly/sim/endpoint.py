@@ -406,7 +406,7 @@ class VehicleEndpoint:
         self.lockstep_ready = False
         self.lockstep_on_setpoint = True
         # a client's hold (HGAM_LOCKSTEP.hold_until_step): done through that step unless the
-        # vehicle's status changes; -1: none
+        # vehicle's arming state or mode changes; -1: none
         self.lockstep_hold_until = -1
         self._hold_status: tuple | None = None
         # the client said goodbye, or was silent through a whole lockstep timeout: not waited for
@@ -662,10 +662,12 @@ class VehicleEndpoint:
         self.lockstep_step = step
         self.lockstep_ready = False
         if self.lockstep_hold_until >= step:
-            if self.fleet.status_key(self.index) == self._hold_status:
+            if self.fleet.status_key(self.index)[:3] == self._hold_status:
                 self.lockstep_ready = True      # held: the client's setpoint stands through this step
             else:
-                self.lockstep_hold_until = -1   # armed, mode or failsafe changed: wait for the client again
+                # armed or mode changed (the HEARTBEAT sent with this step tells the client, which
+                # ends its hold too): wait for the client again
+                self.lockstep_hold_until = -1
         self.send_lockstep_beacon(period_s)
 
     def send_lockstep_beacon(self, period_s: float) -> None:
@@ -1205,7 +1207,8 @@ class VehicleEndpoint:
     def _take_hold(self, step: int, until: int) -> bool:
         """A client done with ``step`` whose setpoints stand through ``until``: not waited for
         until then, at most half of COM_OF_LOSS_T after ``step`` (the vehicle keeps offboard
-        without new setpoints that long), and only while the vehicle's status stays as it is now.
+        without new setpoints that long), and only while its arming state and mode (what its
+        HEARTBEAT shows) stay as they are now.
         Returns whether the hold was taken."""
         self.lockstep_hold_until = -1
         if not hasattr(self.fleet, "status_key") or not self._beacon_period_s > 0:
@@ -1214,6 +1217,6 @@ class VehicleEndpoint:
         if loss_s is None or not loss_s > 0:
             return False
         self.lockstep_hold_until = min(until, step + int(0.5 * loss_s / self._beacon_period_s))
-        self._hold_status = self.fleet.status_key(self.index)
+        self._hold_status = self.fleet.status_key(self.index)[:3]
         self.counters.lockstep_holds += 1
         return self.lockstep_hold_until >= self.lockstep_step

@@ -208,3 +208,19 @@ def test_holding_the_setpoint_between_decisions_flies_the_same_mission(tmp_path)
     # 10 periods a mission step: the hold answers 8 of them after every decision but the last
     assert all(rep["steps_held"] >= 8 * 38 for rep in held.agents)
     assert sum(c["lockstep_holds"] for c in held.sim.counters) >= 3 * 38
+
+
+def test_an_agent_ends_its_hold_when_the_heartbeat_shows_another_arming_state_or_mode():
+    """The simulator ends a hold when the vehicle's arming state or mode changes; the agent sees
+    the same change in the HEARTBEAT sent with that step and answers the steps again."""
+    from hgam_fly.link.dialect import load_dialect
+
+    m = load_dialect()
+    agent = Agent(AgentConfig(index=0, profile="paper-2m1c", policy="greedy", lockstep=True))
+    offboard = m.MAVLink_heartbeat_message(2, 12, 128 | 1, 6 << 16, 4, 3)      # armed, OFFBOARD
+    agent._on_message(offboard)
+    agent._held, agent._answered = (10, (128, 6 << 16)), 18
+    agent._on_message(offboard)                                                 # the same: still held
+    assert agent._answered == 18 and agent._held is not None
+    agent._on_message(m.MAVLink_heartbeat_message(2, 12, 128 | 1, (4 << 16) | (3 << 24), 4, 3))   # Hold
+    assert agent._answered == 10 and agent._held is None

@@ -102,7 +102,7 @@
       <field type="uint32_t" name="period_us" units="us">Length of one step (the control period).</field>
       <field type="uint8_t" name="target_system">Vehicle to client: 0. Client to vehicle: the vehicle's system id.</field>
       <extensions/>
-      <field type="uint32_t" name="hold_until_step">Client to vehicle: the setpoints this client sent stand unchanged through this later step, and it sends nothing before then, so the simulator need not wait for it until that step (it waits again at once if the vehicle's arming state, mode or failsafe changes). 0: no hold. Vehicle to client: 0.</field>
+      <field type="uint32_t" name="hold_until_step">Client to vehicle: the setpoints this client sent stand unchanged through this later step, and it sends nothing before then, so the simulator need not wait for it until that step (it waits again at once if the vehicle's arming state or mode changes, which its HEARTBEAT shows). 0: no hold. Vehicle to client: 0.</field>
     </message>
     <message id="43104" name="HGAM_TEAM_STEP">
       <description>One team member's record of one mission step, sent over the team link between companion computers: where it was when the step ended and how far it flew during it. Every member's shadow mission world steps on the same records, so that the worlds agree; each record carries the sender's digest of its world, so that members detect when they do not. Step 0 from the team's leader (flag START) starts the mission for every member.</description>
