@@ -105,6 +105,7 @@ class BatchedEnv:
         # source over its compiled helpers. The same numbers, and seconds less to compile on a
         # first run: that world resets once, and its rules cost tens of microseconds a step either way.
         self.light_compile = light_compile
+        self._rules_one = step_world_rules.py_func if light_compile else step_world_rules
         self.world = World(profile)
         self.specs = self.world.specs
         self.motion = make_motion(motion, profile)
@@ -170,8 +171,7 @@ class BatchedEnv:
             out.reward[envs] = 0.0
             out.terms[envs] = 0.0
             if len(envs) == 1:     # one world (the mission world): no loop kernel to compile
-                rules = step_world_rules.py_func if self.light_compile else step_world_rules
-                rules(s, int(envs[0]), prev, moved, self.world.rules, out, self.scratch)
+                self._rules_one(s, int(envs[0]), prev, moved, self.world.rules, out, self.scratch)
             else:
                 step_worlds_rules(s, prev, moved, self.world.rules, envs, out, self.scratch)
         out = self.out

@@ -1199,7 +1199,7 @@ class VehicleEndpoint:
         if msg.step >= self.lockstep_step >= 0:
             self.lockstep_ready = True
         until = int(getattr(msg, "hold_until_step", 0))
-        if until > msg.step and self._take_hold(int(msg.step), until) and until >= self.lockstep_step >= 0:
+        if until > msg.step and self._take_hold(int(msg.step), until):
             # A client answers a step with its setpoint, then with the hold: when the setpoint
             # alone let the clock go on, the hold comes during the next step, which it covers.
             self.lockstep_ready = True
@@ -1209,7 +1209,7 @@ class VehicleEndpoint:
         until then, at most half of COM_OF_LOSS_T after ``step`` (the vehicle keeps offboard
         without new setpoints that long), and only while its arming state and mode (what its
         HEARTBEAT shows) stay as they are now.
-        Returns whether the hold was taken."""
+        Returns whether the hold was taken and covers the step announced now."""
         self.lockstep_hold_until = -1
         if not hasattr(self.fleet, "status_key") or not self._beacon_period_s > 0:
             return False
@@ -1219,4 +1219,4 @@ class VehicleEndpoint:
         self.lockstep_hold_until = min(until, step + int(0.5 * loss_s / self._beacon_period_s))
         self._hold_status = self.fleet.status_key(self.index)[:3]
         self.counters.lockstep_holds += 1
-        return self.lockstep_hold_until >= self.lockstep_step
+        return self.lockstep_hold_until >= self.lockstep_step >= 0
