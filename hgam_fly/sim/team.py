@@ -22,7 +22,9 @@ on. ``relay_latency_s`` / ``relay_jitter_s`` / ``relay_loss`` set the team relay
 
 Whatever happens (an agent failing to start, an exception, Ctrl-C), the ``finally`` stops the
 clock, asks each agent to stop (SIGTERM: Hold, Land, exit), kills any that do not exit within
-``stop_timeout_s`` and waits for every child: no process is left behind.
+``stop_timeout_s`` and waits for every child: no process is left behind. At the mission's end
+the agents first have :data:`END_GRACE_S` to see the last step and exit by themselves, the
+vehicles answering their Hold and Land.
 
 Everything a run leaves goes to ``tlog_dir/<stamp>/``: ``vehicle-<sysid>.tlog``,
 ``agent-<i>.log`` (its stderr), ``agent-<i>.json`` (its report: decisions, safety
@@ -53,6 +55,7 @@ from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulato
 
 FLY_PERIOD_S = 0.05   # lockstep control period: setpoints at 20 Hz of vehicle time (MAVSDK's rate), 10 per mission step
 AGENT_WAIT_NOTE_S = 2.0   # say why the start-up waits once the agents take longer than this
+END_GRACE_S = 5.0   # at the mission's end, how long the agents have to exit by themselves before SIGTERM
 WARM_TIMEOUT_S = 300.0   # the vehicles' kernels compile in ~10 s on a quiet 2-core machine
 
 
@@ -116,6 +119,15 @@ def _stop_children(procs: list[subprocess.Popen | ForkedAgent], timeout_s: float
         except subprocess.TimeoutExpired:   # pragma: no cover - a process that survives SIGKILL
             pass
     return [proc.returncode for proc in procs]
+
+
+def _let_agents_end(sim: Simulator, procs: list[subprocess.Popen | ForkedAgent], grace_s: float) -> None:
+    """At the mission's end, up to ``grace_s`` for the agents to exit by themselves (each sees the
+    last step, commands Hold and Land, writes its report): the vehicles, their clock stopped, still
+    answer commands meanwhile, as a paused SITL does."""
+    deadline = time.monotonic() + grace_s
+    while any(proc.poll() is None for proc in procs) and time.monotonic() < deadline:
+        sim.service(0.02)
 
 
 def _wait_ready(procs: list[subprocess.Popen | ForkedAgent], logs: list[Path], timeout_s: float,
@@ -272,6 +284,7 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 progress(sim)
                 next_progress = time.perf_counter() + progress_every_s
         flight_wall = time.perf_counter() - t_fly
+        _let_agents_end(sim, procs, END_GRACE_S)
     finally:
         gc.unfreeze()
         if sim is not None:

@@ -181,6 +181,9 @@ def test_hgam_fly_sim_front_door_flies_a_short_mission_with_the_default_policy(t
     run_dir = Path(episode["run_dir"])
     metrics = json.loads((run_dir / "metrics.json").read_text(), parse_constant=_refuse)
     assert [a["policy"] for a in metrics["agents"]] == ["hgam"] * 3
+    # each agent saw the last step and ended by itself, its vehicle answering Hold and Land
+    assert [a["exit_reason"] for a in metrics["agents"]] == ["mission ended"] * 3
+    assert [v["mode"] for v in metrics["final_vehicles"]] == ["AUTO.LAND"] * 3
     assert (run_dir / "trajectory.png").is_file()
     assert len(list(run_dir.glob("*.tlog"))) == 3
 
