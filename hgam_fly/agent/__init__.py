@@ -17,7 +17,7 @@ __all__ = ["Agent", "AgentConfig", "AgentError", "AgentReport", "Perception"]
 
 def __getattr__(name: str):
     # Loaded on first use: ``hgam-fly``'s parser and the team runner import this package for a
-    # few names, and the agent itself (filterpy with scipy.stats, CasADi) costs ~1.5 s to import.
+    # few names, and the agent itself (CasADi, numba's kernels) takes a second to import.
     if name in ("Agent", "AgentConfig", "AgentError", "AgentReport"):
         from hgam_fly.agent import agent
 

@@ -22,7 +22,7 @@ from hgam_fly.argtypes import fraction, nonneg_float, nonneg_int, positive_float
 from hgam_fly.jsonio import dumps
 from hgam_fly.link.team import DEFAULT_TEAM_LINK
 
-if TYPE_CHECKING:   # the agent (filterpy, CasADi, numba kernels) is imported when one runs, not to parse
+if TYPE_CHECKING:   # the agent (CasADi, numba kernels) is imported when one runs, not to parse
     from hgam_fly.agent.agent import AgentConfig
 
 READY = "ready:"

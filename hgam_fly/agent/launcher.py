@@ -7,7 +7,7 @@ Every agent is its own OS process either way, running ``python -m hgam_fly.agent
 ``main``. What differs is the start-up:
 
 - ``spawn``: a fresh interpreter per agent. Each imports numpy, numba, pydantic, pymavlink's
-  dialect, filterpy (which imports scipy.stats) and CasADi, and sets numba up on its first call:
+  dialect and CasADi, and sets numba up on its first call:
   ~2-3 s of CPU per agent, three agents sharing two cores before a mission can start.
 - ``fork`` (the default where the OS has fork): one fork server per process
   (:mod:`hgam_fly.agent.forkserver`, a fresh interpreter started once with

@@ -5,10 +5,10 @@ predicted to "now".
     tracker.update(j=1, t_s=12.3, pos=(4.0, 5.0), vel=(0.2, 0.0))    # an HGAM_TEAM_STATE arrived
     pos, vel = tracker.predict(now_s=12.8)                            # (U, 2) each, at 12.8 s
 
-One :class:`filterpy.kalman.KalmanFilter` per team mate, state ``[x, y, vx, vy]`` in the
-mission frame (x east, y north; mission units and units per second), the time of its newest
-report beside it. A report (``HGAM_TEAM_STATE``: the mate's own position and velocity estimate,
-sampled at ``t_s`` on the team's clock) is the measurement, ``H = I``:
+One :class:`CvFilter` per team mate, state ``[x, y, vx, vy]`` in the mission frame (x east,
+y north; mission units and units per second), the time of its newest report beside it. A report
+(``HGAM_TEAM_STATE``: the mate's own position and velocity estimate, sampled at ``t_s`` on the
+team's clock) is the measurement, ``H = I``:
 
 - the first report of a mate starts its filter at the report (covariance ``R``);
 - a newer report: predict across the gap ``dt`` with ``F = [[I, dt I], [0, I]]`` and the
@@ -32,8 +32,36 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise
-from filterpy.kalman import KalmanFilter
+
+
+class CvFilter:
+    """A Kalman filter with a 4-state ``x`` (4, 1), covariance ``P`` (4, 4), reports of the whole
+    state (``H = I``) with noise ``R`` (4, 4). The arithmetic is :class:`filterpy.kalman.KalmanFilter`'s,
+    operation for operation (a test compares the two bit for bit), without its bookkeeping:
+    a report arrives every control period from every mate, and the generic filter's copies cost
+    four times the arithmetic."""
+
+    __slots__ = ("x", "P", "R", "_i")
+
+    def __init__(self, z: np.ndarray, r: np.ndarray):
+        self.x = z.reshape(4, 1).copy()
+        self.P = r.copy()
+        self.R = r.copy()
+        self._i = np.eye(4)
+
+    def predict(self, F: np.ndarray, Q: np.ndarray) -> None:  # noqa: N803 - the filter's own letters
+        """``x = F x``, ``P = F P F' + Q``."""
+        self.x = np.dot(F, self.x)
+        self.P = np.dot(np.dot(F, self.P), F.T) + Q
+
+    def update(self, z: np.ndarray) -> None:
+        """Fold in the report ``z`` (4, 1): the gain from ``S = P + R``, the covariance in Joseph form."""
+        y = z - np.dot(self._i, self.x)
+        pht = np.dot(self.P, self._i)
+        k = np.dot(pht, np.linalg.inv(np.dot(self._i, pht) + self.R))
+        self.x = self.x + np.dot(k, y)
+        i_kh = self._i - np.dot(k, self._i)
+        self.P = np.dot(np.dot(i_kh, self.P), i_kh.T) + np.dot(np.dot(k, self.R), k.T)
 
 
 def cv_transition(dt_s: float) -> np.ndarray:
@@ -46,8 +74,10 @@ def cv_transition(dt_s: float) -> np.ndarray:
 def cv_process_noise(dt_s: float, accel_std: float) -> np.ndarray:
     """(4, 4) continuous white-noise-acceleration covariance over ``dt_s`` for ``[x, y, vx, vy]``
     (per axis ``[[dt^3/3, dt^2/2], [dt^2/2, dt]] * accel_std^2``, ``accel_std^2`` per second)."""
-    q = Q_continuous_white_noise(dim=2, dt=dt_s, spectral_density=accel_std**2, block_size=2, order_by_dim=False)
-    return np.asarray(q, dtype=np.float64)
+    q = np.zeros((4, 4))
+    for (a, b), v in {(0, 0): dt_s**3 / 3.0, (0, 1): dt_s**2 / 2.0, (1, 0): dt_s**2 / 2.0, (1, 1): dt_s}.items():
+        q[2 * a, 2 * b] = q[2 * a + 1, 2 * b + 1] = v      # the same for x and y, rows [x, y, vx, vy]
+    return q * accel_std**2
 
 
 class NeighbourTracker:
@@ -67,7 +97,7 @@ class NeighbourTracker:
         self.accel_std = float(accel_std)
         self.max_predict_s = float(max_predict_s)
         self.r = np.diag([pos_std**2, pos_std**2, vel_std**2, vel_std**2])
-        self.filters: list[KalmanFilter | None] = [None] * self.n_uav
+        self.filters: list[CvFilter | None] = [None] * self.n_uav
         self.time_s = np.full(self.n_uav, -math.inf)
         self.known = np.zeros(self.n_uav, bool)
         self.updates = np.zeros(self.n_uav, np.int64)
@@ -79,14 +109,6 @@ class NeighbourTracker:
         self._fq_dt = math.nan                     # the gap the cached F and Q are for
         self._f = self._q = np.eye(4)
 
-    def _new_filter(self, z: np.ndarray) -> KalmanFilter:
-        kf = KalmanFilter(dim_x=4, dim_z=4)
-        kf.x = z.reshape(4, 1).copy()
-        kf.P = self.r.copy()
-        kf.R = self.r.copy()
-        kf.H = np.eye(4)
-        return kf
-
     def update(self, j: int, t_s: float, pos: tuple[float, float] | np.ndarray,
                vel: tuple[float, float] | np.ndarray) -> bool:
         """Fold in mate ``j``'s report sampled at ``t_s``. Returns False (and counts it in
@@ -96,7 +118,7 @@ class NeighbourTracker:
             return False
         kf = self.filters[j]
         if kf is None:
-            self.filters[j] = self._new_filter(z)
+            self.filters[j] = CvFilter(z, self.r)
         elif t_s <= self.time_s[j]:
             self.stale += 1
             return False

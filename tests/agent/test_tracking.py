@@ -92,3 +92,28 @@ def test_perception_predicts_a_mate_whose_reports_were_lost_and_ignores_a_late_o
     per.observe(now_s=0.6)
     np.testing.assert_allclose(per.pred_pos[1], (4.12, 5.06), atol=1e-9)
     assert per.tracker.stale == 1 and per.mates_pos[1].tolist() == [4.02, 5.01]
+
+
+def test_the_filter_does_filterpys_arithmetic_bit_for_bit():
+    # the reference implementation (a test dependency): the same reports, the same bits
+    from filterpy.common import Q_continuous_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    from hgam_fly.agent.tracking import CvFilter, cv_transition
+
+    rng = np.random.default_rng(7)
+    r = np.diag([0.005**2, 0.005**2, 0.01**2, 0.01**2])
+    z0 = rng.normal(size=4)
+    ref = KalmanFilter(dim_x=4, dim_z=4)
+    ref.x, ref.P, ref.R, ref.H = z0.reshape(4, 1).copy(), r.copy(), r.copy(), np.eye(4)
+    ours = CvFilter(z0, r)
+    for dt in rng.uniform(0.01, 0.5, size=200):
+        q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=0.15**2, block_size=2, order_by_dim=False)
+        np.testing.assert_array_equal(cv_process_noise(dt, 0.15), q)
+        z = rng.normal(size=(4, 1))
+        ref.predict(F=cv_transition(dt), Q=q)
+        ref.update(z)
+        ours.predict(cv_transition(dt), cv_process_noise(dt, 0.15))
+        ours.update(z)
+        np.testing.assert_array_equal(ours.x, ref.x)
+        np.testing.assert_array_equal(ours.P, ref.P)
