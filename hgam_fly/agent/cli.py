@@ -14,6 +14,7 @@ autopilot, the mission world in shadow mode inside it (:mod:`hgam_fly.agent.fly`
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -170,11 +171,25 @@ def cmd_fly(args: argparse.Namespace) -> int:
     return 0 if report.exit_reason == "mission ended" else 1
 
 
+def _yield_to_the_simulator() -> None:
+    """In lockstep the simulator's clock waits for the agents and they for it: what counts is
+    throughput, not how soon a woken agent runs. Linux's SCHED_BATCH keeps an agent woken by
+    telemetry from taking the simulator's core mid-step (a UDP wake-up is a "sync" one, which
+    puts the reader on the sender's core), telemetry it needs only at its next decision. A whole
+    mission runs ~15% faster on two cores (``hgam-fly bench sim``). Elsewhere: nothing changes."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
+
+
 def cmd_agent(args: argparse.Namespace) -> int:
     """Run one agent until its mission ends; prints the report as JSON. 0 when the mission ended
     normally, 1 otherwise (link lost, interrupted, left the mission)."""
     from hgam_fly.agent.agent import Agent
 
+    if args.lockstep:
+        _yield_to_the_simulator()
     agent = Agent(config_from_args(args))
     agent.open()
     # the team runner waits for this line before it starts the simulator's clock

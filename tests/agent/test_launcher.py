@@ -52,3 +52,19 @@ def test_the_launch_mode_follows_the_interpreter():
     assert AgentLauncher(python="/some/other/python").mode == "spawn"
     with pytest.raises(ValueError, match="fork' or 'spawn"):
         AgentLauncher("thread")
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="SCHED_BATCH is Linux's")
+@pytest.mark.parametrize("lockstep", [True, False])
+def test_a_lockstep_agent_runs_as_a_batch_job_and_a_real_time_one_does_not(tmp_path, lockstep):
+    launcher = AgentLauncher("fork")
+    log = tmp_path / "agent.log"
+    port = free_base_port(1)
+    proc = launcher.start(["--connect", f"udpin://127.0.0.1:{port}", "--link-timeout", "60",
+                           *(["--lockstep"] if lockstep else [])], log)
+    try:
+        _wait_ready(log, proc)
+        assert (os.sched_getscheduler(proc.pid) == os.SCHED_BATCH) == lockstep
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(30.0)
