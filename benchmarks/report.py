@@ -135,7 +135,13 @@ def claim_sim(d):
                  + (f"; the mission protocol refused {mission['uploads_refused']:,} uploads and ignored "
                     f"{mission['items_ignored']:,} items, and a valid upload right after "
                     f"{'was held' if fz.get('mission_upload_ok') else 'FAILED'}" if mission else "")])
-    return table(["figure", "measured"], rows), "the PX4-like vehicles behind their MAVLink endpoints."
+    caption = "the PX4-like vehicles behind their MAVLink endpoints."
+    host = d.get("host")
+    if host is not None:
+        caption += (f" The host's speed meanwhile: a fixed {host['reference_iterations']:,}-iteration Python loop "
+                    f"took {host['reference_ms_before']:.0f} ms before and {host['reference_ms_after']:.0f} ms "
+                    "after (on this shared host it moves by up to 2x within minutes, and the figures with it).")
+    return table(["figure", "measured"], rows), caption
 
 
 def claim_env(d):

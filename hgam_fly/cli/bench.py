@@ -129,6 +129,7 @@ def cmd_bench_team(args: argparse.Namespace) -> int:
 
 def cmd_bench_sim(args: argparse.Namespace) -> int:
     from hgam_fly.bench.link_bench import format_link_bench, run_link_bench
+    from hgam_fly.bench.host import REFERENCE_ITERATIONS, python_reference_ms
     from hgam_fly.bench.sim_bench import format_sim_bench, run_fleet_bench, step_response
     from hgam_fly.errors import SimConfigError
     from hgam_fly.sim.runner import MAX_VEHICLES
@@ -138,15 +139,20 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
                              f"station's, so at most {MAX_VEHICLES} vehicles fly; give --vehicles {MAX_VEHICLES} "
                              "or fewer.")
 
+    host_before = python_reference_ms()
     fleet = run_fleet_bench(n_vehicles=args.vehicles, seconds=args.seconds)
     step = step_response()
     out.print(format_sim_bench(fleet, step))
     link = run_link_bench(fuzz_frames=args.fuzz_frames, lockstep_steps=args.lockstep_steps,
                           realtime_s=args.realtime_s, n_vehicles=args.vehicles, mission=not args.no_mission)
     out.print(format_link_bench(link))
+    host = {"reference_ms_before": host_before, "reference_ms_after": python_reference_ms(),
+            "reference_iterations": REFERENCE_ITERATIONS}
+    out.print(f"host: the fixed Python loop took {host['reference_ms_before']:.0f} ms before, "
+              f"{host['reference_ms_after']:.0f} ms after (the figures above scale with it)")
     if args.json:
         save_json(args.json, {"fleet": fleet, "step_response": {k: v for k, v in step.items()
-                                                                 if not hasattr(v, "tolist")}, **link})
+                                                                 if not hasattr(v, "tolist")}, **link, "host": host})
     return 0
 
 
