@@ -284,7 +284,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 progress(sim)
                 next_progress = time.perf_counter() + progress_every_s
         flight_wall = time.perf_counter() - t_fly
-        _let_agents_end(sim, procs, END_GRACE_S)
+        if mission.episode_done:      # (not a wall-time limit: the agents would fly on)
+            _let_agents_end(sim, procs, END_GRACE_S)
     finally:
         gc.unfreeze()
         if sim is not None:
