@@ -39,8 +39,9 @@ filter's predictions), not the velocity measured at the instant; a multirotor's 
 its setpoint, so the two differ while it turns or ramps.
 
 :meth:`Perception.observe` calls :func:`hgam_fly.world.observation.encode_muav` /
-``encode_cuav`` unchanged, on arrays of the same dtypes and shapes as the batched env passes, so
-an observation from telemetry equals the env's for the same state (``tests/agent``).
+``encode_cuav`` unchanged (compiled for the profile's layout only), on arrays of the same dtypes
+and shapes as the batched env passes, so an observation from telemetry equals the env's for the
+same state (``tests/agent``).
 """
 
 from __future__ import annotations
@@ -57,8 +58,8 @@ from hgam_fly.dynamics.airframe import WorldScale, load_airframe
 from hgam_fly.mission.payload import LaserScan, MissionPayload
 from hgam_fly.profile import Profile
 from hgam_fly.world.observation import (
-    encode_cuav,
-    encode_muav,
+    CUAV_ENCODERS,
+    MUAV_ENCODERS,
     graph_shape,
     mark_visited,
     obs_params,
@@ -139,6 +140,8 @@ class Perception:
             raise ValueError(f"UAV index {index} is out of range for team {profile.team} (0..{self.n_uav - 1}).")
         self.role = "muav" if self.index < self.n_muav else "cuav"
         self.params = obs_params(profile)
+        layout = profile.observation.layout
+        self._encode_muav, self._encode_cuav = MUAV_ENCODERS[layout], CUAV_ENCODERS[layout]
         self.spec = observation_specs(profile)[self.role]
         self.unit_m = float(scale.unit_m)
         self.step_s = float(scale.step_s)
@@ -387,13 +390,13 @@ class Perception:
         team_pos = pred[: self.n_muav]
         self._mates_chg[: self.n_muav] = self.team_energy[:, 1] / p.battery_max
         if self.role == "muav":
-            encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
+            self._encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
                         self.t, self.energy,
                         pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
                         self.mates_ok, self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f,
                         self._scratch_i)
         else:
-            encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
+            self._encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
                         self.t,
                         pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
                         self.mates_ok, np.ascontiguousarray(team_pos), self.team_energy, self.team_ok, self.visited,

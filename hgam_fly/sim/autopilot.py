@@ -6,12 +6,13 @@ sih-quad) costs a few microseconds instead of a hundred numpy calls on three-ele
 
 - :func:`autopilot_tick`: land detector and disarming, failsafes (offboard loss, geofence, low
   battery), navigation (takeoff done, the phases of Return), then the controller setpoints;
-- :func:`enter_hold`, :func:`enter_land`, :func:`enter_return`: the mode entries, which the tick's
-  failsafes and the fleet's commands share;
+- :func:`enter_hold`, :func:`enter_land`, :func:`enter_return`: one vehicle's mode entries, which
+  the tick's failsafes and the fleet's commands share (each takes the vehicle index, then only the
+  arrays it needs, named as in :data:`STATE_FIELDS`);
 - :func:`write_setpoints`: the controller setpoints of every vehicle from its mode.
 
-Every kernel takes the fleet's arrays in the order of :data:`STATE_FIELDS` (the fleet keeps them
-as one tuple, ``Fleet._state``, and splats it): vehicle axis first, V vehicles. Parameters are
+The fleet-wide kernels take the fleet's arrays in the order of :data:`STATE_FIELDS` (the fleet
+keeps them as one tuple, ``Fleet._state``, and splats it): vehicle axis first, V vehicles. Parameters are
 read from the fleet's ``params`` (V, P) matrix through ``cols`` (len(:data:`AUTOPILOT_PARAMS`),)
 int64, the matrix column of each parameter this module reads. Every vehicle's logic reads and
 writes only its own rows (team mates never see each other here), so one vehicle after the other
@@ -20,7 +21,9 @@ is the same as all at once; a test flies a vehicle alone and in a team and compa
 
 from __future__ import annotations
 
+import inspect
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -120,7 +123,7 @@ def _inside(n, e, d, fence) -> bool:
 
 # --- mode entries ------------------------------------------------------------------------------------
 @njit(cache=True)
-def _enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, target, target_yaw):
+def enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, target, target_yaw):
     """Hold (AUTO.LOITER) at the stopping point, or where it is when landed."""
     main_mode[i], sub_mode[i] = AUTO, LOITER
     stop_n, stop_e, stop_d = _stopping_point(i, params, cols, pos, vel)
@@ -132,7 +135,7 @@ def _enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, tar
 
 
 @njit(cache=True)
-def _enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw):
+def enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw):
     """Land straight down from where it is."""
     main_mode[i], sub_mode[i] = AUTO, LAND
     land_ne[i, 0], land_ne[i, 1] = pos[i, 0], pos[i, 1]
@@ -140,7 +143,7 @@ def _enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw):
 
 
 @njit(cache=True)
-def _enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, sub_mode, home, target, target_yaw,
+def enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, sub_mode, home, target, target_yaw,
                   rtl_phase):
     """Return: climb to RTL_RETURN_ALT above home (or keep a higher altitude, below the fence's ceiling)."""
     main_mode[i], sub_mode[i] = AUTO, RTL
@@ -201,37 +204,6 @@ def _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, su
 
 # --- kernels over vehicles ---------------------------------------------------------------------------
 @njit(cache=True)
-def enter_hold(idx, params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed, main_mode,
-               sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level, gf_breached,
-               ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp, yawrate_sp,
-               vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
-    """Vehicles ``idx`` (K,) int64 enter Hold."""
-    for i in idx:
-        _enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, target, target_yaw)
-
-
-@njit(cache=True)
-def enter_land(idx, params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed, main_mode,
-               sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level, gf_breached,
-               ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp, yawrate_sp,
-               vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
-    """Vehicles ``idx`` (K,) int64 enter Land."""
-    for i in idx:
-        _enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw)
-
-
-@njit(cache=True)
-def enter_return(idx, params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed, main_mode,
-                 sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level, gf_breached,
-                 ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp, yawrate_sp,
-                 vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
-    """Vehicles ``idx`` (K,) int64 enter Return."""
-    for i in idx:
-        _enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, sub_mode, home, target, target_yaw,
-                      rtl_phase)
-
-
-@njit(cache=True)
 def write_setpoints(params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed, main_mode,
                     sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level,
                     gf_breached, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp,
@@ -266,7 +238,7 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
         # failsafes
         airborne = armed[i] and not landed[i]
         if main_mode[i] == OFFBOARD and time_s - ob_time[i] > params[i, cols[P_COM_OF_LOSS_T]]:
-            _enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, target, target_yaw)
+            enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, target, target_yaw)
             failsafe_code[i] = FS_OFFBOARD
         if has_fence:
             # predictive: on each new breach of the stopping point
@@ -278,16 +250,16 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
             if new and action != 0:
                 failsafe_code[i] = FS_GEOFENCE
                 if action == 2:
-                    _enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, target, target_yaw)
+                    enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, target, target_yaw)
                     m = emu[E_GEOFENCE_MARGIN_M]
                     target[i, 0] = _minimum(_maximum(target[i, 0], fence[0] + m), fence[1] - m)
                     target[i, 1] = _minimum(_maximum(target[i, 1], fence[2] + m), fence[3] - m)
                     target[i, 2] = _maximum(target[i, 2], fence[4] + m)
                 elif action == 3:
-                    _enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, sub_mode, home, target,
+                    enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, sub_mode, home, target,
                                   target_yaw, rtl_phase)
                 elif action == 5:
-                    _enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw)
+                    enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw)
         # low battery: at BAT_CRIT_THR and BAT_EMERGEN_THR, once per level
         q = soc[i]
         if q <= params[i, cols[P_BAT_EMERGEN_THR]]:
@@ -304,9 +276,9 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
             to_land = not landing and ((act == 3 and level == 3) or act == 2)
             to_rtl = (not landing and act == 3 and level == 2 and not _in_mode(i, main_mode, sub_mode, AUTO, RTL))
             if to_land:
-                _enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw)
+                enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw)
             if to_rtl:
-                _enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, sub_mode, home, target,
+                enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, sub_mode, home, target,
                               target_yaw, rtl_phase)
             if to_land or to_rtl:
                 failsafe_code[i] = FS_BATTERY
@@ -328,6 +300,15 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
         _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
                              land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
                              yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed)
+
+
+def state_args(kernel: Any) -> tuple[str, ...]:
+    """The :data:`STATE_FIELDS` a one-vehicle kernel takes after the vehicle index, in its order."""
+    names = tuple(inspect.signature(kernel.py_func).parameters)[1:]
+    unknown = [n for n in names if n not in STATE_FIELDS]
+    if unknown:
+        raise TypeError(f"{kernel.__name__} takes {unknown}, which are not fleet state fields (STATE_FIELDS).")
+    return names
 
 
 def state_cols(col: dict[str, int]) -> np.ndarray:

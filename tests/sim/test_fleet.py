@@ -444,6 +444,8 @@ def test_same_commands_give_bit_identical_flights():
 def test_the_autopilot_kernels_take_the_fleet_state_in_one_order():
     import inspect
 
+    from numba import njit
+
     from hgam_fly.sim import autopilot
 
     def params(kernel) -> tuple[str, ...]:
@@ -452,9 +454,16 @@ def test_the_autopilot_kernels_take_the_fleet_state_in_one_order():
     # the fleet splats its state tuple into every kernel: a name out of place would wire the wrong array
     assert params(autopilot.autopilot_tick) == ("time_s", *autopilot.STATE_FIELDS)
     assert params(autopilot.write_setpoints) == autopilot.STATE_FIELDS
+    fleet = Fleet(2)
+    assert len(fleet._state) == len(autopilot.STATE_FIELDS)
+    # a one-vehicle entry takes the index, then fleet arrays by name: the fleet wires each by its name
     for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return):
-        assert params(entry) == ("idx", *autopilot.STATE_FIELDS)
-    assert len(Fleet(2)._state) == len(autopilot.STATE_FIELDS)
+        names = params(entry)
+        assert names[0] == "i" and set(names[1:]) <= set(autopilot.STATE_FIELDS)
+        wired = fleet._entry_args[entry]
+        assert all(a is fleet._state[autopilot.STATE_FIELDS.index(n)] for a, n in zip(wired, names[1:], strict=True))
+    with pytest.raises(TypeError, match="not fleet state fields"):
+        autopilot.state_args(njit(lambda i, speed: None))
 
 
 def test_a_vehicle_flies_the_same_alone_as_in_a_team():
