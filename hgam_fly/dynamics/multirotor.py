@@ -201,17 +201,17 @@ class MultirotorBodies:
         self.voltage_v[:] = b.cells * (b.v_empty_cell_v + (b.v_charged_cell_v - b.v_empty_cell_v) * self.soc)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wrap_pi(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _pos_to_vel(p_sp: float, v_sp: float, p: float, kp: float) -> float:
     # PX4: velocity setpoint = feed-forward + P * position error; NaN where the axis is free.
     if math.isfinite(p_sp):
@@ -219,7 +219,7 @@ def _pos_to_vel(p_sp: float, v_sp: float, p: float, kp: float) -> float:
     return v_sp
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rate_step(w: float, w_sp: float, k: float, dw_max: float) -> float:
     return w + _clip((w_sp - w) * k, -dw_max, dw_max)
 
