@@ -7,12 +7,14 @@ sih-quad) costs a few microseconds instead of a hundred numpy calls on three-ele
 - :func:`autopilot_tick`: land detector and disarming, failsafes (offboard loss, geofence, low
   battery), navigation (takeoff done, the phases of Return), then the controller setpoints;
 - :func:`enter_hold`, :func:`enter_land`, :func:`enter_return`: one vehicle's mode entries, which
-  the tick's failsafes and the fleet's commands share (each takes the vehicle index, then only the
-  arrays it needs, named as in :data:`STATE_FIELDS`);
-- :func:`write_setpoints`: the controller setpoints of every vehicle from its mode.
+  the tick's failsafes and the fleet's commands share;
+- :func:`write_setpoints`: one vehicle's controller setpoints from its mode.
 
-The fleet-wide kernels take the fleet's arrays in the order of :data:`STATE_FIELDS` (the fleet
-keeps them as one tuple, ``Fleet._state``, and splats it): vehicle axis first, V vehicles. Parameters are
+:func:`autopilot_tick` takes the fleet's arrays in the order of :data:`STATE_FIELDS` (the fleet
+keeps them as one tuple, ``Fleet._state``, and splats it): vehicle axis first, V vehicles. The
+one-vehicle kernels take the vehicle's index, then only the arrays they use, named as in
+:data:`STATE_FIELDS` (:func:`state_args`; a 42-array signature costs half a second of compile
+per kernel on a first run). Parameters are
 read from the fleet's ``params`` (V, P) matrix through ``cols`` (len(:data:`AUTOPILOT_PARAMS`),)
 int64, the matrix column of each parameter this module reads. Every vehicle's logic reads and
 writes only its own rows (team mates never see each other here), so one vehicle after the other
@@ -156,7 +158,7 @@ def enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, su
 
 
 @njit(cache=True)
-def _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
+def write_setpoints(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
                          land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
                          yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
     nan = math.nan
@@ -203,18 +205,6 @@ def _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, su
 
 
 # --- kernels over vehicles ---------------------------------------------------------------------------
-@njit(cache=True)
-def write_setpoints(params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed, main_mode,
-                    sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level,
-                    gf_breached, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp,
-                    yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
-    """Every vehicle's controller setpoints from its mode (positions NaN where not controlled)."""
-    for i in range(pos.shape[0]):
-        _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
-                             land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
-                             yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed)
-
-
 @njit(cache=True)
 def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed,
                    main_mode, sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level,
@@ -297,7 +287,7 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
                 rtl_phase[i] = RTL_LAND
                 land_ne[i, 0], land_ne[i, 1] = home[i, 0], home[i, 1]
 
-        _write_setpoints_one(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
+        write_setpoints(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
                              land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
                              yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed)
 

@@ -183,10 +183,10 @@ class Fleet:
             "motors_on": b.motors_on, "idle": b.idle, "mis_nav": self._mis_nav, "mis_speed": self._mis_speed,
         }
         self._state = tuple(named[name] for name in STATE_FIELDS)
-        # one vehicle's mode entries take only the arrays they name (a 42-array signature costs
-        # a second of compile per kernel on a first run, and a command enters one vehicle)
-        self._entry_args = {entry: tuple(named[name] for name in autopilot.state_args(entry))
-                            for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return)}
+        # the one-vehicle kernels take only the arrays they name (autopilot.state_args)
+        self._kernel_args = {entry: tuple(named[name] for name in autopilot.state_args(entry))
+                            for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return,
+                                          autopilot.write_setpoints)}
         self.navigator = Navigator(self)
         self._place(start_ned_m)
         self.set_wind(wind)
@@ -524,16 +524,18 @@ class Fleet:
         autopilot.autopilot_tick(self._k * self._h, *self._state)
 
     def _write_setpoints(self) -> None:
-        autopilot.write_setpoints(*self._state)
+        """Every vehicle's controller setpoints from its mode (after a command, as the tick does)."""
+        self._each(autopilot.write_setpoints, self._all)
 
     # --- mode entry (idx: int array of vehicles) ------------------------------------------------
-    def _enter(self, entry: Callable[..., None], idx: np.ndarray) -> None:
-        args = self._entry_args[entry]
+    def _each(self, kernel: Callable[..., None], idx: np.ndarray) -> None:
+        """A one-vehicle kernel of :mod:`hgam_fly.sim.autopilot` for each vehicle of ``idx``."""
+        args = self._kernel_args[kernel]
         for i in np.asarray(idx, np.int64).reshape(-1).tolist():
-            entry(i, *args)
+            kernel(i, *args)
 
     def _enter_hold(self, idx: np.ndarray) -> None:
-        self._enter(autopilot.enter_hold, idx)
+        self._each(autopilot.enter_hold, idx)
 
     def _enter_takeoff(self, idx: np.ndarray, height_m: np.ndarray, yaw_rad: np.ndarray) -> None:
         b = self.bodies
@@ -544,10 +546,10 @@ class Fleet:
         self._target_yaw[idx] = np.where(np.isfinite(yaw_rad), yaw_rad, b.att[idx, 2])
 
     def _enter_land(self, idx: np.ndarray) -> None:
-        self._enter(autopilot.enter_land, idx)
+        self._each(autopilot.enter_land, idx)
 
     def _enter_return(self, idx: np.ndarray) -> None:
-        self._enter(autopilot.enter_return, idx)
+        self._each(autopilot.enter_return, idx)
 
     # --- commands -------------------------------------------------------------------------------
     def _cmd_arm(self, i: int, p: list[float]) -> int:

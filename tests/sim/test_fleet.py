@@ -453,14 +453,13 @@ def test_the_autopilot_kernels_take_the_fleet_state_in_one_order():
 
     # the fleet splats its state tuple into every kernel: a name out of place would wire the wrong array
     assert params(autopilot.autopilot_tick) == ("time_s", *autopilot.STATE_FIELDS)
-    assert params(autopilot.write_setpoints) == autopilot.STATE_FIELDS
     fleet = Fleet(2)
     assert len(fleet._state) == len(autopilot.STATE_FIELDS)
-    # a one-vehicle entry takes the index, then fleet arrays by name: the fleet wires each by its name
-    for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return):
+    # a one-vehicle kernel takes the index, then fleet arrays by name: the fleet wires each by its name
+    for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return, autopilot.write_setpoints):
         names = params(entry)
         assert names[0] == "i" and set(names[1:]) <= set(autopilot.STATE_FIELDS)
-        wired = fleet._entry_args[entry]
+        wired = fleet._kernel_args[entry]
         assert all(a is fleet._state[autopilot.STATE_FIELDS.index(n)] for a, n in zip(wired, names[1:], strict=True))
     with pytest.raises(TypeError, match="not fleet state fields"):
         autopilot.state_args(njit(lambda i, speed: None))
