@@ -389,18 +389,17 @@ class Perception:
         self._step_velocities()
         team_pos = pred[: self.n_muav]
         self._mates_chg[: self.n_muav] = self.team_energy[:, 1] / p.battery_max
+        own_vel = self._pred_vel[self.index]
         if self.role == "muav":
-            self._encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
-                        self.t, self.energy,
-                        pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
-                        self.mates_ok, self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f,
-                        self._scratch_i)
+            self._encode_muav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, own_vel, self.t,
+                              self.energy, pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
+                              self.mates_ok, self.poi_pos, self.poi_data, self.poi_ok, self.visited, self._scratch_f,
+                              self._scratch_i)
         else:
-            self._encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, self._pred_vel[self.index],
-                        self.t,
-                        pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
-                        self.mates_ok, np.ascontiguousarray(team_pos), self.team_energy, self.team_ok, self.visited,
-                        self._scratch_f, self._scratch_i)
+            self._encode_cuav(self.obs, self.graph, self.graph_mask, p, self.laser, self.pos, own_vel, self.t,
+                              pred, self._pred_vel, self.mates_batt, self._mates_chg, self.mates_role,
+                              self.mates_ok, np.ascontiguousarray(team_pos), self.team_energy, self.team_ok,
+                              self.visited, self._scratch_f, self._scratch_i)
         return self.obs, self.graph, self.graph_mask
 
     def _step_velocities(self) -> None:

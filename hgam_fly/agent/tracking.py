@@ -41,7 +41,7 @@ class CvFilter:
     a report arrives every control period from every mate, and the generic filter's copies cost
     four times the arithmetic."""
 
-    __slots__ = ("x", "P", "R", "_i")
+    __slots__ = ("P", "R", "_i", "x")
 
     def __init__(self, z: np.ndarray, r: np.ndarray):
         self.x = z.reshape(4, 1).copy()
@@ -49,7 +49,7 @@ class CvFilter:
         self.R = r.copy()
         self._i = np.eye(4)
 
-    def predict(self, F: np.ndarray, Q: np.ndarray) -> None:  # noqa: N803 - the filter's own letters
+    def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
         """``x = F x``, ``P = F P F' + Q``."""
         self.x = np.dot(F, self.x)
         self.P = np.dot(np.dot(F, self.P), F.T) + Q

@@ -128,8 +128,8 @@ def cmd_bench_team(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_sim(args: argparse.Namespace) -> int:
-    from hgam_fly.bench.link_bench import format_link_bench, run_link_bench
     from hgam_fly.bench.host import REFERENCE_ITERATIONS, python_reference_ms
+    from hgam_fly.bench.link_bench import format_link_bench, run_link_bench
     from hgam_fly.bench.sim_bench import format_sim_bench, run_fleet_bench, step_response
     from hgam_fly.errors import SimConfigError
     from hgam_fly.sim.runner import MAX_VEHICLES

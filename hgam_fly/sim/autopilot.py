@@ -288,8 +288,8 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
                 land_ne[i, 0], land_ne[i, 1] = home[i, 0], home[i, 1]
 
         write_setpoints(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
-                             land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
-                             yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed)
+                        land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
+                        yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed)
 
 
 def state_args(kernel: Any) -> tuple[str, ...]:

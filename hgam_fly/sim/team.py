@@ -236,7 +236,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             Perception(mission.profile, mission.n_muav, mission.scale).observe()
         if "--no-safety" not in agent_args and not cached("hgam_fly.safety.cbf", "_fill_rows"):
             # and the agents' safety filter, the fork server's last kernels
-            from hgam_fly.safety.cbf import mission_safety_params, warm_up as warm_safety
+            from hgam_fly.safety.cbf import mission_safety_params
+            from hgam_fly.safety.cbf import warm_up as warm_safety
 
             warm_safety(mission_safety_params(mission.profile, mission.scale.unit_m, mission.scale.step_s,
                                               float(load_airframe(airframe).autopilot.MPC_ACC_HOR)))
