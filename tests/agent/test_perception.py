@@ -87,7 +87,12 @@ def _fly_and_perceive(profile, seed: int = 1, steps: int = 4):
     return mission, perceptions
 
 
-def test_perception_from_mavlink_equals_the_worlds_observation(profile):
+@pytest.mark.parametrize("layout", ["slots", "set"])
+def test_perception_from_mavlink_equals_the_worlds_observation(layout):
+    # the agent's encoder is compiled for its layout alone, the world's chooses at run time
+    from hgam_fly.profile import load_profile
+
+    profile = load_profile("paper-2m1c", layout=layout)
     mission, perceptions = _fly_and_perceive(profile)
     out = mission.env.out
     specs = observation_specs(profile)
