@@ -361,8 +361,9 @@ def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, othe
 
 def _muav_encoder(layout: int):
     """:func:`encode_muav` for ``layout``: :data:`ANY_LAYOUT` chooses by ``p.node_set`` at run
-    time (the batched env); :data:`SLOTS` or :data:`SET` compiles only that layout's code, since
-    numba drops a branch on a constant (what one flying agent needs, half the compile)."""
+    time (the batched env); :data:`SLOTS` or :data:`SET` compiles only that layout's neighbour
+    code, since numba drops a branch on a constant (a flying agent needs one layout: a first run
+    compiles a second less)."""
 
     @njit(cache=True)
     def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
