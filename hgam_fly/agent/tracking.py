@@ -36,18 +36,17 @@ import numpy as np
 
 class CvFilter:
     """A Kalman filter with a 4-state ``x`` (4, 1), covariance ``P`` (4, 4), reports of the whole
-    state (``H = I``) with noise ``R`` (4, 4). The arithmetic is :class:`filterpy.kalman.KalmanFilter`'s,
-    operation for operation (a test compares the two bit for bit), without its bookkeeping:
-    a report arrives every control period from every mate, and the generic filter's copies cost
-    four times the arithmetic."""
+    state (``H = I``) with noise ``R`` (4, 4). The arithmetic is :class:`filterpy.kalman.KalmanFilter`'s
+    less its products with ``H = I``, which are exact (a test compares the two bit for bit), and
+    without its bookkeeping: a report arrives every control period from every mate, and the
+    generic filter's copies cost four times the arithmetic."""
 
-    __slots__ = ("P", "R", "_i", "x")
+    __slots__ = ("P", "R", "x")
 
     def __init__(self, z: np.ndarray, r: np.ndarray):
         self.x = z.reshape(4, 1).copy()
         self.P = r.copy()
         self.R = r.copy()
-        self._i = np.eye(4)
 
     def predict(self, F: np.ndarray, Q: np.ndarray) -> None:
         """``x = F x``, ``P = F P F' + Q``."""
@@ -56,12 +55,13 @@ class CvFilter:
 
     def update(self, z: np.ndarray) -> None:
         """Fold in the report ``z`` (4, 1): the gain from ``S = P + R``, the covariance in Joseph form."""
-        y = z - np.dot(self._i, self.x)
-        pht = np.dot(self.P, self._i)
-        k = np.dot(pht, np.linalg.inv(np.dot(self._i, pht) + self.R))
-        self.x = self.x + np.dot(k, y)
-        i_kh = self._i - np.dot(k, self._i)
+        k = np.dot(self.P, np.linalg.inv(self.P + self.R))
+        self.x = self.x + np.dot(k, z - self.x)
+        i_kh = _EYE4 - k
         self.P = np.dot(np.dot(i_kh, self.P), i_kh.T) + np.dot(np.dot(k, self.R), k.T)
+
+
+_EYE4 = np.eye(4)
 
 
 def cv_transition(dt_s: float) -> np.ndarray:
@@ -74,9 +74,8 @@ def cv_transition(dt_s: float) -> np.ndarray:
 def cv_process_noise(dt_s: float, accel_std: float) -> np.ndarray:
     """(4, 4) continuous white-noise-acceleration covariance over ``dt_s`` for ``[x, y, vx, vy]``
     (per axis ``[[dt^3/3, dt^2/2], [dt^2/2, dt]] * accel_std^2``, ``accel_std^2`` per second)."""
-    q = np.zeros((4, 4))
-    for (a, b), v in {(0, 0): dt_s**3 / 3.0, (0, 1): dt_s**2 / 2.0, (1, 0): dt_s**2 / 2.0, (1, 1): dt_s}.items():
-        q[2 * a, 2 * b] = q[2 * a + 1, 2 * b + 1] = v      # the same for x and y, rows [x, y, vx, vy]
+    pp, pv, vv = dt_s**3 / 3.0, dt_s**2 / 2.0, dt_s
+    q = np.array([[pp, 0.0, pv, 0.0], [0.0, pp, 0.0, pv], [pv, 0.0, vv, 0.0], [0.0, pv, 0.0, vv]])
     return q * accel_std**2
 
 

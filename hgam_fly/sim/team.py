@@ -226,8 +226,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             from hgam_fly.baselines.shield import warm_up as warm_shield
 
             warm_shield(load_profile(profile))
-        mission = MissionWorld(profile, seed, world=world,
-                               on_station_m=float(load_airframe(airframe).autopilot.NAV_MC_ALT_RAD))
+        autopilot = load_airframe(airframe).autopilot
+        mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
         if mission.n_cuav and not cached("hgam_fly.world.observation", "encode_cuav"):
             # the CUAV's encoder, which the fork server compiles last (the longest chain of a first
             # run), compiled here while this process waits for the vehicles' kernels
@@ -240,7 +240,7 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             from hgam_fly.safety.cbf import warm_up as warm_safety
 
             warm_safety(mission_safety_params(mission.profile, mission.scale.unit_m, mission.scale.step_s,
-                                              float(load_airframe(airframe).autopilot.MPC_ACC_HOR)))
+                                              float(autopilot.MPC_ACC_HOR)))
         if warmer is not None:
             try:
                 warmer.wait(WARM_TIMEOUT_S)
