@@ -57,10 +57,11 @@ keyword arrays).
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import sys
-from contextlib import contextmanager
+from contextlib import contextmanager, redirect_stdout
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -245,18 +246,22 @@ def _check_solution(a, lb, ub, v, tol, kind_of_row):
 
 @contextmanager
 def _quiet_stdout():
-    """qpOASES prints a licence banner on construction; keep it out of our output."""
+    """qpOASES prints a licence banner on construction; keep it out of our output. CasADi prints
+    through Python's ``sys.stdout`` (which buffers it until exit when stdout is a pipe or a file),
+    its plugins' C code to file descriptor 1: both are pointed away meanwhile."""
     try:
         fd = sys.stdout.fileno()
     except (AttributeError, OSError, ValueError):
-        yield
+        with redirect_stdout(io.StringIO()):
+            yield
         return
     sys.stdout.flush()
     saved = os.dup(fd)
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, fd)
-        yield
+        with redirect_stdout(io.StringIO()):
+            yield
     finally:
         os.dup2(saved, fd)
         os.close(devnull)

@@ -184,3 +184,11 @@ def test_random_commands_never_reach_an_obstacle_or_a_wall(lagged):
             pos = pos + vel / sub
             worst = min(worst, clearance(pos[0], pos[1], cyl, cyl_on, box, box_on, 8.0, 8.0))
     assert worst > 0.2
+
+
+
+def test_building_the_solver_prints_nothing(capsys):
+    """CasADi prints qpOASES's licence banner into whatever ``sys.stdout`` is at the time (a
+    console's live display holds it and shows it at the end of a run): none of it may get out."""
+    SafetyFilter(params())
+    assert capsys.readouterr().out == ""
