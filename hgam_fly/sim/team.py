@@ -188,7 +188,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     wall0 = time.perf_counter()
     launcher = AgentLauncher(launch, python)
     launcher.prepare()           # the fork server loads the agent's modules while the world is built
-    team = load_profile(profile).team
+    prof = load_profile(profile)
+    team = prof.team
     n = team.size
     kills = dict(kill_at_step or {})
     for i in kills:
@@ -199,7 +200,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         period_s = FLY_PERIOD_S
     relay = {k: v for k, v in (("relay_latency_s", relay_latency_s), ("relay_jitter_s", relay_jitter_s),
                                ("relay_loss", relay_loss)) if v is not None}
-    origin = load_world_scale(world).origin
+    scale = load_world_scale(world)
+    origin = scale.origin
     cfg = SimConfig(realtime=not lockstep, period_s=period_s, seed=seed, base_port=base_port,
                     bind_base_port=bind_base_port, tlog_dir=run_dir, lockstep_timeout_s=lockstep_timeout_s,
                     geo_origin_deg=(origin.lat_deg, origin.lon_deg), **relay)
@@ -225,8 +227,16 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             # lightest: the fork server, which has the most to compile, then loads it from the cache
             from hgam_fly.baselines.shield import warm_up as warm_shield
 
-            warm_shield(load_profile(profile))
+            warm_shield(prof)
         autopilot = load_airframe(airframe).autopilot
+        if "--no-safety" not in agent_args and not cached("hgam_fly.safety.cbf", "_fill_rows"):
+            # and the agents' safety filter, the fork server's last kernels: early enough here
+            # that the fork server finds them in the cache (two compiles of one kernel waste a core)
+            from hgam_fly.safety.cbf import mission_safety_params
+            from hgam_fly.safety.cbf import warm_up as warm_safety
+
+            warm_safety(mission_safety_params(prof, scale.unit_m, scale.step_s,
+                                              float(autopilot.MPC_ACC_HOR)))
         mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
         if mission.n_cuav and not cached("hgam_fly.world.observation", "encode_cuav"):
             # the CUAV's encoder, which the fork server compiles last (the longest chain of a first
@@ -234,13 +244,6 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             from hgam_fly.agent.perception import Perception
 
             Perception(mission.profile, mission.n_muav, mission.scale).observe()
-        if "--no-safety" not in agent_args and not cached("hgam_fly.safety.cbf", "_fill_rows"):
-            # and the agents' safety filter, the fork server's last kernels
-            from hgam_fly.safety.cbf import mission_safety_params
-            from hgam_fly.safety.cbf import warm_up as warm_safety
-
-            warm_safety(mission_safety_params(mission.profile, mission.scale.unit_m, mission.scale.step_s,
-                                              float(autopilot.MPC_ACC_HOR)))
         if warmer is not None:
             try:
                 warmer.wait(WARM_TIMEOUT_S)

@@ -235,14 +235,15 @@ def obs_params(profile: Profile) -> ObsParams:
 
 
 @njit(cache=True)
-def _write_common(out, p, o_laser, o_pos, o_vel, o_time, laser, pos, vel, t):
+def _write_common(out, view_range, width, height, step_length, max_steps, o_laser, o_pos, o_vel, o_time, laser,
+                  pos, vel, t):
     for k in range(laser.shape[0]):
-        out[o_laser + k] = laser[k] / p.view_range
-    out[o_pos] = pos[0] / p.width
-    out[o_pos + 1] = pos[1] / p.height
-    out[o_vel] = vel[0] / p.step_length
-    out[o_vel + 1] = vel[1] / p.step_length
-    out[o_time] = t / p.max_steps
+        out[o_laser + k] = laser[k] / view_range
+    out[o_pos] = pos[0] / width
+    out[o_pos + 1] = pos[1] / height
+    out[o_vel] = vel[0] / step_length
+    out[o_vel + 1] = vel[1] / step_length
+    out[o_time] = t / max_steps
 
 
 @njit(cache=True)
@@ -266,14 +267,14 @@ def mark_visited(visited, pos, ok, width, height):
 
 
 @njit(cache=True)
-def _write_neighbour(out, at, p, pos, o_pos, o_vel, o_batt, o_role):
+def _write_neighbour(out, at, view_range, step_length, pos, o_pos, o_vel, o_batt, o_role):
     dx = o_pos[0] - pos[0]
     dy = o_pos[1] - pos[1]
-    out[at] = dx / p.view_range
-    out[at + 1] = dy / p.view_range
-    out[at + 2] = math.sqrt(dx * dx + dy * dy) / p.view_range
-    out[at + 3] = o_vel[0] / p.step_length
-    out[at + 4] = o_vel[1] / p.step_length
+    out[at] = dx / view_range
+    out[at + 1] = dy / view_range
+    out[at + 2] = math.sqrt(dx * dx + dy * dy) / view_range
+    out[at + 3] = o_vel[0] / step_length
+    out[at + 4] = o_vel[1] / step_length
     out[at + 5] = o_batt
     out[at + 6] = 1.0 if o_role == 0 else 0.0
     out[at + 7] = 1.0 if o_role == 1 else 0.0
@@ -345,7 +346,8 @@ def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, othe
             out[base + f] = 0.0
         if s < k and dist[order[s]] < math.inf:
             j = order[s]
-            _write_neighbour(out, base, p, pos, others_pos[j], others_vel[j], others_batt[j], others_role[j])
+            _write_neighbour(out, base, p.view_range, p.step_length, pos, others_pos[j], others_vel[j],
+                             others_batt[j], others_role[j])
     graph[:, :] = 0.0
     graph_mask[:] = False
     for s in range(k):
@@ -355,8 +357,8 @@ def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, othe
         slot = others_role[j]
         if not graph_mask[slot]:
             graph_mask[slot] = True
-            _write_neighbour(graph[slot], np.int64(0), p, pos, others_pos[j], others_vel[j], others_batt[j],
-                             others_role[j])
+            _write_neighbour(graph[slot], np.int64(0), p.view_range, p.step_length, pos, others_pos[j],
+                             others_vel[j], others_batt[j], others_role[j])
 
 
 def _muav_encoder(layout: int):
@@ -377,7 +379,8 @@ def _muav_encoder(layout: int):
         ``scratch_f`` / ``scratch_i``: float and int work arrays of at least
         ``max(K, poi_slots + 1)`` entries (:func:`scratch_size`), so the hot path allocates nothing.
         """
-        _write_common(out, p, p.m_laser, p.m_pos, p.m_vel, p.m_time, laser, pos, vel, t)
+        _write_common(out, p.view_range, p.width, p.height, p.step_length, p.max_steps, p.m_laser, p.m_pos,
+                      p.m_vel, p.m_time, laser, pos, vel, t)
         out[p.m_energy] = energy[0] / p.battery_max
         out[p.m_energy + 1] = energy[1] / p.battery_max
         out[p.m_energy + 2] = energy[2] / p.battery_max
@@ -463,7 +466,8 @@ def _cuav_encoder(layout: int):
         the team block of the slots layout. In the set layout the team link's MUAVs are nodes, from
         ``others_*`` (``others_chg`` (K,): charged energy over battery_max).
         """
-        _write_common(out, p, p.c_laser, p.c_pos, p.c_vel, p.c_time, laser, pos, vel, t)
+        _write_common(out, p.view_range, p.width, p.height, p.step_length, p.max_steps, p.c_laser, p.c_pos,
+                      p.c_vel, p.c_time, laser, pos, vel, t)
         out[p.c_role] = 0.0
         out[p.c_role + 1] = 1.0
         _write_coverage(out, p.c_cov, visited)
@@ -473,24 +477,24 @@ def _cuav_encoder(layout: int):
         else:
             _neighbours(out, p.c_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
                         others_role, others_ok, scratch_f, scratch_i)
-            _team_block(out, p, pos, team_pos, team_energy, team_ok)
+            _team_block(out, p.c_team, p.battery_max, p.diag, pos, team_pos, team_energy, team_ok)
 
     return encode_cuav
 
 
 @njit(cache=True)
-def _team_block(out, p, pos, team_pos, team_energy, team_ok):
-    """The slots layout's team block of a CUAV: every MUAV's energy and offset."""
+def _team_block(out, at, battery_max, diag, pos, team_pos, team_energy, team_ok):
+    """The slots layout's team block of a CUAV (at ``out[at]``): every MUAV's energy and offset."""
     for m in range(team_pos.shape[0]):
-        base = p.c_team + m * N_TEAM
+        base = at + m * N_TEAM
         if team_ok[m]:
             dx = team_pos[m, 0] - pos[0]
             dy = team_pos[m, 1] - pos[1]
-            out[base] = team_energy[m, 0] / p.battery_max
-            out[base + 1] = team_energy[m, 1] / p.battery_max
-            out[base + 2] = dx / p.diag
-            out[base + 3] = dy / p.diag
-            out[base + 4] = math.sqrt(dx * dx + dy * dy) / p.diag
+            out[base] = team_energy[m, 0] / battery_max
+            out[base + 1] = team_energy[m, 1] / battery_max
+            out[base + 2] = dx / diag
+            out[base + 3] = dy / diag
+            out[base + 4] = math.sqrt(dx * dx + dy * dy) / diag
             out[base + 5] = 1.0
         else:
             for f in range(N_TEAM):
