@@ -6,11 +6,15 @@
 
     cached("hgam_fly.sim.autopilot", "autopilot_tick")   # is this kernel in the disk cache?
 
+    with collector_paused():            # a process that compiles: one garbage collection at the end
+        warm_up()
+
 Nothing is printed when nothing compiles, so a run with a warm cache looks as it always did.
 """
 
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 import threading
@@ -28,6 +32,24 @@ def cached(module: str, kernel: str) -> bool:
         return os.path.exists(dispatcher._cache._cache_file._index_path)
     except Exception:       # no cache (cache=False, an unusual numba): say cold, the caller warms up
         return False
+
+
+@contextmanager
+def collector_paused() -> Iterator[None]:
+    """Python's garbage collector off inside the block, and one full collection after it.
+
+    Numba's compiler leaves cyclic garbage by the hundred thousand objects; the collector, left on,
+    walks the growing heap again and again (about a tenth of a compile's CPU time). One collection
+    at the end costs a third of that, for some 50 MB held meanwhile. Nested blocks collect once,
+    at the outermost end; a collector that was off stays off."""
+    was_on = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_on:
+            gc.enable()
+            gc.collect()
 
 
 @contextmanager

@@ -12,6 +12,7 @@ from __future__ import annotations
 import hgam_fly.agent.__main__  # noqa: F401  (the agent's entry point and everything it imports)
 from hgam_fly.agent.agent import Agent, AgentConfig
 from hgam_fly.agent.policy import load_agent_policy
+from hgam_fly.compiling import collector_paused
 
 
 def _warm_up_role(index: int) -> None:
@@ -41,6 +42,7 @@ def _warm_up() -> None:
 
 
 try:
-    _warm_up()
+    with collector_paused():
+        _warm_up()
 except Exception:
     pass

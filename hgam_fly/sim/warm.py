@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 
+from hgam_fly.compiling import collector_paused
 from hgam_fly.link.px4 import ARM_DISARM_FORCE, MAV_CMD_COMPONENT_ARM_DISARM
 from hgam_fly.sim.fleet import Fleet
 
@@ -18,10 +19,11 @@ from hgam_fly.sim.fleet import Fleet
 def warm(airframe: str = "sih-quad") -> None:
     """A one-vehicle fleet stepped and armed: that compiles (or loads) the kernels of a fleet's
     start-up and flight."""
-    fleet = Fleet(1, airframe=airframe)
-    fleet.step(0.02)
-    fleet.command_long(0, MAV_CMD_COMPONENT_ARM_DISARM, (1.0, float(ARM_DISARM_FORCE), 0.0, 0.0, 0.0, 0.0, 0.0))
-    fleet.step(0.02)
+    with collector_paused():
+        fleet = Fleet(1, airframe=airframe)
+        fleet.step(0.02)
+        fleet.command_long(0, MAV_CMD_COMPONENT_ARM_DISARM, (1.0, float(ARM_DISARM_FORCE), 0.0, 0.0, 0.0, 0.0, 0.0))
+        fleet.step(0.02)
 
 
 if __name__ == "__main__":
