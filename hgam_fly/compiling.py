@@ -9,6 +9,9 @@
     with collector_paused():            # a process that compiles: one garbage collection at the end
         warm_up()
 
+    with compiling_once("encoders"):    # processes that would compile the same kernels: one does
+        Perception(...).observe()
+
 Nothing is printed when nothing compiles, so a run with a warm cache looks as it always did.
 """
 
@@ -17,6 +20,7 @@ from __future__ import annotations
 import gc
 import importlib
 import os
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -32,6 +36,29 @@ def cached(module: str, kernel: str) -> bool:
         return os.path.exists(dispatcher._cache._cache_file._index_path)
     except Exception:       # no cache (cache=False, an unusual numba): say cold, the caller warms up
         return False
+
+
+@contextmanager
+def compiling_once(name: str) -> Iterator[None]:
+    """Across processes, one at a time inside blocks of the same ``name`` (an exclusive lock on a
+    file in the temporary folder, released when the block ends or its process dies).
+
+    On a first run several processes warm up at once, and two that reach the same kernels would
+    each compile them, a core's time lost. With the block around a warm-up, the second waits for
+    the first and then loads its kernels from numba's disk cache; with a warm cache the lock is
+    free and costs microseconds. No lock (a plain block) where the platform has no ``fcntl``."""
+    try:
+        import fcntl
+    except ImportError:             # (Windows) every process compiles what it needs
+        yield
+        return
+    path = os.path.join(tempfile.gettempdir(), f"hgam-fly-compiling-{name}-{os.getuid()}.lock")
+    with open(path, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 @contextmanager

@@ -1,10 +1,14 @@
-"""The compile helpers: the collector paused while kernels compile, one collection after."""
+"""The compile helpers: the collector paused while kernels compile, one collection after; blocks
+that one process at a time enters."""
 
 from __future__ import annotations
 
 import gc
+import os
+import threading
+import time
 
-from hgam_fly.compiling import collector_paused
+from hgam_fly.compiling import collector_paused, compiling_once
 
 
 class _Cycle:
@@ -36,3 +40,32 @@ def test_nested_blocks_collect_at_the_outermost_end_and_an_off_collector_stays_o
         assert not gc.isenabled()
     finally:
         gc.enable()
+
+
+def _enter_together(names: list[str], hold_s: float = 0.2) -> list[tuple[int, str]]:
+    """Threads that each open the lock file themselves (as processes do) and hold a block."""
+    events: list[tuple[int, str]] = []
+    start = threading.Barrier(len(names))
+
+    def worker(k: int, name: str) -> None:
+        start.wait()
+        with compiling_once(name):
+            events.append((k, "in"))
+            time.sleep(hold_s)
+            events.append((k, "out"))
+
+    threads = [threading.Thread(target=worker, args=(k, n)) for k, n in enumerate(names)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(10.0)
+    return events
+
+
+def test_blocks_of_one_name_run_one_at_a_time_and_other_names_do_not_wait():
+    name = f"test-{os.getpid()}"
+    one = _enter_together([name, name])
+    assert [e[1] for e in one] == ["in", "out", "in", "out"]
+    assert one[0][0] == one[1][0] != one[2][0] == one[3][0]
+    two = _enter_together([f"{name}-a", f"{name}-b"])
+    assert [e[1] for e in two] == ["in", "in", "out", "out"]

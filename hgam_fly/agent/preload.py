@@ -12,15 +12,17 @@ from __future__ import annotations
 import hgam_fly.agent.__main__  # noqa: F401  (the agent's entry point and everything it imports)
 from hgam_fly.agent.agent import Agent, AgentConfig
 from hgam_fly.agent.policy import load_agent_policy
-from hgam_fly.compiling import collector_paused
+from hgam_fly.compiling import collector_paused, compiling_once
 
 
 def _warm_up_role(index: int) -> None:
     """One UAV's hot path, as :meth:`Agent.open` and the first decisions run it: its role's
     encoder, greedy's and the shipped HGAM's action, and the safety filter's QP rows with mates."""
     agent = Agent(AgentConfig(index=index, profile="paper-2m1c", policy="greedy", lockstep=True))
-    obs, graph, mask = agent.perception.observe()
-    agent.policy.act(obs.copy(), graph.copy(), mask.copy())
+    with compiling_once("encoders"):
+        obs, graph, mask = agent.perception.observe()
+    with compiling_once("shield"):
+        agent.policy.act(obs.copy(), graph.copy(), mask.copy())
     try:
         load_agent_policy("hgam", agent.profile, index).act(obs.copy(), graph.copy(), mask.copy())
     except Exception:
@@ -30,7 +32,8 @@ def _warm_up_role(index: int) -> None:
     if safety is not None:
         from hgam_fly.safety.cbf import warm_up
 
-        warm_up(safety.p)
+        with compiling_once("safety-filter"):
+            warm_up(safety.p)
 
 
 def _warm_up() -> None:

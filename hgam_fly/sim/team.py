@@ -47,7 +47,7 @@ from pathlib import Path
 
 from hgam_fly.agent.cli import READY
 from hgam_fly.agent.launcher import AgentLauncher, ForkedAgent, module_command
-from hgam_fly.compiling import cached, collector_paused
+from hgam_fly.compiling import cached, collector_paused, compiling_once
 from hgam_fly.errors import SimError
 from hgam_fly.jsonio import write_json
 from hgam_fly.link.px4 import mode_name
@@ -219,6 +219,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
         # A cold numba cache (the first run after an install): the vehicles' kernels compile in a
         # second process while this one compiles the mission world's, two cores instead of one.
+        # What the agents' fork server compiles too is compiled once (compiling_once): whichever
+        # process comes second waits, then loads it from the cache.
         with collector_paused():     # numba's compiler garbage: one collection after the warm-up
             warmer = None if cached("hgam_fly.sim.autopilot", "autopilot_tick") else subprocess.Popen(
                 [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe)],
@@ -228,23 +230,24 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 # lightest: the fork server, which has the most to compile, then loads it from the cache
                 from hgam_fly.baselines.shield import warm_up as warm_shield
 
-                warm_shield(prof)
+                with compiling_once("shield"):
+                    warm_shield(prof)
             autopilot = load_airframe(airframe).autopilot
             if "--no-safety" not in agent_args and not cached("hgam_fly.safety.cbf", "_fill_rows"):
-                # and the agents' safety filter, the fork server's last kernels: early enough here
-                # that the fork server finds them in the cache (two compiles of one kernel waste a core)
+                # and the agents' safety filter, the fork server's last kernels
                 from hgam_fly.safety.cbf import mission_safety_params
                 from hgam_fly.safety.cbf import warm_up as warm_safety
 
-                warm_safety(mission_safety_params(prof, scale.unit_m, scale.step_s,
-                                                  float(autopilot.MPC_ACC_HOR)))
+                with compiling_once("safety-filter"):
+                    warm_safety(mission_safety_params(prof, scale.unit_m, scale.step_s, float(autopilot.MPC_ACC_HOR)))
             mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
             if mission.n_cuav and not cached("hgam_fly.world.observation", "encode_cuav"):
                 # the CUAV's encoder, which the fork server compiles last (the longest chain of a first
                 # run), compiled here while this process waits for the vehicles' kernels
                 from hgam_fly.agent.perception import Perception
 
-                Perception(mission.profile, mission.n_muav, mission.scale).observe()
+                with compiling_once("encoders"):
+                    Perception(mission.profile, mission.n_muav, mission.scale).observe()
             if warmer is not None:
                 try:
                     warmer.wait(WARM_TIMEOUT_S)
