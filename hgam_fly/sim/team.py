@@ -50,6 +50,7 @@ from hgam_fly.agent.launcher import AgentLauncher, ForkedAgent, module_command
 from hgam_fly.compiling import cached, collector_paused, compiling_once
 from hgam_fly.errors import SimError
 from hgam_fly.jsonio import write_json
+from hgam_fly.link.dialect import load_dialect
 from hgam_fly.link.px4 import mode_name
 from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
 
@@ -225,6 +226,9 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             warmer = None if cached("hgam_fly.sim.autopilot", "autopilot_tick") else subprocess.Popen(
                 [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe)],
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            # the MAVLink dialect, generated on a first run (about a second), while the others compile
+            # rather than when the vehicles' endpoints need it, with every other process waiting
+            load_dialect()
             if not cached("hgam_fly.baselines.shield", "_brake_rows"):
                 # the agents' action shield (steering and brake) compiled here first, where the load is
                 # lightest: the fork server, which has the most to compile, then loads it from the cache
