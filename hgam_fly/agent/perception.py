@@ -29,7 +29,7 @@ it hands its payload and laser scan straight to :meth:`Perception.take_payload` 
 :meth:`Perception.take_laser_scan`, the same fields the messages above carry, and
 ``ned_offset_m`` shifts the vehicle's local NED frame onto the mission's.
 
-The coverage map (G, G) is kept on board, as a real team would: :func:`mark_visited` once per
+The coverage map (G, G) is kept on board, as a real team would: :func:`mark_cells` once per
 mission step, at the step's first observation, with the own position (a MUAV) and every known
 MUAV mate's position predicted to that time, as the world marks it with the positions of each step.
 
@@ -60,7 +60,7 @@ from hgam_fly.world.observation import (
     CUAV_ENCODERS,
     MUAV_ENCODERS,
     graph_shape,
-    mark_visited,
+    mark_cells,
     obs_params,
     observation_specs,
     scratch_size,
@@ -96,7 +96,7 @@ def _step_velocities(pred, pred_vel_unit_s, step_s, mates_ok, known, own, new_st
         marks = np.zeros(n_muav, np.bool_)
         for j in range(n_muav):
             marks[j] = own_mark if j == own else (mates_ok[j] and known[j])
-        mark_visited(visited, pred[:n_muav], marks, width, height)
+        mark_cells(visited, pred[:n_muav], marks, width, height)
 
 
 @dataclass(frozen=True)

@@ -254,16 +254,19 @@ def _write_coverage(out, at, visited):
             out[at + iy * g + ix] = 0.0 if visited[ix, iy] else 1.0
 
 
-@njit(cache=True)
-def mark_visited(visited, pos, ok, width, height):
+def mark_cells(visited, pos, ok, width, height):
     """Mark the coverage cells (G, G) indexed [ix, iy] holding the positions ``pos`` (K, 2)
-    where ``ok`` (K,)."""
+    where ``ok`` (K,). Plain Python (a flying agent's few rows: microseconds, nothing to compile);
+    :func:`mark_visited` is the same function compiled, for the batched worlds."""
     g = visited.shape[0]
     for j in range(pos.shape[0]):
         if ok[j] and g > 0:
             ix = min(max(int(pos[j, 0] / width * g), 0), g - 1)
             iy = min(max(int(pos[j, 1] / height * g), 0), g - 1)
             visited[ix, iy] = True
+
+
+mark_visited = njit(cache=True)(mark_cells)
 
 
 @njit(cache=True)
