@@ -2,7 +2,7 @@
 
 Importing this module imports the agent and everything it flies with, and warms up what a
 process otherwise pays for on its first call: numba's compiler set-up and the cached kernels of
-the world's encoder, greedy's steering, the shipped HGAM actor's forward, and CasADi's QP
+the world's encoder, the shipped HGAM actor's forward and the safety filter, and CasADi's QP
 solver plugin. A failure here only costs start-up time (each agent then does it itself), never
 a mission: every step is guarded.
 """
@@ -21,8 +21,7 @@ def _warm_up_role(index: int) -> None:
     agent = Agent(AgentConfig(index=index, profile="paper-2m1c", policy="greedy", lockstep=True))
     with compiling_once("encoders"):
         obs, graph, mask = agent.perception.observe()
-    with compiling_once("shield"):
-        agent.policy.act(obs.copy(), graph.copy(), mask.copy())
+    agent.policy.act(obs.copy(), graph.copy(), mask.copy())
     try:
         load_agent_policy("hgam", agent.profile, index).act(obs.copy(), graph.copy(), mask.copy())
     except Exception:

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hgam_fly.baselines.steering import steer
+from hgam_fly.baselines.steering import rows_kernel, steer
 from hgam_fly.errors import PolicyError
 
 BRAKE_MARGIN = 0.08       # units of clearance beyond the UAV radius the brake keeps (chosen on validation seeds)
@@ -152,8 +152,9 @@ class Shield:
             lead = out.shape[:-1]
             rows = np.ascontiguousarray(out.reshape(-1, 2), np.float64)
             braked = np.empty_like(rows)
-            _brake_rows(rows, np.ascontiguousarray(ranges.reshape(-1, self.beams), np.float64), self.dirs, self.view,
-                        b["radius"], b["step_length"], b["hover_below_norm"], b["full_step_norm"], b["margin"], braked)
+            brake_rows = rows_kernel(_brake_rows, len(rows))
+            brake_rows(rows, np.ascontiguousarray(ranges.reshape(-1, self.beams), np.float64), self.dirs, self.view,
+                       b["radius"], b["step_length"], b["hover_below_norm"], b["full_step_norm"], b["margin"], braked)
             out = braked.reshape(*lead, 2)
         return out
 
@@ -167,13 +168,4 @@ class Shield:
         return out
 
 
-def warm_up(profile) -> None:
-    """Compile (or load from numba's cache) the stages' kernels for the arguments the flying agents
-    pass them: one UAV's observation and heading."""
-    from hgam_fly.world.observation import observation_specs
-
-    obs = np.ones((1, observation_specs(profile)["muav"].size))
-    Shield.from_profile(profile, flight=True)(obs, np.array([[1.0, 0.0]]), "muav")
-
-
-__all__ = ["BRAKE_MARGIN", "HOLD_BELOW", "STAGES", "Shield", "warm_up"]
+__all__ = ["BRAKE_MARGIN", "HOLD_BELOW", "STAGES", "Shield"]

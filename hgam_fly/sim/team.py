@@ -229,13 +229,6 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             # the MAVLink dialect, generated on a first run (about a second), while the others compile
             # rather than when the vehicles' endpoints need it, with every other process waiting
             load_dialect()
-            if not cached("hgam_fly.baselines.shield", "_brake_rows"):
-                # the agents' action shield (steering and brake) compiled here first, where the load is
-                # lightest: the fork server, which has the most to compile, then loads it from the cache
-                from hgam_fly.baselines.shield import warm_up as warm_shield
-
-                with compiling_once("shield"):
-                    warm_shield(prof)
             autopilot = load_airframe(airframe).autopilot
             if "--no-safety" not in agent_args and not cached("hgam_fly.safety.cbf", "_fill_rows"):
                 # and the agents' safety filter, the fork server's last kernels
