@@ -19,8 +19,7 @@ def _warm_up_role(index: int) -> None:
     """One UAV's hot path, as :meth:`Agent.open` and the first decisions run it: its role's
     encoder, greedy's and the shipped HGAM's action, and the safety filter's QP rows with mates."""
     agent = Agent(AgentConfig(index=index, profile="paper-2m1c", policy="greedy", lockstep=True))
-    with compiling_once("encoders"):
-        obs, graph, mask = agent.perception.observe()
+    obs, graph, mask = agent.perception.observe()
     agent.policy.act(obs.copy(), graph.copy(), mask.copy())
     try:
         load_agent_policy("hgam", agent.profile, index).act(obs.copy(), graph.copy(), mask.copy())

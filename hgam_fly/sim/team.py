@@ -238,13 +238,6 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                 with compiling_once("safety-filter"):
                     warm_safety(mission_safety_params(prof, scale.unit_m, scale.step_s, float(autopilot.MPC_ACC_HOR)))
             mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
-            if mission.n_cuav and not cached("hgam_fly.world.observation", "encode_cuav"):
-                # the CUAV's encoder, which the fork server compiles last (the longest chain of a first
-                # run), compiled here while this process waits for the vehicles' kernels
-                from hgam_fly.agent.perception import Perception
-
-                with compiling_once("encoders"):
-                    Perception(mission.profile, mission.n_muav, mission.scale).observe()
             if warmer is not None:
                 try:
                     warmer.wait(WARM_TIMEOUT_S)
