@@ -64,24 +64,31 @@ def _interpreted(func, done: dict):
 
 
 @contextmanager
-def compiling_once(name: str) -> Iterator[None]:
+def compiling_once(name: str, wait: bool = True) -> Iterator[bool]:
     """Across processes, one at a time inside blocks of the same ``name`` (an exclusive lock on a
-    file in the temporary folder, released when the block ends or its process dies).
+    file in the temporary folder, released when the block ends or its process dies); yields
+    whether this process holds it.
 
     On a first run several processes warm up at once, and two that reach the same kernels would
     each compile them, a core's time lost. With the block around a warm-up, the second waits for
-    the first and then loads its kernels from numba's disk cache; with a warm cache the lock is
-    free and costs microseconds. No lock (a plain block) where the platform has no ``fcntl``."""
+    the first and then loads its kernels from numba's disk cache; with ``wait=False`` it goes on
+    at once (yielding False) to other work, for a warm-up it only helps with. With a warm cache
+    the lock is free and costs microseconds. Where the platform has no ``fcntl``, no lock: every
+    block runs (yielding True)."""
     try:
         import fcntl
     except ImportError:             # (Windows) every process compiles what it needs
-        yield
+        yield True
         return
     path = os.path.join(tempfile.gettempdir(), f"hgam-fly-compiling-{name}-{os.getuid()}.lock")
     with open(path, "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
         try:
-            yield
+            fcntl.flock(lock, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
 

@@ -53,6 +53,7 @@ from hgam_fly.jsonio import write_json
 from hgam_fly.link.dialect import load_dialect
 from hgam_fly.link.px4 import mode_name
 from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
+from hgam_fly.sim.warm import warm_dynamics
 
 FLY_PERIOD_S = 0.05   # lockstep control period: setpoints at 20 Hz of vehicle time (MAVSDK's rate), 10 per mission step
 AGENT_WAIT_NOTE_S = 2.0   # say why the start-up waits once the agents take longer than this
@@ -218,10 +219,9 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     try:
         # The mission clock starts once every vehicle is on its altitude layer (the agents' own
         # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
-        # A cold numba cache (the first run after an install): the vehicles' kernels compile in a
-        # second process while this one compiles the mission world's, two cores instead of one.
-        # What the agents' fork server compiles too is compiled once (compiling_once): whichever
-        # process comes second waits, then loads it from the cache.
+        # A cold numba cache (the first run after an install): the vehicles' autopilot compiles in
+        # a second process while this one compiles the mission world's kernels and the vehicles'
+        # dynamics, and the agents' fork server their own: three loads about even on two cores.
         with collector_paused():     # numba's compiler garbage: one collection after the warm-up
             warmer = None if cached("hgam_fly.sim.autopilot", "autopilot_tick") else subprocess.Popen(
                 [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe)],
@@ -230,14 +230,19 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             # rather than when the vehicles' endpoints need it, with every other process waiting
             load_dialect()
             autopilot = load_airframe(airframe).autopilot
+            mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
+            if not cached("hgam_fly.dynamics.multirotor", "_advance"):
+                warm_dynamics(airframe)
             if "--no-safety" not in agent_args and not cached("hgam_fly.safety.cbf", "_fill_rows"):
-                # and the agents' safety filter, the fork server's last kernels
+                # the agents' safety filter, which the fork server compiles last: here too if it has
+                # not started on it yet (compiling_once), else on without waiting
                 from hgam_fly.safety.cbf import mission_safety_params
                 from hgam_fly.safety.cbf import warm_up as warm_safety
 
-                with compiling_once("safety-filter"):
-                    warm_safety(mission_safety_params(prof, scale.unit_m, scale.step_s, float(autopilot.MPC_ACC_HOR)))
-            mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
+                with compiling_once("safety-filter", wait=False) as ours:
+                    if ours and not cached("hgam_fly.safety.cbf", "_fill_rows"):
+                        warm_safety(mission_safety_params(prof, scale.unit_m, scale.step_s,
+                                                          float(autopilot.MPC_ACC_HOR)))
             if warmer is not None:
                 try:
                     warmer.wait(WARM_TIMEOUT_S)
