@@ -2,9 +2,9 @@
 
 Importing this module imports the agent and everything it flies with, and warms up what a
 process otherwise pays for on its first call: numba's compiler set-up and the cached kernels of
-the world's encoder, the shipped HGAM actor's forward and the safety filter, and CasADi's QP
-solver plugin. A failure here only costs start-up time (each agent then does it itself), never
-a mission: every step is guarded.
+greedy's steering, the shipped HGAM actor's forward and the safety filter, and CasADi's QP
+solver plugin (the world's encoders run as Python: nothing to compile). A failure here only
+costs start-up time (each agent then does it itself), never a mission: every step is guarded.
 """
 
 from __future__ import annotations

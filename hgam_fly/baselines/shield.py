@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hgam_fly.baselines.steering import rows_kernel, steer
+from hgam_fly.baselines.steering import steer
 from hgam_fly.errors import PolicyError
 
 BRAKE_MARGIN = 0.08       # units of clearance beyond the UAV radius the brake keeps (chosen on validation seeds)
@@ -152,9 +152,8 @@ class Shield:
             lead = out.shape[:-1]
             rows = np.ascontiguousarray(out.reshape(-1, 2), np.float64)
             braked = np.empty_like(rows)
-            brake_rows = rows_kernel(_brake_rows, len(rows))
-            brake_rows(rows, np.ascontiguousarray(ranges.reshape(-1, self.beams), np.float64), self.dirs, self.view,
-                       b["radius"], b["step_length"], b["hover_below_norm"], b["full_step_norm"], b["margin"], braked)
+            _brake_rows(rows, np.ascontiguousarray(ranges.reshape(-1, self.beams), np.float64), self.dirs, self.view,
+                        b["radius"], b["step_length"], b["hover_below_norm"], b["full_step_norm"], b["margin"], braked)
             out = braked.reshape(*lead, 2)
         return out
 

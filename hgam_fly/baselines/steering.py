@@ -12,17 +12,6 @@ import math
 import numpy as np
 from numba import njit
 
-INTERPRETED_ROWS = 4    # up to this many rows, a row kernel runs as Python (see rows_kernel)
-
-
-def rows_kernel(kernel, n_rows: int):
-    """The numba ``kernel`` for more than :data:`INTERPRETED_ROWS` rows, else its Python source.
-
-    A flying agent shields one decision at a time: interpreted, that costs tens of microseconds,
-    and its first run after an install compiles nothing for it (a second of a core each kernel).
-    Both run the same source and give the same numbers."""
-    return kernel if n_rows > INTERPRETED_ROWS else kernel.py_func
-
 
 def steer(goal: np.ndarray, ranges: np.ndarray, dirs: np.ndarray, safe: float) -> np.ndarray:
     """A unit heading towards ``goal`` that avoids obstacles.
@@ -34,9 +23,8 @@ def steer(goal: np.ndarray, ranges: np.ndarray, dirs: np.ndarray, safe: float) -
     Per UAV: ``g`` the unit goal; each beam shorter than ``safe`` pushes with weight
     ``((safe - r) / safe)^2`` away along its direction (``repulse``); the heading
     ``g + 2 repulse + side * tangent`` (the tangent of the repulsion on the goal's side, added
-    when |repulse| > 0.05) is normalised. A loop, compiled by numba for batches of worlds; up to
-    :data:`INTERPRETED_ROWS` rows (a flying agent's one decision) run its Python source, a few
-    tens of microseconds with nothing to compile, where the equivalent dozen numpy calls cost ~100.
+    when |repulse| > 0.05) is normalised. A numba loop: one decision of a flying agent costs
+    microseconds, not the ~100 us of the equivalent dozen numpy calls.
     """
     goal = np.asarray(goal, np.float64)
     ranges = np.asarray(ranges, np.float64)
@@ -49,7 +37,7 @@ def steer(goal: np.ndarray, ranges: np.ndarray, dirs: np.ndarray, safe: float) -
         g = np.ascontiguousarray(np.broadcast_to(goal, (*lead, 2))).reshape(-1, 2)
         r = np.ascontiguousarray(np.broadcast_to(ranges, (*lead, n))).reshape(-1, n)
     out = np.empty_like(g)
-    rows_kernel(_steer_rows, len(g))(g, r, np.ascontiguousarray(dirs, np.float64), float(safe), out)
+    _steer_rows(g, r, np.ascontiguousarray(dirs, np.float64), float(safe), out)
     return out.reshape(*lead, 2)
 
 
