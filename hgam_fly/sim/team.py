@@ -50,7 +50,6 @@ from hgam_fly.agent.launcher import AgentLauncher, ForkedAgent, module_command
 from hgam_fly.compiling import cached, collector_paused, compiling_once
 from hgam_fly.errors import SimError
 from hgam_fly.jsonio import write_json
-from hgam_fly.link.dialect import load_dialect
 from hgam_fly.link.px4 import mode_name
 from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
 from hgam_fly.sim.warm import warm_dynamics
@@ -226,9 +225,6 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             warmer = None if cached("hgam_fly.sim.autopilot", "autopilot_tick") else subprocess.Popen(
                 [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe)],
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            # the MAVLink dialect, generated on a first run (about a second), while the others compile
-            # rather than when the vehicles' endpoints need it, with every other process waiting
-            load_dialect()
             autopilot = load_airframe(airframe).autopilot
             mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
             if not cached("hgam_fly.dynamics.multirotor", "_advance"):

@@ -1,11 +1,11 @@
-"""``python -m hgam_fly.sim.warm [AIRFRAME]``: compile the vehicles' kernels into numba's disk cache.
+"""``python -m hgam_fly.sim.warm [AIRFRAME]``: the vehicles' autopilot compiled into numba's disk cache.
 
 On the first run after an install, :func:`hgam_fly.sim.team.fly_mission` starts this beside itself
-so that the compile work is spread over the cores: this process compiles the vehicles' autopilot
-(the simulator waits for it before it builds its fleet), the runner's own process the mission
-world's kernels and the vehicles' dynamics (:func:`warm_dynamics`), and the agents' fork server
-(:mod:`hgam_fly.agent.preload`) the agents' (their policy and safety filter). The three loads are
-about even on a 2-core machine.
+so that the work is spread over the cores: this process generates the MAVLink dialect and compiles
+the vehicles' autopilot (the simulator waits for both before it builds its fleet and endpoints),
+the runner's own process compiles the mission world's kernels and the vehicles' dynamics
+(:func:`warm_dynamics`), and the agents' fork server (:mod:`hgam_fly.agent.preload`) the agents'
+(their steering, policy and safety filter). The three loads are about even on a 2-core machine.
 """
 
 from __future__ import annotations
@@ -17,12 +17,15 @@ import numpy as np
 from hgam_fly.compiling import collector_paused
 from hgam_fly.dynamics.airframe import load_airframe
 from hgam_fly.dynamics.multirotor import MultirotorBodies
+from hgam_fly.link.dialect import load_dialect
 from hgam_fly.link.px4 import ARM_DISARM_FORCE, MAV_CMD_COMPONENT_ARM_DISARM
 from hgam_fly.sim.fleet import Fleet
 
 
 def warm(airframe: str = "sih-quad") -> None:
-    """A one-vehicle fleet built and armed: that compiles (or loads) the autopilot's kernels."""
+    """The MAVLink dialect generated (about a second, once), then a one-vehicle fleet built and
+    armed: that compiles (or loads) the autopilot's kernels."""
+    load_dialect()
     with collector_paused():
         fleet = Fleet(1, airframe=airframe)
         fleet.command_long(0, MAV_CMD_COMPONENT_ARM_DISARM, (1.0, float(ARM_DISARM_FORCE), 0.0, 0.0, 0.0, 0.0, 0.0))
