@@ -9,10 +9,8 @@
     with collector_paused():            # a process that compiles: one garbage collection at the end
         warm_up()
 
-    with compiling_once("safety"):      # processes that would compile the same kernels: one does
-        warm_up_safety_filter()
-
-    encode = interpreted(encode_muav)   # a kernel's Python source, calling its callees' sources
+    with compiling_once("encoders"):    # processes that would compile the same kernels: one does
+        Perception(...).observe()
 
 Nothing is printed when nothing compiles, so a run with a warm cache looks as it always did.
 """
@@ -25,7 +23,6 @@ import os
 import tempfile
 import threading
 import time
-import types
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -39,28 +36,6 @@ def cached(module: str, kernel: str) -> bool:
         return os.path.exists(dispatcher._cache._cache_file._index_path)
     except Exception:       # no cache (cache=False, an unusual numba): say cold, the caller warms up
         return False
-
-
-def interpreted(kernel):
-    """The Python source of the numba ``kernel`` (a dispatcher, or a plain function), in which every
-    numba kernel it calls by a global name runs as Python too, recursively: the same numbers with
-    nothing to compile. For a flying agent's one decision at a time, where a first run's compile
-    (seconds of a core) would cost more than the interpreter (tens of microseconds a call)."""
-    return _interpreted(getattr(kernel, "py_func", kernel), {})
-
-
-def _interpreted(func, done: dict):
-    if id(func) in done:
-        return done[id(func)]
-    names = dict(func.__globals__)
-    copy = types.FunctionType(func.__code__, names, func.__name__, func.__defaults__, func.__closure__)
-    copy.__doc__, copy.__qualname__ = func.__doc__, func.__qualname__
-    done[id(func)] = copy
-    for name in func.__code__.co_names:
-        inner = getattr(names.get(name), "py_func", None)
-        if inner is not None:
-            names[name] = _interpreted(inner, done)
-    return copy
 
 
 @contextmanager

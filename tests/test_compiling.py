@@ -1,18 +1,14 @@
 """The compile helpers: the collector paused while kernels compile, one collection after; blocks
-that one process at a time enters; kernels run as Python."""
+that one process at a time enters."""
 
 from __future__ import annotations
 
 import gc
-import math
 import os
 import threading
 import time
 
-import numpy as np
-from numba import njit
-
-from hgam_fly.compiling import collector_paused, compiling_once, interpreted
+from hgam_fly.compiling import collector_paused, compiling_once
 
 
 class _Cycle:
@@ -73,26 +69,3 @@ def test_blocks_of_one_name_run_one_at_a_time_and_other_names_do_not_wait():
     assert one[0][0] == one[1][0] != one[2][0] == one[3][0]
     two = _enter_together([f"{name}-a", f"{name}-b"])
     assert [e[1] for e in two] == ["in", "in", "out", "out"]
-
-
-
-@njit
-def _norm(v):
-    return math.sqrt(v[0] * v[0] + v[1] * v[1])
-
-
-@njit
-def _unit_rows(rows, out):
-    for k in range(rows.shape[0]):
-        n = _norm(rows[k])
-        out[k, 0], out[k, 1] = rows[k, 0] / n, rows[k, 1] / n
-
-
-def test_an_interpreted_kernel_compiles_nothing_and_gives_the_compiled_numbers():
-    rows = np.random.default_rng(0).normal(size=(5, 2))
-    plain, fast = np.empty((5, 2)), np.empty((5, 2))
-    interpreted(_unit_rows)(rows, plain)
-    assert not _unit_rows.signatures and not _norm.signatures       # the callee ran as Python too
-    _unit_rows(rows, fast)
-    assert np.array_equal(plain, fast)
-    np.testing.assert_allclose(np.hypot(plain[:, 0], plain[:, 1]), 1.0, rtol=1e-15)

@@ -38,10 +38,10 @@ mission step, units per step, from the positions at the last two steps observed 
 filter's predictions), not the velocity measured at the instant; a multirotor's velocity lags
 its setpoint, so the two differ while it turns or ramps.
 
-:meth:`Perception.observe` runs :func:`hgam_fly.world.observation.encode_muav` /
-``encode_cuav`` unchanged, as Python (:func:`hgam_fly.compiling.interpreted`: the same source,
-nothing to compile), on arrays of the same dtypes and shapes as the batched env passes, so an
-observation from telemetry equals the env's for the same state, to the bit (``tests/agent``).
+:meth:`Perception.observe` calls :func:`hgam_fly.world.observation.encode_muav` /
+``encode_cuav`` unchanged (compiled for the profile's layout only), on arrays of the same dtypes
+and shapes as the batched env passes, so an observation from telemetry equals the env's for the
+same state (``tests/agent``).
 """
 
 from __future__ import annotations
@@ -53,13 +53,12 @@ from typing import Any
 import numpy as np
 
 from hgam_fly.agent.tracking import NeighbourTracker
-from hgam_fly.compiling import interpreted
 from hgam_fly.dynamics.airframe import WorldScale, load_airframe
 from hgam_fly.mission.payload import LaserScan, MissionPayload
 from hgam_fly.profile import Profile
 from hgam_fly.world.observation import (
-    encode_cuav,
-    encode_muav,
+    CUAV_ENCODERS,
+    MUAV_ENCODERS,
     graph_shape,
     mark_cells,
     obs_params,
@@ -140,9 +139,8 @@ class Perception:
             raise ValueError(f"UAV index {index} is out of range for team {profile.team} (0..{self.n_uav - 1}).")
         self.role = "muav" if self.index < self.n_muav else "cuav"
         self.params = obs_params(profile)
-        # the world's encoders run as Python: one observation a decision costs tens of microseconds
-        # more than compiled, and a first run after an install compiles nothing for it
-        self._encode_muav, self._encode_cuav = interpreted(encode_muav), interpreted(encode_cuav)
+        layout = profile.observation.layout
+        self._encode_muav, self._encode_cuav = MUAV_ENCODERS[layout], CUAV_ENCODERS[layout]
         self.spec = observation_specs(profile)[self.role]
         self.unit_m = float(scale.unit_m)
         self.step_s = float(scale.step_s)

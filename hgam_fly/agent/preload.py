@@ -2,9 +2,9 @@
 
 Importing this module imports the agent and everything it flies with, and warms up what a
 process otherwise pays for on its first call: numba's compiler set-up and the cached kernels of
-greedy's steering, the shipped HGAM actor's forward and the safety filter, and CasADi's QP
-solver plugin (the world's encoders run as Python: nothing to compile). A failure here only
-costs start-up time (each agent then does it itself), never a mission: every step is guarded.
+the world's encoders, greedy's steering, the shipped HGAM actor's forward and the safety filter,
+and CasADi's QP solver plugin. A failure here only costs start-up time (each agent then does it
+itself), never a mission: every step is guarded.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ def _warm_up_role(index: int) -> None:
     """One UAV's hot path, as :meth:`Agent.open` and the first decisions run it: its role's
     encoder, greedy's and the shipped HGAM's action, and the safety filter's QP rows with mates."""
     agent = Agent(AgentConfig(index=index, profile="paper-2m1c", policy="greedy", lockstep=True))
-    obs, graph, mask = agent.perception.observe()
+    with compiling_once("encoders"):
+        obs, graph, mask = agent.perception.observe()
     agent.policy.act(obs.copy(), graph.copy(), mask.copy())
     try:
         load_agent_policy("hgam", agent.profile, index).act(obs.copy(), graph.copy(), mask.copy())

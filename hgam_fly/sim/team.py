@@ -221,6 +221,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         # A cold numba cache (the first run after an install): the vehicles' autopilot compiles in
         # a second process while this one compiles the mission world's kernels and the vehicles'
         # dynamics, and the agents' fork server their own: three loads about even on two cores.
+        # Kernels both this process and the fork server need are compiled by whichever gets there
+        # first (compiling_once); the other loads them from the cache.
         with collector_paused():     # numba's compiler garbage: one collection after the warm-up
             warmer = None if cached("hgam_fly.sim.autopilot", "autopilot_tick") else subprocess.Popen(
                 [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe)],
@@ -239,6 +241,14 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                     if ours and not cached("hgam_fly.safety.cbf", "_fill_rows"):
                         warm_safety(mission_safety_params(prof, scale.unit_m, scale.step_s,
                                                           float(autopilot.MPC_ACC_HOR)))
+            if mission.n_cuav and not cached("hgam_fly.world.observation", "encode_cuav"):
+                # the CUAV's encoder, which the fork server compiles last, compiled here if nobody has
+                # started on it (the MUAV's, compiled first by the fork server, shares its helpers)
+                from hgam_fly.agent.perception import Perception
+
+                with compiling_once("encoders", wait=False) as ours:
+                    if ours and not cached("hgam_fly.world.observation", "encode_cuav"):
+                        Perception(mission.profile, mission.n_muav, mission.scale).observe()
             if warmer is not None:
                 try:
                     warmer.wait(WARM_TIMEOUT_S)

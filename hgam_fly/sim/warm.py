@@ -5,7 +5,7 @@ so that the work is spread over the cores: this process generates the MAVLink di
 the vehicles' autopilot (the simulator waits for both before it builds its fleet and endpoints),
 the runner's own process compiles the mission world's kernels and the vehicles' dynamics
 (:func:`warm_dynamics`), and the agents' fork server (:mod:`hgam_fly.agent.preload`) the agents'
-(their steering, policy and safety filter). The three loads are about even on a 2-core machine.
+(their encoders, steering, policy and safety filter). The three loads are about even on a 2-core machine.
 """
 
 from __future__ import annotations

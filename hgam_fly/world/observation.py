@@ -364,32 +364,40 @@ def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, othe
                              others_vel[j], others_batt[j], others_role[j])
 
 
-@njit(cache=True)
-def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
-                others_pos, others_vel, others_batt, others_chg, others_role, others_ok,
-                poi_pos, poi_data, poi_ok, visited, scratch_f, scratch_i):
-    """Write one MUAV's observation into ``out`` (Dm,) and its local graph into ``graph``
-    (2, Dn) / ``graph_mask`` (2,) (the slots layout) or its node set (S, N_NODE) / (S,) (the set
-    layout; ``others_chg`` (K,) is read only over a CUAV's link). Returns the index of the nearest
-    PoI with data in view, or -1.
+def _muav_encoder(layout: int):
+    """:func:`encode_muav` for ``layout``: :data:`ANY_LAYOUT` chooses by ``p.node_set`` at run
+    time (the batched env); :data:`SLOTS` or :data:`SET` compiles only that layout's neighbour
+    code, since numba drops a branch on a constant (a flying agent needs one layout: a first run
+    compiles a second less)."""
 
-    ``scratch_f`` / ``scratch_i``: float and int work arrays of at least
-    ``max(K, poi_slots + 1)`` entries (:func:`scratch_size`), so the hot path allocates nothing.
-    """
-    _write_common(out, p.view_range, p.width, p.height, p.step_length, p.max_steps, p.m_laser, p.m_pos,
-                  p.m_vel, p.m_time, laser, pos, vel, t)
-    out[p.m_energy] = energy[0] / p.battery_max
-    out[p.m_energy + 1] = energy[1] / p.battery_max
-    out[p.m_energy + 2] = energy[2] / p.battery_max
-    out[p.m_role] = 1.0
-    out[p.m_role + 1] = 0.0
-    if p.node_set:
-        _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
-                  others_ok, not p.node_set, scratch_f, scratch_i)      # link False, as a runtime bool
-    else:
-        _neighbours(out, p.m_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
-                    others_role, others_ok, scratch_f, scratch_i)
-    return _muav_pois(out, p, pos, poi_pos, poi_data, poi_ok, visited, scratch_f, scratch_i)
+    @njit(cache=True)
+    def encode_muav(out, graph, graph_mask, p, laser, pos, vel, t, energy,
+                    others_pos, others_vel, others_batt, others_chg, others_role, others_ok,
+                    poi_pos, poi_data, poi_ok, visited, scratch_f, scratch_i):
+        """Write one MUAV's observation into ``out`` (Dm,) and its local graph into ``graph``
+        (2, Dn) / ``graph_mask`` (2,) (the slots layout) or its node set (S, N_NODE) / (S,) (the set
+        layout; ``others_chg`` (K,) is read only over a CUAV's link). Returns the index of the nearest
+        PoI with data in view, or -1.
+
+        ``scratch_f`` / ``scratch_i``: float and int work arrays of at least
+        ``max(K, poi_slots + 1)`` entries (:func:`scratch_size`), so the hot path allocates nothing.
+        """
+        _write_common(out, p.view_range, p.width, p.height, p.step_length, p.max_steps, p.m_laser, p.m_pos,
+                      p.m_vel, p.m_time, laser, pos, vel, t)
+        out[p.m_energy] = energy[0] / p.battery_max
+        out[p.m_energy + 1] = energy[1] / p.battery_max
+        out[p.m_energy + 2] = energy[2] / p.battery_max
+        out[p.m_role] = 1.0
+        out[p.m_role + 1] = 0.0
+        if layout == SET or (layout == ANY_LAYOUT and p.node_set):
+            _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
+                      others_ok, not p.node_set, scratch_f, scratch_i)      # link False, as a runtime bool
+        else:
+            _neighbours(out, p.m_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
+                        others_role, others_ok, scratch_f, scratch_i)
+        return _muav_pois(out, p, pos, poi_pos, poi_data, poi_ok, visited, scratch_f, scratch_i)
+
+    return encode_muav
 
 
 @njit(cache=True)
@@ -448,28 +456,33 @@ def _muav_pois(out, p, pos, poi_pos, poi_data, poi_ok, visited, scratch_f, scrat
     return best_i[0]
 
 
-@njit(cache=True)
-def encode_cuav(out, graph, graph_mask, p, laser, pos, vel, t,
-                others_pos, others_vel, others_batt, others_chg, others_role, others_ok,
-                team_pos, team_energy, team_ok, visited, scratch_f, scratch_i):
-    """Write one CUAV's observation into ``out`` (Dc,) and its local graph.
+def _cuav_encoder(layout: int):
+    """:func:`encode_cuav` for ``layout`` (as :func:`_muav_encoder`)."""
 
-    ``team_pos`` (M, 2), ``team_energy`` (M, 2) remaining and charged energy, ``team_ok`` (M,):
-    the team block of the slots layout. In the set layout the team link's MUAVs are nodes, from
-    ``others_*`` (``others_chg`` (K,): charged energy over battery_max).
-    """
-    _write_common(out, p.view_range, p.width, p.height, p.step_length, p.max_steps, p.c_laser, p.c_pos,
-                  p.c_vel, p.c_time, laser, pos, vel, t)
-    out[p.c_role] = 0.0
-    out[p.c_role + 1] = 1.0
-    _write_coverage(out, p.c_cov, visited)
-    if p.node_set:
-        _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
-                  others_ok, p.node_set, scratch_f, scratch_i)          # link True, as a runtime bool
-    else:
-        _neighbours(out, p.c_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
-                    others_role, others_ok, scratch_f, scratch_i)
-        _team_block(out, p.c_team, p.battery_max, p.diag, pos, team_pos, team_energy, team_ok)
+    @njit(cache=True)
+    def encode_cuav(out, graph, graph_mask, p, laser, pos, vel, t,
+                    others_pos, others_vel, others_batt, others_chg, others_role, others_ok,
+                    team_pos, team_energy, team_ok, visited, scratch_f, scratch_i):
+        """Write one CUAV's observation into ``out`` (Dc,) and its local graph.
+
+        ``team_pos`` (M, 2), ``team_energy`` (M, 2) remaining and charged energy, ``team_ok`` (M,):
+        the team block of the slots layout. In the set layout the team link's MUAVs are nodes, from
+        ``others_*`` (``others_chg`` (K,): charged energy over battery_max).
+        """
+        _write_common(out, p.view_range, p.width, p.height, p.step_length, p.max_steps, p.c_laser, p.c_pos,
+                      p.c_vel, p.c_time, laser, pos, vel, t)
+        out[p.c_role] = 0.0
+        out[p.c_role + 1] = 1.0
+        _write_coverage(out, p.c_cov, visited)
+        if layout == SET or (layout == ANY_LAYOUT and p.node_set):
+            _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
+                      others_ok, p.node_set, scratch_f, scratch_i)          # link True, as a runtime bool
+        else:
+            _neighbours(out, p.c_nbr, graph, graph_mask, p, pos, others_pos, others_vel, others_batt,
+                        others_role, others_ok, scratch_f, scratch_i)
+            _team_block(out, p.c_team, p.battery_max, p.diag, pos, team_pos, team_energy, team_ok)
+
+    return encode_cuav
 
 
 @njit(cache=True)
@@ -489,3 +502,12 @@ def _team_block(out, at, battery_max, diag, pos, team_pos, team_energy, team_ok)
         else:
             for f in range(N_TEAM):
                 out[base + f] = 0.0
+
+
+# The layouts an encoder is compiled for (see _muav_encoder).
+ANY_LAYOUT, SLOTS, SET = 0, 1, 2
+LAYOUTS = {"slots": SLOTS, "set": SET}
+encode_muav = _muav_encoder(ANY_LAYOUT)
+encode_cuav = _cuav_encoder(ANY_LAYOUT)
+MUAV_ENCODERS = {name: _muav_encoder(code) for name, code in LAYOUTS.items()}
+CUAV_ENCODERS = {name: _cuav_encoder(code) for name, code in LAYOUTS.items()}

@@ -181,21 +181,21 @@ def test_the_agent_imports_no_training_code():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("layout", ["slots", "set"])
-def test_an_agents_perception_compiles_nothing(tmp_path, layout):
-    """A first run compiles no encoder for a flying agent: its perception runs the world's
-    encoders as Python (on a cold cache, nothing of the observation module gets compiled)."""
+@pytest.mark.parametrize("layout, unused", [("slots", "_node_set"), ("set", "_neighbours")])
+def test_an_agent_compiles_only_its_layouts_encoder(tmp_path, layout, unused):
+    """A first run compiles what it flies: the other layout's neighbour code stays uncompiled
+    (numba drops the branch on the encoder's layout constant)."""
     import os
     import subprocess
     import sys
 
     code = ("from hgam_fly.agent.perception import Perception; from hgam_fly.profile import load_profile; "
             "from hgam_fly.dynamics.airframe import load_world_scale; from hgam_fly.world import observation as o; "
-            "import numba; p = load_profile('paper-2m1c'); "
+            "p = load_profile('paper-2m1c'); "
             f"p = p.model_copy(update={{'observation': p.observation.model_copy(update={{'layout': {layout!r}}})}}); "
             "[Perception(p, i, load_world_scale('paper')).observe() for i in (0, 2)]; "
-            "built = [n for n, k in vars(o).items() if isinstance(k, numba.core.registry.CPUDispatcher) "
-            "and k.signatures]; assert not built, built")
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))     # a cold cache: a kernel called would compile here
+            f"assert not o.{unused}.signatures, o.{unused}.signatures; "
+            "assert o._sort_known.signatures")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))     # a cold cache: every kernel compiles here
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
