@@ -27,11 +27,11 @@ def _warm_up_role(index: int) -> None:
     except Exception:
         pass
     agent.acc_hor_m_s2 = float(agent.airframe.autopilot.MPC_ACC_HOR)
-    safety = agent._make_safety()
-    if safety is not None:
-        from hgam_fly.safety.cbf import warm_up
+    with compiling_once("safety-filter"):      # (building the filter compiles its kernels)
+        safety = agent._make_safety()
+        if safety is not None:
+            from hgam_fly.safety.cbf import warm_up
 
-        with compiling_once("safety-filter"):
             warm_up(safety.p)
 
 
