@@ -523,9 +523,10 @@ class Fleet:
             self.navigator.tick(self._k * self._h)
         autopilot.autopilot_tick(self._k * self._h, *self._state)
 
-    def _write_setpoints(self) -> None:
-        """Every vehicle's controller setpoints from its mode (after a command, as the tick does)."""
-        self._each(autopilot.write_setpoints, self._all)
+    def _write_setpoints(self, i: int) -> None:
+        """Vehicle ``i``'s controller setpoints from its mode, after a command to it, as the tick
+        writes them (a vehicle's logic touches only its own rows: the others' stand)."""
+        autopilot.write_setpoints(i, *self._kernel_args[autopilot.write_setpoints])
 
     # --- mode entry (idx: int array of vehicles) ------------------------------------------------
     def _each(self, kernel: Callable[..., None], idx: np.ndarray) -> None:
@@ -568,7 +569,7 @@ class Fleet:
             self.failsafe_code[i] = FS_NONE
             if self._in_mode(AUTO, LAND)[i] or self._in_mode(AUTO, RTL)[i]:
                 self._enter_hold(np.array([i]))
-            self._write_setpoints()
+            self._write_setpoints(i)
             return MAV_RESULT_ACCEPTED
         if not self.armed[i]:
             return MAV_RESULT_ACCEPTED
@@ -653,7 +654,7 @@ class Fleet:
 
     def _accepted(self, i: int) -> int:
         self.failsafe_code[i] = FS_NONE
-        self._write_setpoints()
+        self._write_setpoints(i)
         return MAV_RESULT_ACCEPTED
 
     # --- helpers --------------------------------------------------------------------------------

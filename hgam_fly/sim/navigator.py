@@ -122,7 +122,7 @@ class Navigator:
                 self._apply(i)
             else:
                 self._fleet._enter_hold(np.array([i]))
-                self._fleet._write_setpoints()
+                self._fleet._write_setpoints(i)
 
     def set_current(self, i: int, seq: int) -> bool:
         """Make item ``seq`` current (MISSION_SET_CURRENT); False if there is no such item."""
@@ -266,7 +266,7 @@ class Navigator:
             elif math.hypot(dn, de) > _FACE_MIN_M:
                 f._target_yaw[i] = math.atan2(de, dn)
         self._applied[i] = True
-        f._write_setpoints()
+        f._write_setpoints(i)
 
     def _item_done(self, i: int, time_s: float) -> bool:
         f = self._fleet
@@ -323,4 +323,4 @@ class Navigator:
         f._mis_nav[i] = MIS_GOTO
         if f.landed[i]:
             f._target[i] = f.pos_ned_m[i]     # on the ground: stay there
-        f._write_setpoints()
+        f._write_setpoints(i)
