@@ -12,8 +12,6 @@
     with compiling_once("encoders"):    # processes that would compile the same kernels: one does
         Perception(...).observe()
 
-    tick = interpreted(autopilot_tick)  # a kernel run from its Python source: nothing to compile
-
 Nothing is printed when nothing compiles, so a run with a warm cache looks as it always did.
 """
 
@@ -25,8 +23,7 @@ import os
 import tempfile
 import threading
 import time
-import types
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 FIRST_RUN_NOTE = "first run after an install: compiling numba kernels into its cache (later runs load them)"
@@ -39,38 +36,6 @@ def cached(module: str, kernel: str) -> bool:
         return os.path.exists(dispatcher._cache._cache_file._index_path)
     except Exception:       # no cache (cache=False, an unusual numba): say cold, the caller warms up
         return False
-
-
-def interpreted(kernel: Callable) -> Callable:
-    """``kernel`` (a numba dispatcher) as a plain Python function running its source, with every
-    numba kernel it calls through its module's globals interpreted the same way: the same numbers,
-    bit for bit, and nothing to compile. For code whose per-call cost matters less than the
-    seconds its compilation adds to a first run (a few vehicles' autopilot logic, once a tick)."""
-    return _interpreted(kernel, {})
-
-
-def _interpreted(kernel: Callable, done: dict[int, Callable]) -> Callable:
-    if id(kernel) in done:                      # (recursive and shared callees: one copy each)
-        return done[id(kernel)]
-    source = kernel.py_func
-    scope = dict(source.__globals__)
-    fn = types.FunctionType(source.__code__, scope, source.__name__, source.__defaults__, source.__closure__)
-    fn.__doc__, fn.__qualname__, fn.__wrapped__ = source.__doc__, source.__qualname__, source
-    done[id(kernel)] = fn
-    for name in _names(source.__code__):
-        value = scope.get(name)
-        if hasattr(value, "py_func") and hasattr(value, "overloads"):     # a numba dispatcher
-            scope[name] = _interpreted(value, done)
-    return fn
-
-
-def _names(code: types.CodeType) -> set[str]:
-    """The global names ``code`` and the code nested in it (comprehensions, lambdas) may read."""
-    names = set(code.co_names)
-    for const in code.co_consts:
-        if isinstance(const, types.CodeType):
-            names |= _names(const)
-    return names
 
 
 @contextmanager

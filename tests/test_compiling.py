@@ -1,40 +1,14 @@
 """The compile helpers: the collector paused while kernels compile, one collection after; blocks
-that one process at a time enters; kernels run from their Python source."""
+that one process at a time enters."""
 
 from __future__ import annotations
 
 import gc
-import math
 import os
 import threading
 import time
 
-import numpy as np
-from numba import njit
-
-from hgam_fly.compiling import collector_paused, compiling_once, interpreted
-
-
-@njit
-def _hyp(x, y):
-    return math.sqrt(x * x + y * y)
-
-
-@njit
-def _half(x):
-    return 0.5 * x
-
-
-@njit
-def _lengths(xy, out):
-    for i in range(xy.shape[0]):
-        out[i] = _hyp(xy[i, 0], xy[i, 1])
-    return sum([_half(out[i]) for i in range(out.shape[0])])      # (a kernel called in a comprehension)
-
-
-@njit
-def _lengths_twice(xy, out):
-    return _lengths(xy, out) + _hyp(3.0, 4.0)
+from hgam_fly.compiling import collector_paused, compiling_once
 
 
 class _Cycle:
@@ -95,17 +69,3 @@ def test_blocks_of_one_name_run_one_at_a_time_and_other_names_do_not_wait():
     assert one[0][0] == one[1][0] != one[2][0] == one[3][0]
     two = _enter_together([f"{name}-a", f"{name}-b"])
     assert [e[1] for e in two] == ["in", "in", "out", "out"]
-
-
-def test_an_interpreted_kernel_gives_the_compiled_numbers_and_compiles_nothing():
-    xy = np.array([[3.0, 4.0], [1.0, 1.0], [0.1, 1e-3]])
-    run = interpreted(_lengths_twice)
-    out = np.zeros(3)
-    assert run(xy, out) == 0.5 * (5.0 + math.sqrt(2.0) + math.sqrt(0.1 * 0.1 + 1e-3 * 1e-3)) + 5.0
-    # nothing compiled: neither the kernel nor the callees it reaches, directly or from a comprehension
-    assert not any(k.signatures for k in (_lengths_twice, _lengths, _hyp, _half))
-    np.testing.assert_array_equal(out, [5.0, math.sqrt(2.0), math.sqrt(0.1 * 0.1 + 1e-3 * 1e-3)])
-    compiled_out = np.zeros(3)
-    assert _lengths_twice(xy, compiled_out) == run(xy, out)
-    np.testing.assert_array_equal(out, compiled_out)
-    assert run.__wrapped__ is _lengths_twice.py_func and run.__doc__ == _lengths_twice.py_func.__doc__

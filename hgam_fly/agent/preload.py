@@ -15,29 +15,17 @@ from hgam_fly.agent.policy import load_agent_policy
 from hgam_fly.compiling import collector_paused, compiling_once
 
 
-def _warm_up() -> None:
-    """The hot path of both roles (a MUAV, a CUAV), as :meth:`Agent.open` and the first decisions
-    run it: each role's encoder and greedy's action, then the shipped HGAM's action and the
-    safety filter's QP rows with mates. Those two last: on a first run the simulator's warm-up
-    process compiles them meanwhile (this one then waits for it, and loads them)."""
-    from hgam_fly.profile import load_profile
-
-    team = load_profile("paper-2m1c").team
-    agents, inputs = [], []
-    for index in (0, team.muavs):
-        agent = Agent(AgentConfig(index=index, profile="paper-2m1c", policy="greedy", lockstep=True))
-        with compiling_once("encoders"):
-            obs, graph, mask = agent.perception.observe()
-        agent.policy.act(obs.copy(), graph.copy(), mask.copy())
-        agents.append(agent)
-        inputs.append((obs.copy(), graph.copy(), mask.copy()))
-    with compiling_once("actor"):
-        for agent, (obs, graph, mask) in zip(agents, inputs, strict=True):
-            try:
-                load_agent_policy("hgam", agent.profile, agent.config.index).act(obs, graph, mask)
-            except Exception:
-                pass
-    agent = agents[0]
+def _warm_up_role(index: int) -> None:
+    """One UAV's hot path, as :meth:`Agent.open` and the first decisions run it: its role's
+    encoder, greedy's and the shipped HGAM's action, and the safety filter's QP rows with mates."""
+    agent = Agent(AgentConfig(index=index, profile="paper-2m1c", policy="greedy", lockstep=True))
+    with compiling_once("encoders"):
+        obs, graph, mask = agent.perception.observe()
+    agent.policy.act(obs.copy(), graph.copy(), mask.copy())
+    try:
+        load_agent_policy("hgam", agent.profile, index).act(obs.copy(), graph.copy(), mask.copy())
+    except Exception:
+        pass
     agent.acc_hor_m_s2 = float(agent.airframe.autopilot.MPC_ACC_HOR)
     with compiling_once("safety-filter"):      # (building the filter compiles its kernels)
         safety = agent._make_safety()
@@ -45,6 +33,14 @@ def _warm_up() -> None:
             from hgam_fly.safety.cbf import warm_up
 
             warm_up(safety.p)
+
+
+def _warm_up() -> None:
+    from hgam_fly.profile import load_profile
+
+    team = load_profile("paper-2m1c").team
+    for index in (0, team.muavs):          # a MUAV and a CUAV
+        _warm_up_role(index)
 
 
 try:

@@ -10,11 +10,6 @@ sih-quad) costs a few microseconds instead of a hundred numpy calls on three-ele
   the tick's failsafes and the fleet's commands share;
 - :func:`write_setpoints`: one vehicle's controller setpoints from its mode.
 
-A fleet of up to :data:`INTERPRETED_MAX_VEHICLES` runs the same kernels from their Python source
-(:func:`kernels`; :func:`hgam_fly.compiling.interpreted`): the same numbers bit for bit, 5-15 µs a
-vehicle a tick instead of about one, and no compilation, which on a first run costs some five
-seconds of CPU time, more than a team's whole mission spends in the interpreted ticks.
-
 :func:`autopilot_tick` takes the fleet's arrays in the order of :data:`STATE_FIELDS` (the fleet
 keeps them as one tuple, ``Fleet._state``, and splats it): vehicle axis first, V vehicles. The
 one-vehicle kernels take the vehicle's index, then only the arrays they use, named as in
@@ -30,14 +25,11 @@ from __future__ import annotations
 
 import inspect
 import math
-from collections.abc import Callable
-from functools import lru_cache
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numba import njit
 
-from hgam_fly.compiling import interpreted
 from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN
 
 AUTO, OFFBOARD = PX4_MAIN["AUTO"], PX4_MAIN["OFFBOARD"]
@@ -300,36 +292,9 @@ def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, g
                         yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed)
 
 
-# Fleets up to this size run the kernels interpreted (module docstring); larger ones compile them.
-INTERPRETED_MAX_VEHICLES = 16
-
-
-class Kernels(NamedTuple):
-    """The autopilot's entry points, compiled or interpreted (:func:`kernels`)."""
-    tick: Callable[..., None]
-    write_setpoints: Callable[..., None]
-    enter_hold: Callable[..., None]
-    enter_land: Callable[..., None]
-    enter_return: Callable[..., None]
-
-
-def kernels(n_vehicles: int, compiled: bool | None = None) -> Kernels:
-    """The entry points a fleet of ``n_vehicles`` runs: compiled above
-    :data:`INTERPRETED_MAX_VEHICLES`, interpreted up to it; ``compiled`` True or False chooses."""
-    if compiled is None:
-        compiled = n_vehicles > INTERPRETED_MAX_VEHICLES
-    return COMPILED if compiled else _interpreted_kernels()
-
-
-@lru_cache(maxsize=1)
-def _interpreted_kernels() -> Kernels:
-    return Kernels(*(interpreted(kernel) for kernel in COMPILED))
-
-
 def state_args(kernel: Any) -> tuple[str, ...]:
-    """The :data:`STATE_FIELDS` a one-vehicle kernel (compiled or interpreted) takes after the
-    vehicle index, in its order."""
-    names = tuple(inspect.signature(getattr(kernel, "py_func", kernel)).parameters)[1:]
+    """The :data:`STATE_FIELDS` a one-vehicle kernel takes after the vehicle index, in its order."""
+    names = tuple(inspect.signature(kernel.py_func).parameters)[1:]
     unknown = [n for n in names if n not in STATE_FIELDS]
     if unknown:
         raise TypeError(f"{kernel.__name__} takes {unknown}, which are not fleet state fields (STATE_FIELDS).")
@@ -339,6 +304,3 @@ def state_args(kernel: Any) -> tuple[str, ...]:
 def state_cols(col: dict[str, int]) -> np.ndarray:
     """``cols`` for the kernels from the fleet's parameter-name -> column map."""
     return np.array([col[name] for name in AUTOPILOT_PARAMS], np.int64)
-
-
-COMPILED = Kernels(autopilot_tick, write_setpoints, enter_hold, enter_land, enter_return)

@@ -9,9 +9,8 @@ The bodies and the position -> velocity -> acceleration -> attitude/thrust loops
 :class:`hgam_fly.dynamics.multirotor.MultirotorBodies` (the batched env's ``multirotor`` motion
 runs the same kernel). On top of them this module runs, every ``1 / autopilot_hz`` of simulation
 time, what PX4's commander and navigator do (the per-tick logic and the mode entries are numba
-kernels in :mod:`hgam_fly.sim.autopilot`, looping over vehicles, and run from their Python source
-for a team-sized fleet; this class holds the state, takes the commands and setpoints, and reports
-snapshots):
+kernels in :mod:`hgam_fly.sim.autopilot`, looping over vehicles; this class holds the state,
+takes the commands and setpoints, and reports snapshots):
 
 - **arming**: refused (TEMPORARILY_REJECTED, as PX4) unless healthy, the battery is above
   ``BAT_LOW_THR``, the vehicle is on the ground and inside the geofence; disarming is refused
@@ -116,13 +115,12 @@ class Fleet:
     in Hold. ``geofence_ned_m`` (6,): north_min, north_max, east_min, east_max, down_min (the
     ceiling), down_max (the ground, unused: the ground stops vehicles itself); None for no fence.
     ``wind``: see :meth:`set_wind`. ``origin_alt_amsl_m``: altitude of the NED origin, for
-    MAV_CMD_NAV_TAKEOFF's AMSL param7. ``compiled``: run the autopilot's kernels compiled or
-    interpreted (None: by fleet size, :func:`hgam_fly.sim.autopilot.kernels`; the same numbers).
+    MAV_CMD_NAV_TAKEOFF's AMSL param7.
     """
 
     def __init__(self, n_vehicles: int = 1, airframe: str | Path | Airframe = "sih-quad",
                  start_ned_m: np.ndarray | None = None, geofence_ned_m: np.ndarray | None = None,
-                 wind: WindSpec = None, origin_alt_amsl_m: float = 0.0, compiled: bool | None = None):
+                 wind: WindSpec = None, origin_alt_amsl_m: float = 0.0):
         if n_vehicles < 1:
             raise EnvUsageError(f"a fleet needs at least one vehicle, got n_vehicles={n_vehicles}.")
         self.airframe = airframe if isinstance(airframe, Airframe) else load_airframe(airframe)
@@ -186,9 +184,9 @@ class Fleet:
         }
         self._state = tuple(named[name] for name in STATE_FIELDS)
         # the one-vehicle kernels take only the arrays they name (autopilot.state_args)
-        self._ap = ap = autopilot.kernels(v, compiled)
         self._kernel_args = {entry: tuple(named[name] for name in autopilot.state_args(entry))
-                             for entry in (ap.enter_hold, ap.enter_land, ap.enter_return, ap.write_setpoints)}
+                            for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return,
+                                          autopilot.write_setpoints)}
         self.navigator = Navigator(self)
         self._place(start_ned_m)
         self.set_wind(wind)
@@ -518,18 +516,17 @@ class Fleet:
     # --- the autopilot tick -------------------------------------------------------------------
     def _tick(self) -> None:
         """The autopilot logic of every vehicle, run every 1 / autopilot_hz (land detector, failsafes,
-        navigation, controller setpoints): :func:`hgam_fly.sim.autopilot.autopilot_tick`, compiled
-        or interpreted."""
+        navigation, controller setpoints): :func:`hgam_fly.sim.autopilot.autopilot_tick`."""
         if not self._wind_constant:
             self._update_wind()
         if self.navigator.any:
             self.navigator.tick(self._k * self._h)
-        self._ap.tick(self._k * self._h, *self._state)
+        autopilot.autopilot_tick(self._k * self._h, *self._state)
 
     def _write_setpoints(self, i: int) -> None:
         """Vehicle ``i``'s controller setpoints from its mode, after a command to it, as the tick
         writes them (a vehicle's logic touches only its own rows: the others' stand)."""
-        self._ap.write_setpoints(i, *self._kernel_args[self._ap.write_setpoints])
+        autopilot.write_setpoints(i, *self._kernel_args[autopilot.write_setpoints])
 
     # --- mode entry (idx: int array of vehicles) ------------------------------------------------
     def _each(self, kernel: Callable[..., None], idx: np.ndarray) -> None:
@@ -539,7 +536,7 @@ class Fleet:
             kernel(i, *args)
 
     def _enter_hold(self, idx: np.ndarray) -> None:
-        self._each(self._ap.enter_hold, idx)
+        self._each(autopilot.enter_hold, idx)
 
     def _enter_takeoff(self, idx: np.ndarray, height_m: np.ndarray, yaw_rad: np.ndarray) -> None:
         b = self.bodies
@@ -550,10 +547,10 @@ class Fleet:
         self._target_yaw[idx] = np.where(np.isfinite(yaw_rad), yaw_rad, b.att[idx, 2])
 
     def _enter_land(self, idx: np.ndarray) -> None:
-        self._each(self._ap.enter_land, idx)
+        self._each(autopilot.enter_land, idx)
 
     def _enter_return(self, idx: np.ndarray) -> None:
-        self._each(self._ap.enter_return, idx)
+        self._each(autopilot.enter_return, idx)
 
     # --- commands -------------------------------------------------------------------------------
     def _cmd_arm(self, i: int, p: list[float]) -> int:

@@ -449,92 +449,53 @@ def test_the_autopilot_kernels_take_the_fleet_state_in_one_order():
     from hgam_fly.sim import autopilot
 
     def params(kernel) -> tuple[str, ...]:
-        return tuple(inspect.signature(getattr(kernel, "py_func", kernel)).parameters)
+        return tuple(inspect.signature(kernel.py_func).parameters)
 
     # the fleet splats its state tuple into every kernel: a name out of place would wire the wrong array
     assert params(autopilot.autopilot_tick) == ("time_s", *autopilot.STATE_FIELDS)
     fleet = Fleet(2)
     assert len(fleet._state) == len(autopilot.STATE_FIELDS)
     # a one-vehicle kernel takes the index, then fleet arrays by name: the fleet wires each by its name
-    for compiled in (True, False):
-        fleet = Fleet(2, compiled=compiled)
-        ap = fleet._ap
-        for entry in (ap.enter_hold, ap.enter_land, ap.enter_return, ap.write_setpoints):
-            names = tuple(autopilot.state_args(entry))
-            assert names == params(entry)[1:] and set(names) <= set(autopilot.STATE_FIELDS)
-            wired = fleet._kernel_args[entry]
-            assert all(a is fleet._state[autopilot.STATE_FIELDS.index(n)] for a, n in zip(wired, names, strict=True))
+    for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return, autopilot.write_setpoints):
+        names = params(entry)
+        assert names[0] == "i" and set(names[1:]) <= set(autopilot.STATE_FIELDS)
+        wired = fleet._kernel_args[entry]
+        assert all(a is fleet._state[autopilot.STATE_FIELDS.index(n)] for a, n in zip(wired, names[1:], strict=True))
     with pytest.raises(TypeError, match="not fleet state fields"):
         autopilot.state_args(njit(lambda i, speed: None))
 
 
-_FENCE = np.array([-30.0, 30.0, -30.0, 30.0, -25.0, 0.0])
-_STARTS = np.array([[0.0, 0.0, 0.0], [5.0, 5.0, -8.0], [-5.0, 0.0, 0.0]])
-
-
-def _fly_script(f: Fleet, vehicles: list[int]) -> np.ndarray:
-    """Vehicle k of ``vehicles`` (its index in the team) gets the team's commands for k: take-off
-    (vehicle 1 starts in the air), offboard, setpoint loss -> Hold, Return; the track (T, V, 9)
-    of position, velocity, mode and failsafe."""
-    track = []
-    for j, k in enumerate(vehicles):
-        if k != 1:
-            arm(f, j)
-            f.command_long(j, MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, 5.0 + k))
-    f.step(4.0)
-    for j, k in enumerate(vehicles):
-        offboard(f, (2.0 + k, -1.0, 0.0), j)
-    for n in range(200):
-        if n < 100:        # then the setpoints stop: offboard loss -> Hold
-            for j, k in enumerate(vehicles):
-                send_vel(f, (2.0 + k, 1.0 - k, 0.0), j)
-        if n == 150:
-            for j in range(len(vehicles)):
-                f.command_long(j, MAV_CMD_NAV_RETURN_TO_LAUNCH, ())
-        f.step(0.05)
-        track.append(np.concatenate([f.pos_ned_m, f.vel_ned_m_s, f.main_mode[:, None], f.sub_mode[:, None],
-                                     f.failsafe_code[:, None]], 1))
-    return np.stack(track)
-
-
 def test_a_vehicle_flies_the_same_alone_as_in_a_team():
     # the autopilot and the physics run one vehicle at a time: team mates must not leak into each other
-    team = _fly_script(Fleet(3, start_ned_m=_STARTS, geofence_ned_m=_FENCE), [0, 1, 2])
+    fence = np.array([-30.0, 30.0, -30.0, 30.0, -25.0, 0.0])
+    starts = np.array([[0.0, 0.0, 0.0], [5.0, 5.0, -8.0], [-5.0, 0.0, 0.0]])
+
+    def fly(f: Fleet, vehicles: list[int]) -> np.ndarray:
+        """Vehicle k of ``vehicles`` (its index in the team) gets the team's commands for k."""
+        track = []
+        for j, k in enumerate(vehicles):
+            if k != 1:
+                arm(f, j)
+                f.command_long(j, MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, 5.0 + k))
+        f.step(4.0)
+        for j, k in enumerate(vehicles):
+            offboard(f, (2.0 + k, -1.0, 0.0), j)
+        for n in range(200):
+            if n < 100:        # then the setpoints stop: offboard loss -> Hold
+                for j, k in enumerate(vehicles):
+                    send_vel(f, (2.0 + k, 1.0 - k, 0.0), j)
+            if n == 150:
+                for j in range(len(vehicles)):
+                    f.command_long(j, MAV_CMD_NAV_RETURN_TO_LAUNCH, ())
+            f.step(0.05)
+            track.append(np.concatenate([f.pos_ned_m, f.vel_ned_m_s, f.main_mode[:, None], f.sub_mode[:, None]], 1))
+        return np.stack(track)          # (T, V, 8)
+
+    team = fly(Fleet(3, start_ned_m=starts, geofence_ned_m=fence), [0, 1, 2])
     for k in range(3):
-        alone = _fly_script(Fleet(1, start_ned_m=_STARTS[k:k + 1], geofence_ned_m=_FENCE), [k])
+        alone = fly(Fleet(1, start_ned_m=starts[k:k + 1], geofence_ned_m=fence), [k])
         np.testing.assert_array_equal(team[:, k], alone[:, 0])
     assert set(team[-1, :, 7]) == {RTL}            # and all three got somewhere: Return after the loss
-
-
-def test_the_interpreted_autopilot_flies_as_the_compiled_one():
-    from hgam_fly.sim import autopilot
-
-    # a team-sized fleet runs the kernels' Python source, a large one compiles them
-    assert not hasattr(Fleet(3)._ap.tick, "overloads")
-    assert hasattr(Fleet(autopilot.INTERPRETED_MAX_VEHICLES + 1)._ap.tick, "overloads")
-
-    def run(compiled: bool) -> tuple[np.ndarray, ...]:
-        f = Fleet(3, start_ned_m=_STARTS, geofence_ned_m=_FENCE, compiled=compiled)
-        track = _fly_script(f, [0, 1, 2])        # (with an offboard loss)
-        # then a geofence breach (Hold), a low battery (Return, then Land where it is) and a landing
-        offboard(f, (6.0, 0.0, 0.0), 0)
-        stream(f, 6.0, (6.0, 0.0, 0.0), 0)
-        seen = [f.failsafe_code.copy()]
-        f.battery_remaining[0] = 0.069
-        f.step(1.0)
-        seen.append(f.failsafe_code.copy())
-        f.battery_remaining[0] = 0.049
-        f.command_long(1, MAV_CMD_NAV_LAND, (0, 0, 0, NAN, NAN, NAN, NAN))
-        f.step(20.0)
-        assert f.landed.all() and not f.armed.any()            # vehicle 2 home by Return, 0 and 1 where they were
-        state = tuple(np.array(a, copy=True) for a in f._state)
-        return track, np.stack(seen), *state
-
-    compiled, interpreted = run(True), run(False)
-    seen = set(compiled[0][:, :, 8].ravel().tolist()) | set(compiled[1].ravel().tolist())
-    assert seen >= {autopilot.FS_OFFBOARD, autopilot.FS_GEOFENCE, autopilot.FS_BATTERY}
-    for a, b in zip(compiled, interpreted, strict=True):
-        np.testing.assert_array_equal(a, b)
 
 
 def test_fleet_bench_reports_its_figures():

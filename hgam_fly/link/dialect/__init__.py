@@ -117,27 +117,16 @@ def generate(out_py: Path, xml: Path = DIALECT_XML) -> Path:
 
 def module_path(xml: Path = DIALECT_XML) -> Path:
     """Path of the generated module for the current sources, generating it if missing."""
-    path, fallback = _places(xml)
+    path = cache_dir() / f"hgam_{dialect_hash(xml)}.py"
     if not path.is_file():
         try:
             generate(path, xml)
         except OSError:
             # An unwritable cache (read-only home on a companion computer) must not stop a flight.
-            path = fallback
+            path = Path(tempfile.gettempdir()) / "hgam-fly-mavlink" / path.name
             if not path.is_file():
                 generate(path, xml)
     return path
-
-
-def generated(xml: Path = DIALECT_XML) -> bool:
-    """Whether the module for the current sources is generated already (loading it costs no mavgen run)."""
-    return any(path.is_file() for path in _places(xml))
-
-
-def _places(xml: Path) -> tuple[Path, Path]:
-    """Where the generated module lives: the cache, else (unwritable) the temporary folder."""
-    name = f"hgam_{dialect_hash(xml)}.py"
-    return cache_dir() / name, Path(tempfile.gettempdir()) / "hgam-fly-mavlink" / name
 
 
 def _code(path: Path):
