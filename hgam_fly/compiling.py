@@ -12,6 +12,8 @@
     with compiling_once("encoders"):    # processes that would compile the same kernels: one does
         Perception(...).observe()
 
+    rules = interpreted(_rules_env, keep=("collect",))  # a kernel run from its Python source
+
 Nothing is printed when nothing compiles, so a run with a warm cache looks as it always did.
 """
 
@@ -23,7 +25,8 @@ import os
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+import types
+from collections.abc import Callable, Collection, Iterator
 from contextlib import contextmanager
 
 FIRST_RUN_NOTE = "first run after an install: compiling numba kernels into its cache (later runs load them)"
@@ -36,6 +39,39 @@ def cached(module: str, kernel: str) -> bool:
         return os.path.exists(dispatcher._cache._cache_file._index_path)
     except Exception:       # no cache (cache=False, an unusual numba): say cold, the caller warms up
         return False
+
+
+def interpreted(kernel: Callable, keep: Collection[str] = ()) -> Callable:
+    """``kernel`` (a numba dispatcher) as a plain Python function running its source, and every
+    numba kernel it calls through its module's globals interpreted the same way, except those
+    named in ``keep`` (called compiled). The same numbers, and nothing to compile: for code that
+    runs rarely enough (one world's collision check once a step) that compiling it costs a first
+    run more than interpreting it costs every run."""
+    return _interpreted(kernel, frozenset(keep), {})
+
+
+def _interpreted(kernel: Callable, keep: frozenset[str], done: dict[int, Callable]) -> Callable:
+    if id(kernel) in done:                      # (a callee reached twice: one copy)
+        return done[id(kernel)]
+    source = kernel.py_func
+    scope = dict(source.__globals__)
+    fn = types.FunctionType(source.__code__, scope, source.__name__, source.__defaults__, source.__closure__)
+    fn.__doc__, fn.__qualname__, fn.__wrapped__ = source.__doc__, source.__qualname__, source
+    done[id(kernel)] = fn
+    for name in _global_names(source.__code__):
+        value = scope.get(name)
+        if name not in keep and hasattr(value, "py_func") and hasattr(value, "overloads"):   # a numba kernel
+            scope[name] = _interpreted(value, keep, done)
+    return fn
+
+
+def _global_names(code: types.CodeType) -> set[str]:
+    """The global names ``code`` and the code nested in it (comprehensions, lambdas) may read."""
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _global_names(const)
+    return names
 
 
 @contextmanager

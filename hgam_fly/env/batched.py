@@ -34,13 +34,14 @@ from hgam_fly.world.layout import (
     training_episode_seed,
 )
 from hgam_fly.world.metrics import batch_episode_metrics
-from hgam_fly.world.observation import learner_sizes, mark_visited
+from hgam_fly.world.observation import learner_sizes, mark_cells
 from hgam_fly.world.step import (
     TERMS,
     World,
     allocate_out,
     allocate_scratch,
     allocate_state,
+    light_rules,
     observe_worlds,
     step_world_rules,
     step_worlds,
@@ -102,10 +103,10 @@ class BatchedEnv:
         self.observe = observe
         # light_compile: for one world stepped from outside (the mission world), draw layouts with
         # the layout kernel's Python source and step the rules with the rules kernel's Python
-        # source over its compiled helpers. The same numbers, and seconds less to compile on a
-        # first run: that world resets once, and its rules cost tens of microseconds a step either way.
+        # source (step.light_rules). The same numbers, and seconds less to compile on a first
+        # run: that world resets once, and its rules cost tens of microseconds a step either way.
         self.light_compile = light_compile
-        self._rules_one = step_world_rules.py_func if light_compile else step_world_rules
+        self._rules_one = light_rules() if light_compile else step_world_rules
         self.world = World(profile)
         self.specs = self.world.specs
         self.motion = make_motion(motion, profile)
@@ -293,7 +294,7 @@ class BatchedEnv:
         s.link_until[b] = 0
         self._wind_until[b] = 0
         self._gust[b] = 0.0
-        mark_visited(s.visited[b], lay.start[: self.n_muav], np.ones(self.n_muav, bool), *p.world.size[:2])
+        mark_cells(s.visited[b], lay.start[: self.n_muav], np.ones(self.n_muav, bool), *p.world.size[:2])
         self._returns[b] = 0.0
 
     def _apply_events(self, envs: np.ndarray) -> None:

@@ -52,7 +52,7 @@ from hgam_fly.errors import SimError
 from hgam_fly.jsonio import write_json
 from hgam_fly.link.px4 import mode_name
 from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
-from hgam_fly.sim.warm import warm_dynamics
+from hgam_fly.sim.warm import warm_dynamics, warm_safety
 
 FLY_PERIOD_S = 0.05   # lockstep control period: setpoints at 20 Hz of vehicle time (MAVSDK's rate), 10 per mission step
 AGENT_WAIT_NOTE_S = 2.0   # say why the start-up waits once the agents take longer than this
@@ -221,34 +221,28 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         # A cold numba cache (the first run after an install): the vehicles' autopilot compiles in
         # a second process while this one compiles the mission world's kernels and the vehicles'
         # dynamics, and the agents' fork server their own: three loads about even on two cores.
-        # Kernels both this process and the fork server need are compiled by whichever gets there
-        # first (compiling_once); the other loads them from the cache.
+        # What is left (the CUAV's encoder, the safety filter) goes to whichever is free first
+        # (compiling_once); the others load it from the cache (hgam_fly.sim.warm).
+        safety = "--no-safety" not in agent_args
         with collector_paused():     # numba's compiler garbage: one collection after the warm-up
             warmer = None if cached("hgam_fly.sim.autopilot", "autopilot_tick") else subprocess.Popen(
-                [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe)],
+                [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe),
+                 *((str(profile), str(world)) if safety else ())],
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             autopilot = load_airframe(airframe).autopilot
             mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
             if not cached("hgam_fly.dynamics.multirotor", "_advance"):
                 warm_dynamics(airframe)
-            if "--no-safety" not in agent_args and not cached("hgam_fly.safety.cbf", "_fill_rows"):
-                # the agents' safety filter, which the fork server compiles last: here too if it has
-                # not started on it yet (compiling_once), else on without waiting
-                from hgam_fly.safety.cbf import mission_safety_params
-                from hgam_fly.safety.cbf import warm_up as warm_safety
-
-                with compiling_once("safety-filter", wait=False) as ours:
-                    if ours and not cached("hgam_fly.safety.cbf", "_fill_rows"):
-                        warm_safety(mission_safety_params(prof, scale.unit_m, scale.step_s,
-                                                          float(autopilot.MPC_ACC_HOR)))
             if mission.n_cuav and not cached("hgam_fly.world.observation", "encode_cuav"):
-                # the CUAV's encoder, which the fork server compiles last, compiled here if nobody has
-                # started on it (the MUAV's, compiled first by the fork server, shares its helpers)
+                # the CUAV's encoder, which the fork server compiles after the MUAV's, compiled here if
+                # nobody has started on it (the MUAV's, compiled first, shares its helpers)
                 from hgam_fly.agent.perception import Perception
 
                 with compiling_once("encoders", wait=False) as ours:
                     if ours and not cached("hgam_fly.world.observation", "encode_cuav"):
                         Perception(mission.profile, mission.n_muav, mission.scale).observe()
+            if safety:
+                warm_safety(str(profile), str(world), str(airframe))    # (unless the warm-up process is at it)
             if warmer is not None:
                 try:
                     warmer.wait(WARM_TIMEOUT_S)

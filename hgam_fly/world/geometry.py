@@ -129,7 +129,8 @@ def obstacle_distance(px, py, cyl, cyl_on, box, box_on):
     best = math.inf
     for j in range(cyl.shape[0]):
         if cyl_on[j]:
-            d = math.sqrt((px - cyl[j, 0]) ** 2 + (py - cyl[j, 1]) ** 2) - cyl[j, 2]
+            dx, dy = px - cyl[j, 0], py - cyl[j, 1]
+            d = math.sqrt(dx * dx + dy * dy) - cyl[j, 2]       # (numba's x ** 2 is x * x; Python's is pow)
             best = min(best, d)
     for j in range(box.shape[0]):
         if box_on[j]:

@@ -10,13 +10,14 @@ ever be one the policy was trained on.
 
 from __future__ import annotations
 
-import types
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
 from numba import njit
 
+from hgam_fly.compiling import interpreted
 from hgam_fly.errors import ProfileError
 from hgam_fly.profile import NewPoisEvent, Profile
 from hgam_fly.world.geometry import obstacle_distance
@@ -123,13 +124,10 @@ def sample_layout(profile: Profile, rng: np.random.Generator, python: bool = Fal
 
 
 @cache
-def _python_kernel() -> types.FunctionType:
+def _python_kernel() -> Callable:
     """The layout kernel's Python source calling its helpers' Python source too, so that drawing
     one layout compiles neither the kernel nor its helpers."""
-    fn = _layout_kernel.py_func
-    scope = {**fn.__globals__, "obstacle_distance": obstacle_distance.py_func,
-             "_bounding_gap": _bounding_gap.py_func}
-    return types.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__, fn.__closure__)
+    return interpreted(_layout_kernel)
 
 
 @njit(cache=True)

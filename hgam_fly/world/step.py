@@ -35,11 +35,14 @@ by ``critical_factor`` while some MUAV is below ``critical_battery`` of a full b
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from functools import cache
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
+from hgam_fly.compiling import interpreted
 from hgam_fly.profile import Profile
 from hgam_fly.world.geometry import beam_directions, cast_lasers, clearance
 from hgam_fly.world.observation import (
@@ -478,6 +481,17 @@ step_world_rules = _rules_env
 (the mission world beside the simulator's vehicles), which then never compiles the loop over worlds."""
 
 
+@cache
+def light_rules() -> Callable:
+    """:data:`step_world_rules` for one world stepped from outside (the mission world): its Python
+    source, with the collision check, the charging targets, the energy and the coverage marks
+    interpreted too. The same numbers; about 50 µs more a step for a 2m1c team (some 35 ms over a
+    mission) against a second and a half less to compile on a first run. Collection (every MUAV
+    against every PoI) and the dilemma (against the position history) stay compiled: interpreted
+    they would cost a tenth of a millisecond a step more."""
+    return interpreted(_rules_env, keep=("collect", "dilemma"))
+
+
 @njit(cache=True)
 def step_worlds_rules(s, prev_pos, moved, p, envs, out, w):
     """The rules of :func:`step_worlds` alone, one world after another: collisions, collection,
@@ -500,6 +514,7 @@ __all__ = [
     "allocate_out",
     "allocate_scratch",
     "allocate_state",
+    "light_rules",
     "observe_worlds",
     "rule_params",
     "step_world_rules",

@@ -389,8 +389,8 @@ def test_a_world_without_observations_steps_the_same_rules(profile):
 
 @pytest.mark.parametrize("name", ["paper-2m1c", "paper-2m1c-dynamic"])
 def test_one_world_with_a_light_compile_steps_the_same_rules(name):
-    """light_compile (the mission world: one world, its rules run by the kernel's Python source
-    over the compiled helpers) gives the compiled kernel's state, bit for bit, to the end."""
+    """light_compile (the mission world: one world, its rules run by the kernel's Python source,
+    the cheap helpers interpreted too) gives the compiled kernel's state, bit for bit, to the end."""
     profile = load_profile(name)
     envs = [BatchedEnv(profile, num_envs=1, seed=0, auto_reset=False, observe=False, light_compile=light)
             for light in (False, True)]

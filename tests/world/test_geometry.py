@@ -173,3 +173,22 @@ def test_clearance_is_negative_inside_an_obstacle():
     assert box_signed_distance(8.0, 4.0, 8.0, 4.0, 1.0, 1.0) == pytest.approx(-1.0)
     assert clearance(8.0, 4.0, NO_CYL, NO_MASK, box, on, W, H) == pytest.approx(-1.0)
     assert clearance(11.5, 8.0, cyl, on, NO_BOX, NO_MASK, W, H) == pytest.approx(-0.5)
+
+
+def test_the_interpreted_clearance_is_the_compiled_one_bit_for_bit():
+    # the mission world runs it from its Python source (world.step.light_rules): inside obstacles,
+    # between them and outside the walls, the same float to the last bit (Python's x ** 2 is pow,
+    # one ulp off x * x for one square in a thousand; numba's is x * x)
+    from hgam_fly.compiling import interpreted
+    from hgam_fly.world.geometry import obstacle_distance
+
+    near, gap = interpreted(obstacle_distance), interpreted(clearance)
+    rng = np.random.default_rng(3)
+    all_on = np.ones(4, bool)
+    for _ in range(4000):
+        cyl = rng.uniform(0.0, W, (4, 3))
+        box = rng.uniform(0.0, W, (3, 4))
+        cyl_on, box_on = rng.random(4) < 0.7, rng.random(3) < 0.7
+        px, py = rng.uniform(-2.0, W + 2.0, 2)
+        assert near(px, py, cyl, all_on, NO_BOX, NO_MASK) == obstacle_distance(px, py, cyl, all_on, NO_BOX, NO_MASK)
+        assert gap(px, py, cyl, cyl_on, box, box_on, W, H) == clearance(px, py, cyl, cyl_on, box, box_on, W, H)
