@@ -44,9 +44,11 @@ def cached(module: str, kernel: str) -> bool:
 def interpreted(kernel: Callable, keep: Collection[str] = ()) -> Callable:
     """``kernel`` (a numba dispatcher) as a plain Python function running its source, and every
     numba kernel it calls through its module's globals interpreted the same way, except those
-    named in ``keep`` (called compiled). The same numbers, and nothing to compile: for code that
-    runs rarely enough (one world's collision check once a step) that compiling it costs a first
-    run more than interpreting it costs every run."""
+    named in ``keep`` (called compiled). Nothing to compile: for code that runs rarely enough
+    (one world's collision check once a step) that compiling it costs a first run more than
+    interpreting it costs every run. The same numbers where the source uses arithmetic, ``abs``,
+    ``min``/``max`` and ``math.sqrt``; not ``x ** 2`` (numba multiplies, Python calls ``pow``) or
+    ``math.hypot`` (Python rounds its own way): one ulp apart about once in a thousand calls."""
     return _interpreted(kernel, frozenset(keep), {})
 
 
