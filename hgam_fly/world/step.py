@@ -485,8 +485,9 @@ step_world_rules = _rules_env
 def light_rules() -> Callable:
     """:data:`step_world_rules` for one world stepped from outside (the mission world): its Python
     source, with the collision check, the charging targets, the energy and the coverage marks
-    interpreted too. The same numbers; about 50 µs more a step for a 2m1c team (some 35 ms over a
-    mission) against a second and a half less to compile on a first run. Collection (every MUAV
+    interpreted too. The same state bit for bit (only the approach term, which this world never
+    rewards, may differ by an ulp: Python's math.hypot); about 50 µs more a step for a 2m1c team
+    (some 35 ms over a mission) against a second and a half less to compile on a first run. Collection (every MUAV
     against every PoI) and the dilemma (against the position history) stay compiled: interpreted
     they would cost a tenth of a millisecond a step more."""
     return interpreted(_rules_env, keep=("collect", "dilemma"))
