@@ -103,7 +103,7 @@ class BatchedEnv:
         self.observe = observe
         # light_compile: for one world stepped from outside (the mission world), draw layouts with
         # the layout kernel's Python source and step the rules with the rules kernel's Python
-        # source (step.light_rules). The same numbers, and seconds less to compile on a first
+        # source (step.light_rules). The same state, and seconds less to compile on a first
         # run: that world resets once, and its rules cost tens of microseconds a step either way.
         self.light_compile = light_compile
         self._rules_one = light_rules() if light_compile else step_world_rules

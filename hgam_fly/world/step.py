@@ -487,9 +487,9 @@ def light_rules() -> Callable:
     source, with the collision check, the charging targets, the energy and the coverage marks
     interpreted too. The same state bit for bit (only the approach term, which this world never
     rewards, may differ by an ulp: Python's math.hypot); about 50 µs more a step for a 2m1c team
-    (some 35 ms over a mission) against a second and a half less to compile on a first run. Collection (every MUAV
-    against every PoI) and the dilemma (against the position history) stay compiled: interpreted
-    they would cost a tenth of a millisecond a step more."""
+    (some 35 ms over a mission) against a second and a half less to compile on a first run.
+    Collection (every MUAV against every PoI) and the dilemma (against the position history) stay
+    compiled: interpreted they would cost a tenth of a millisecond a step more."""
     return interpreted(_rules_env, keep=("collect", "dilemma"))
 
 
