@@ -14,11 +14,15 @@
 
     rules = interpreted(_rules_env, keep=("collect",))  # a kernel run from its Python source
 
+    @inner_kernel                       # called by other kernels only: no CPython wrapper to compile
+    def _clip(x, lo, hi): ...
+
 Nothing is printed when nothing compiles, so a run with a warm cache looks as it always did.
 """
 
 from __future__ import annotations
 
+import functools
 import gc
 import importlib
 import os
@@ -28,6 +32,7 @@ import time
 import types
 from collections.abc import Callable, Collection, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 FIRST_RUN_NOTE = "first run after an install: compiling numba kernels into its cache (later runs load them)"
 
@@ -50,6 +55,41 @@ def interpreted(kernel: Callable, keep: Collection[str] = ()) -> Callable:
     ``min``/``max`` and ``math.sqrt``; not ``x ** 2`` (numba multiplies, Python calls ``pow``) or
     ``math.hypot`` (Python rounds its own way): one ulp apart about once in a thousand calls."""
     return _interpreted(kernel, frozenset(keep), {})
+
+
+def inner_kernel(fn: Callable) -> Any:
+    """``@njit(cache=True)`` for a kernel that other kernels call, compiled without the CPython
+    wrapper that lets Python call it: each argument's unboxing is code to type and lower, about a
+    tenth of a second of a first run for a kernel with a dozen arrays. Called from Python, the
+    kernel runs its source (with :func:`interpreted`'s numbers, the inner kernels it calls
+    included), as a rare call (a mode change, a test) can afford.
+
+    Numba's ``inline="always"`` types the callee again at every call site: dearer than a call
+    for a helper called from several places (LLVM inlines a small callee anyway)."""
+    kernel = _inner_dispatcher_class()(fn, targetoptions={"nopython": True, "no_cpython_wrapper": True})
+    kernel.enable_caching()
+    return kernel
+
+
+@functools.cache
+def _inner_dispatcher_class() -> type:
+    from numba.core.registry import CPUDispatcher
+
+    class InnerKernel(CPUDispatcher):
+        """A numba dispatcher whose Python calls run the Python source: compiled without a
+        CPython wrapper, a native call from Python would crash the process."""
+
+        def __call__(self, *args: Any, **kwargs: Any) -> Any:
+            return self.py_func(*args, **kwargs)
+
+    InnerKernel.__module__, InnerKernel.__qualname__ = __name__, "InnerKernel"   # pickled by reference
+    return InnerKernel
+
+
+def __getattr__(name: str) -> Any:
+    if name == "InnerKernel":       # (numba imported only where a kernel is made or unpickled)
+        return _inner_dispatcher_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _interpreted(kernel: Callable, keep: frozenset[str], done: dict[int, Callable]) -> Callable:

@@ -1,18 +1,23 @@
 """The compile helpers: the collector paused while kernels compile, one collection after; blocks
-that one process at a time enters; kernels run from their Python source."""
+that one process at a time enters; kernels run from their Python source; inner kernels, compiled
+without a CPython wrapper."""
 
 from __future__ import annotations
 
 import gc
 import math
 import os
+import pickle
+import subprocess
+import sys
+import textwrap
 import threading
 import time
 
 import numpy as np
 from numba import njit
 
-from hgam_fly.compiling import collector_paused, compiling_once, interpreted
+from hgam_fly.compiling import collector_paused, compiling_once, inner_kernel, interpreted
 
 
 @njit
@@ -37,6 +42,23 @@ def _lengths_and_five(xy, out):
     return _lengths(xy, out) + _hyp(3.0, 4.0)
 
 
+@inner_kernel
+def _scaled(x, k):
+    return k * x + 1.0
+
+
+@inner_kernel
+def _scaled_rows(xy, out):
+    for i in range(xy.shape[0]):
+        out[i] = _scaled(xy[i, 0], xy[i, 1])
+
+
+@njit
+def _outer(xy, out):
+    _scaled_rows(xy, out)
+    return out.sum()
+
+
 class _Cycle:
     def __init__(self) -> None:
         self.me = self
@@ -47,10 +69,10 @@ def test_the_collector_is_off_inside_and_collects_the_cycles_after():
     with collector_paused():
         assert not gc.isenabled()
         _Cycle()                       # unreachable at once, but only a collection frees a cycle
-        inside = sum(isinstance(o, _Cycle) for o in gc.get_objects())
+        inside = sum(type(o) is _Cycle for o in gc.get_objects())     # (type(): a dead weak proxy raises)
     assert gc.isenabled()
     assert inside == 1
-    assert not any(isinstance(o, _Cycle) for o in gc.get_objects())
+    assert not any(type(o) is _Cycle for o in gc.get_objects())
 
 
 def test_nested_blocks_collect_at_the_outermost_end_and_an_off_collector_stays_off():
@@ -110,3 +132,40 @@ def test_an_interpreted_kernel_gives_the_compiled_numbers_and_compiles_only_what
     assert _lengths_and_five(xy, compiled_out) == run(xy, out)
     np.testing.assert_array_equal(out, compiled_out)
     assert run.__wrapped__ is _lengths_and_five.py_func
+
+
+def test_an_inner_kernel_compiles_into_its_caller_and_runs_its_source_when_python_calls_it():
+    xy = np.array([[3.0, 4.0], [0.1, 3.0], [-2.0, 0.5]])
+    expected = [13.0, 0.1 * 3.0 + 1.0, 0.0]       # k * x + 1, worked out by hand (0.5 * -2 + 1 = 0)
+    out = np.zeros(3)
+    assert _outer(xy, out) == sum(expected)
+    np.testing.assert_array_equal(out, expected)
+    assert _scaled_rows.signatures        # compiled (or loaded from the disk cache) as the caller's callee
+    # from Python: the source runs (a native call without a wrapper would crash the process)
+    py_out = np.zeros(3)
+    _scaled_rows(xy, py_out)
+    np.testing.assert_array_equal(py_out, out)
+    assert type(_scaled(2.0, 3.0)) is float and _scaled(2.0, 3.0) == 7.0
+    assert pickle.loads(pickle.dumps(_scaled_rows)) is _scaled_rows       # pickled by reference
+    assert _scaled.__name__ == "_scaled" and _scaled.__module__ == __name__
+
+
+def test_a_caller_of_inner_kernels_is_loaded_from_the_disk_cache_by_the_next_process(tmp_path):
+    (tmp_path / "kern.py").write_text(textwrap.dedent("""
+        from numba import njit
+        from hgam_fly.compiling import inner_kernel
+
+        @inner_kernel
+        def helper(x):
+            return 2.0 * x
+
+        @njit(cache=True)
+        def top(x):
+            return helper(x) + 1.0
+    """))
+    probe = "import kern; print(kern.top(3.0), len(kern.top.stats.cache_hits), len(kern.helper.signatures))"
+    runs = [subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True, check=True,
+                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}).stdout.split()
+            for _ in range(2)]
+    assert runs[0] == ["7.0", "0", "1"]          # compiled, the helper with it
+    assert runs[1] == ["7.0", "1", "0"]          # loaded: nothing compiled, the helper's code inside

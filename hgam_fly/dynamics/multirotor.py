@@ -48,6 +48,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from hgam_fly.compiling import inner_kernel
+
 # hgam_fly.dynamics.airframe is a leaf module (schema and loader, no simulator code), so the dynamics
 # depending on it keeps dependencies pointing one way: dynamics <- sim.
 from hgam_fly.dynamics.airframe import Airframe, WorldScale, load_airframe, load_world_scale
@@ -201,17 +203,17 @@ class MultirotorBodies:
         self.voltage_v[:] = b.cells * (b.v_empty_cell_v + (b.v_charged_cell_v - b.v_empty_cell_v) * self.soc)
 
 
-@njit(cache=True)
+@inner_kernel
 def _wrap_pi(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True)
+@inner_kernel
 def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
-@njit(cache=True)
+@inner_kernel
 def _pos_to_vel(p_sp: float, v_sp: float, p: float, kp: float) -> float:
     # PX4: velocity setpoint = feed-forward + P * position error; NaN where the axis is free.
     if math.isfinite(p_sp):
@@ -219,7 +221,7 @@ def _pos_to_vel(p_sp: float, v_sp: float, p: float, kp: float) -> float:
     return v_sp
 
 
-@njit(cache=True)
+@inner_kernel
 def _rate_step(w: float, w_sp: float, k: float, dw_max: float) -> float:
     return w + _clip((w_sp - w) * k, -dw_max, dw_max)
 

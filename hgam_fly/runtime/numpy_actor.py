@@ -32,6 +32,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from hgam_fly.compiling import inner_kernel
+
 PARITY_TOLERANCE = 1e-5     # headings in [-1, 1]: a numpy forward's largest error against float64
 MAX_TOLERANCE = 1e-4        # ... however much torch's own float32 result rounds
 
@@ -49,7 +51,7 @@ def _mlp(w: dict[str, np.ndarray], prefix: str, indices: tuple[int, ...], x: np.
     return x
 
 
-@njit(cache=True)
+@inner_kernel
 def _dense(x, weight, bias, slope, out):
     """out = x @ weight.T + bias, then LeakyReLU(slope) unless slope is 1 (x (D,), out (H,));
     summed in float64, so the float32 result is as close to torch's as torch's rounding allows."""

@@ -67,6 +67,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from hgam_fly.compiling import inner_kernel
 from hgam_fly.errors import HgamFlyError
 
 POLYGON_SIDES = 8
@@ -155,7 +156,7 @@ def mission_safety_params(profile, unit_m: float, step_s: float, acc_hor_m_s2: f
         beam_range=p.view_range * unit_m, workspace=(w * unit_m, h * unit_m))
 
 
-@njit(cache=True)
+@inner_kernel
 def braking_speed(h: float, a_brake: float, dt: float, gamma: float) -> float:
     """``f(h)``: the largest closing speed with which a gap ``h`` to the margin can still be
     stopped in, shedding ``a_brake dt`` per period (see the module docstring); ``gamma h / dt``
@@ -171,7 +172,7 @@ def braking_speed(h: float, a_brake: float, dt: float, gamma: float) -> float:
     return (n + (u - n * (n + 1) * 0.5) / (n + 1)) * a_brake * dt
 
 
-@njit(cache=True)
+@inner_kernel
 def _ascending(x):
     """The indices that sort ``x`` (m,) ascending, ties in index order: an insertion sort, for
     the few mates a UAV has (numba's np.argsort costs seconds of compile on a first run)."""

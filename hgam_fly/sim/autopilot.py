@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from hgam_fly.compiling import inner_kernel
 from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN
 
 AUTO, OFFBOARD = PX4_MAIN["AUTO"], PX4_MAIN["OFFBOARD"]
@@ -79,24 +80,24 @@ STATE_FIELDS = (
 
 
 # --- scalar helpers (numpy's NaN semantics, so results match the array code bit for bit) --------
-@njit(cache=True, inline="always")
+@inner_kernel
 def _minimum(a: float, b: float) -> float:
     """np.minimum: NaN if either is NaN."""
     return a if (a < b or a != a) else b
 
 
-@njit(cache=True, inline="always")
+@inner_kernel
 def _maximum(a: float, b: float) -> float:
     """np.maximum: NaN if either is NaN."""
     return a if (a > b or a != a) else b
 
 
-@njit(cache=True, inline="always")
+@inner_kernel
 def _in_mode(i, main_mode, sub_mode, main, sub) -> bool:
     return main_mode[i] == main and sub_mode[i] == sub
 
 
-@njit(cache=True, inline="always")
+@inner_kernel
 def _landing_now(i, main_mode, sub_mode, rtl_phase, mis_nav) -> bool:
     """Land, Return's landing phase, or a mission's land item descending."""
     if main_mode[i] != AUTO:
@@ -105,7 +106,7 @@ def _landing_now(i, main_mode, sub_mode, rtl_phase, mis_nav) -> bool:
     return sub == LAND or (sub == RTL and rtl_phase[i] == RTL_LAND) or (sub == MISSION and mis_nav[i] == MIS_LAND)
 
 
-@njit(cache=True)
+@inner_kernel
 def _stopping_point(i, params, cols, pos, vel):
     """Where vehicle ``i`` stops if it brakes now at the reference's acceleration limits (NED m)."""
     vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
@@ -118,13 +119,13 @@ def _stopping_point(i, params, cols, pos, vel):
     return stop_n, stop_e, stop_d
 
 
-@njit(cache=True, inline="always")
+@inner_kernel
 def _inside(n, e, d, fence) -> bool:
     return n >= fence[0] and n <= fence[1] and e >= fence[2] and e <= fence[3] and d >= fence[4]
 
 
 # --- mode entries ------------------------------------------------------------------------------------
-@njit(cache=True)
+@inner_kernel
 def enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, target, target_yaw):
     """Hold (AUTO.LOITER) at the stopping point, or where it is when landed."""
     main_mode[i], sub_mode[i] = AUTO, LOITER
@@ -136,7 +137,7 @@ def enter_hold(i, params, cols, pos, vel, att, landed, main_mode, sub_mode, targ
     target_yaw[i] = att[i, 2]
 
 
-@njit(cache=True)
+@inner_kernel
 def enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw):
     """Land straight down from where it is."""
     main_mode[i], sub_mode[i] = AUTO, LAND
@@ -144,7 +145,7 @@ def enter_land(i, pos, att, main_mode, sub_mode, land_ne, target_yaw):
     target_yaw[i] = att[i, 2]
 
 
-@njit(cache=True)
+@inner_kernel
 def enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, sub_mode, home, target, target_yaw,
                   rtl_phase):
     """Return: climb to RTL_RETURN_ALT above home (or keep a higher altitude, below the fence's ceiling)."""
@@ -157,7 +158,7 @@ def enter_return(i, params, cols, emu, has_fence, fence, pos, att, main_mode, su
     target_yaw[i] = att[i, 2]
 
 
-@njit(cache=True)
+@inner_kernel
 def write_setpoints(i, params, cols, emu, pos, armed, landed, main_mode, sub_mode, home, target, target_yaw,
                          land_ne, rtl_phase, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, pos_sp, vel_sp, acc_sp,
                          yaw_sp, yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):

@@ -43,6 +43,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from hgam_fly.compiling import inner_kernel
 from hgam_fly.profile import Profile
 
 NEIGHBOUR_FEATURES = ("dx", "dy", "dist", "vx", "vy", "battery", "is_muav", "is_cuav", "present")
@@ -234,7 +235,7 @@ def obs_params(profile: Profile) -> ObsParams:
     )
 
 
-@njit(cache=True)
+@inner_kernel
 def _write_common(out, view_range, width, height, step_length, max_steps, o_laser, o_pos, o_vel, o_time, laser,
                   pos, vel, t):
     for k in range(laser.shape[0]):
@@ -246,7 +247,7 @@ def _write_common(out, view_range, width, height, step_length, max_steps, o_lase
     out[o_time] = t / max_steps
 
 
-@njit(cache=True)
+@inner_kernel
 def _write_coverage(out, at, visited):
     g = visited.shape[0]
     for iy in range(g):
@@ -269,7 +270,7 @@ def mark_cells(visited, pos, ok, width, height):
 mark_visited = njit(cache=True)(mark_cells)
 
 
-@njit(cache=True)
+@inner_kernel
 def _write_neighbour(out, at, view_range, step_length, pos, o_pos, o_vel, o_batt, o_role):
     dx = o_pos[0] - pos[0]
     dy = o_pos[1] - pos[1]
@@ -284,7 +285,7 @@ def _write_neighbour(out, at, view_range, step_length, pos, o_pos, o_vel, o_batt
     out[at + 8] = 1.0
 
 
-@njit(cache=True)
+@inner_kernel
 def _sort_known(pos, others_pos, others_role, others_ok, view_range, link, dist, order):
     """Distances ``dist`` (K,) of the other UAVs known (in view; with ``link``, MUAVs beyond it
     too), inf for the rest, and ``order`` (K,) their indices nearest first."""
@@ -303,7 +304,7 @@ def _sort_known(pos, others_pos, others_role, others_ok, view_range, link, dist,
         order[i] = j
 
 
-@njit(cache=True)
+@inner_kernel
 def _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_chg, others_role,
               others_ok, link, dist, order):
     """The set layout's nodes (S, N_NODE), nearest first, and their mask (S,): the UAVs in view
@@ -335,7 +336,7 @@ def _node_set(graph, graph_mask, p, pos, others_pos, others_vel, others_batt, ot
         graph_mask[s] = True
 
 
-@njit(cache=True)
+@inner_kernel
 def _neighbours(out, at, graph, graph_mask, p, pos, others_pos, others_vel, others_batt, others_role, others_ok,
                 dist, order):
     """Neighbour slots (nearest first) and the two graph slots; ``dist``/``order`` (K,) scratch."""
@@ -400,7 +401,7 @@ def _muav_encoder(layout: int):
     return encode_muav
 
 
-@njit(cache=True)
+@inner_kernel
 def _muav_pois(out, p, pos, poi_pos, poi_data, poi_ok, visited, scratch_f, scratch_i):
     """The PoI slots, sectors and coverage of a MUAV's observation; returns the nearest PoI's index."""
 
@@ -485,7 +486,7 @@ def _cuav_encoder(layout: int):
     return encode_cuav
 
 
-@njit(cache=True)
+@inner_kernel
 def _team_block(out, at, battery_max, diag, pos, team_pos, team_energy, team_ok):
     """The slots layout's team block of a CUAV (at ``out[at]``): every MUAV's energy and offset."""
     for m in range(team_pos.shape[0]):

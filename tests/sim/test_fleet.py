@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from hgam_fly.bench.sim_bench import format_sim_bench, plot_step_response, run_fleet_bench, step_response
 from hgam_fly.errors import EnvUsageError
@@ -40,6 +41,7 @@ from hgam_fly.link.px4 import (
     decode_custom_mode,
     encode_custom_mode,
 )
+from hgam_fly.sim import autopilot
 from hgam_fly.sim.fleet import Fleet
 from hgam_fly.sim.fleet_api import FleetApi
 
@@ -444,10 +446,6 @@ def test_same_commands_give_bit_identical_flights():
 def test_the_autopilot_kernels_take_the_fleet_state_in_one_order():
     import inspect
 
-    from numba import njit
-
-    from hgam_fly.sim import autopilot
-
     def params(kernel) -> tuple[str, ...]:
         return tuple(inspect.signature(kernel.py_func).parameters)
 
@@ -463,6 +461,43 @@ def test_the_autopilot_kernels_take_the_fleet_state_in_one_order():
         assert all(a is fleet._state[autopilot.STATE_FIELDS.index(n)] for a, n in zip(wired, names[1:], strict=True))
     with pytest.raises(TypeError, match="not fleet state fields"):
         autopilot.state_args(njit(lambda i, speed: None))
+
+
+def _compiled(kernel):
+    """A one-vehicle kernel as the autopilot tick calls it: compiled, inside another kernel."""
+    @njit
+    def call(i, args):
+        kernel(i, *args)
+    return call
+
+
+def test_the_one_vehicle_kernels_called_from_python_give_the_compiled_numbers():
+    # a command (arm, land, a mode) runs them from their source; the tick runs them compiled
+    rng = np.random.default_rng(7)
+    fence = np.array([-30.0, 30.0, -30.0, 30.0, -25.0, 0.0])
+    entries = (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return, autopilot.write_setpoints)
+    compiled = [_compiled(entry) for entry in entries]
+    for trial in range(40):
+        fleets = [Fleet(3, geofence_ned_m=fence) for _ in range(2)]
+        for f in fleets:           # the same random state in both: flight, modes, offboard setpoints
+            r = np.random.default_rng(trial)
+            f.bodies.pos[:] = r.uniform(-20.0, 0.0, (3, 3))
+            f.bodies.vel[:] = r.normal(0.0, 3.0, (3, 3))
+            f.armed[:], f.landed[:] = r.random(3) < 0.8, r.random(3) < 0.3
+            f.main_mode[:] = r.choice([AUTO, OFFBOARD], 3)
+            f.sub_mode[:] = r.choice(list(PX4_AUTO_SUB.values()), 3)
+            f._rtl_phase[:] = r.integers(0, 3, 3)
+            f._mis_nav[:] = r.integers(0, 3, 3)
+            f._mis_speed[:] = np.where(r.random(3) < 0.5, np.nan, r.uniform(0.5, 20.0, 3))
+            f._ob_pos[:] = np.where(r.random((3, 3)) < 0.5, np.nan, r.normal(0.0, 5.0, (3, 3)))
+            f._ob_vel[:] = np.where(r.random((3, 3)) < 0.5, np.nan, r.normal(0.0, 2.0, (3, 3)))
+        kind = int(rng.integers(0, 4))
+        i = int(rng.integers(0, 3))
+        entry = entries[kind]
+        entry(i, *fleets[0]._kernel_args[entry])                     # from its source
+        compiled[kind](i, fleets[1]._kernel_args[entry])
+        for name, a, b in zip(autopilot.STATE_FIELDS, fleets[0]._state, fleets[1]._state, strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=f"{entry.__name__}: {name}")
 
 
 def test_a_vehicle_flies_the_same_alone_as_in_a_team():
