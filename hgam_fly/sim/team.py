@@ -39,25 +39,24 @@ import json
 import math
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from hgam_fly.agent.cli import READY
-from hgam_fly.agent.launcher import AgentLauncher, ForkedAgent, module_command
-from hgam_fly.compiling import cached, collector_paused, compiling_once
+from hgam_fly.agent.launcher import AgentLauncher, ForkedAgent
+from hgam_fly.agent.warmup import compile_shared, need
+from hgam_fly.compiling import collector_paused
 from hgam_fly.errors import SimError
 from hgam_fly.jsonio import write_json
 from hgam_fly.link.px4 import mode_name
 from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
-from hgam_fly.sim.warm import warm_dynamics, warm_safety
+from hgam_fly.sim.warm import warm_autopilot
 
 FLY_PERIOD_S = 0.05   # lockstep control period: setpoints at 20 Hz of vehicle time (MAVSDK's rate), 10 per mission step
 AGENT_WAIT_NOTE_S = 2.0   # say why the start-up waits once the agents take longer than this
 END_GRACE_S = 5.0   # at the mission's end, how long the agents have to exit by themselves before SIGTERM
-WARM_TIMEOUT_S = 300.0   # the vehicles' kernels compile in ~10 s on a quiet 2-core machine
 
 
 class TeamError(SimError):
@@ -218,37 +217,18 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
     try:
         # The mission clock starts once every vehicle is on its altitude layer (the agents' own
         # criterion, NAV_MC_ALT_RAD): take-off and climb are not part of the paper's episode.
-        # A cold numba cache (the first run after an install): the vehicles' autopilot compiles in
-        # a second process while this one compiles the mission world's kernels and the vehicles'
-        # dynamics, and the agents' fork server their own: three loads about even on two cores.
-        # What is left (the CUAV's encoder, the safety filter) goes to whichever is free first
-        # (compiling_once); the others load it from the cache (hgam_fly.sim.warm).
+        # A cold numba cache (the first run after an install): this process compiles the mission
+        # world's kernels and the vehicles' autopilot while the agents' fork server compiles the
+        # agents', one core each; what is left goes to whichever is free first, and each loads
+        # what the other compiled for it (hgam_fly.agent.warmup).
         safety = "--no-safety" not in agent_args
         with collector_paused():     # numba's compiler garbage: one collection after the warm-up
-            warmer = None if cached("hgam_fly.sim.autopilot", "autopilot_tick") else subprocess.Popen(
-                [*module_command(sys.executable, "hgam_fly.sim.warm"), str(airframe),
-                 *((str(profile), str(world)) if safety else ())],
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             autopilot = load_airframe(airframe).autopilot
             mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
-            if not cached("hgam_fly.dynamics.multirotor", "_advance"):
-                warm_dynamics(airframe)
-            if mission.n_cuav and not cached("hgam_fly.world.observation", "encode_cuav"):
-                # the CUAV's encoder, which the fork server compiles after the MUAV's, compiled here if
-                # nobody has started on it (the MUAV's, compiled first, shares its helpers)
-                from hgam_fly.agent.perception import Perception
-
-                with compiling_once("encoders", wait=False) as ours:
-                    if ours and not cached("hgam_fly.world.observation", "encode_cuav"):
-                        Perception(mission.profile, mission.n_muav, mission.scale).observe()
-            if safety:
-                warm_safety(str(profile), str(world), str(airframe))    # (unless the warm-up process is at it)
-            if warmer is not None:
-                try:
-                    warmer.wait(WARM_TIMEOUT_S)
-                except subprocess.TimeoutExpired:      # make_fleet compiles whatever is missing itself
-                    warmer.kill()
-                    warmer.wait()
+            warm_autopilot(airframe)
+            compile_shared(str(profile), str(world), str(airframe), skip=() if safety else ("safety-filter",))
+            for name in ("dynamics", "dialect"):
+                need(name, str(profile), str(world), str(airframe))
             if policy == "planner":
                 # Plan once here first: that compiles the planner's kernels into numba's disk cache
                 # (tens of seconds on a fresh install), which the agents then load instead of all

@@ -129,6 +129,17 @@ def module_path(xml: Path = DIALECT_XML) -> Path:
     return path
 
 
+def dialect_ready(xml: Path = DIALECT_XML) -> bool:
+    """Whether the cache holds the generated module and its compiled code: loading it is then a
+    read, where making it costs about a second (mavgen, then compiling the module)."""
+    path = cache_dir() / f"hgam_{dialect_hash(xml)}.py"
+    return path.is_file() and _code_path(path).is_file()
+
+
+def _code_path(path: Path) -> Path:
+    return path.with_name(f"{path.stem}.{sys.implementation.cache_tag}.code")
+
+
 def _code(path: Path):
     """The module's compiled code, kept beside it (``<name>.<cache tag>.code``, marshal) and
     reused while the source's size and mtime match. Python's own ``__pycache__`` is skipped
@@ -136,7 +147,7 @@ def _code(path: Path):
     process that loads it (each agent, the simulator)."""
     st = path.stat()
     stamp = f"{st.st_size}:{st.st_mtime_ns}\n".encode()
-    cached = path.with_name(f"{path.stem}.{sys.implementation.cache_tag}.code")
+    cached = _code_path(path)
     try:
         blob = cached.read_bytes()
         if blob.startswith(stamp):
