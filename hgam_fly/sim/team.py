@@ -248,9 +248,9 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
                     *(["--decision-log", str(run_dir / f"decisions-{i}.npz")] if log_decisions else []), *agent_args]
             procs.append(launcher.start(argv, logs[i]))
         _wait_ready(procs, logs, agent_start_timeout_s, note)
-        # What start-up left (on a first run: numba's compiler objects, by the hundred thousand)
-        # goes to the permanent generation, so the collections during the flight do not walk it.
-        gc.collect()
+        # What start-up built (the fleet, the endpoints, the MAVLink dialect's classes) goes to the
+        # permanent generation, so the collections during the flight do not walk it; numba's
+        # compiler garbage is gone already (collector_paused).
         gc.freeze()
         t_fly = time.perf_counter()
         thread = sim.start_background(max_wall_s=max_wall_s)
