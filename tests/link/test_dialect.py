@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import random
 import re
 import shutil
@@ -62,6 +63,15 @@ def test_generation_is_reproducible_and_keyed_on_the_xml(tmp_path):
     broken.write_text(DIALECT_XML.read_text().replace('name="step"', 'name="step" type="bogus_t"', 1))
     with pytest.raises(DialectError, match="mavgen could not generate"):
         generate(tmp_path / "broken.py", broken)
+
+
+def test_the_dialect_is_ready_once_generated_and_compiled(tmp_path):
+    probe = ("from hgam_fly.link.dialect import dialect_ready, load_dialect; "
+             "print(dialect_ready()); load_dialect(); print(dialect_ready())")
+    env = {**os.environ, "HGAM_FLY_CACHE": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
+    assert len(list((tmp_path / "mavlink").glob("hgam_*.code"))) == 1     # the compiled code beside it
 
 
 @pytest.mark.parametrize("signed", [False, True])
