@@ -226,7 +226,8 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
             autopilot = load_airframe(airframe).autopilot
             mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
             warm_autopilot(airframe)
-            compile_shared(str(profile), str(world), str(airframe), skip=() if safety else ("safety-filter",))
+            unneeded = (*(() if safety else ("safety-filter",)), *(() if mission.n_cuav else ("encoders",)))
+            compile_shared(str(profile), str(world), str(airframe), skip=unneeded)
             for name in ("dynamics", "dialect"):
                 need(name, str(profile), str(world), str(airframe))
             if policy == "planner":
