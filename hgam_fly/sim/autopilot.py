@@ -10,6 +10,10 @@ sih-quad) costs a few microseconds instead of a hundred numpy calls on three-ele
   the tick's failsafes and the fleet's commands share;
 - :func:`write_setpoints`: one vehicle's controller setpoints from its mode.
 
+The one-vehicle kernels and the helpers are inner kernels (:func:`hgam_fly.compiling.inner_kernel`):
+compiled into the tick, and run from their source when the fleet calls them for a command, with
+the same numbers (a test compares the two).
+
 :func:`autopilot_tick` takes the fleet's arrays in the order of :data:`STATE_FIELDS` (the fleet
 keeps them as one tuple, ``Fleet._state``, and splats it): vehicle axis first, V vehicles. The
 one-vehicle kernels take the vehicle's index, then only the arrays they use, named as in
