@@ -7,6 +7,7 @@
         msg = decoder.decode(chunk)              # the common frames, quickly
         if msg is None:                          # the rest: pymavlink's own checks and errors
             msg = mav.decode(bytearray(chunk))
+    values = decoder.fields(chunk)               # or only their field values, quicker still
 
 Why: a vehicle sends tens of messages per control period and a lockstep step is a few hundred
 microseconds, so pymavlink's message objects and its byte-at-a-time parser state machine are
@@ -148,9 +149,8 @@ class FrameDecoder:
         self._plans[msg_id] = plan
         return plan
 
-    def decode(self, chunk: bytes) -> Any | None:
-        """The message of one frame from :func:`split_frames`, as ``MAVLink.decode`` gives it; None
-        where that needs pymavlink's general path (then nothing is counted or changed)."""
+    def _checked(self, chunk: bytes) -> tuple[tuple, tuple] | None:
+        """(plan, field values in ``cls.fieldnames`` order) of a frame the fast path reads, else None."""
         n = len(chunk)
         if n < 12 or chunk[0] != MAGIC_V2 or chunk[2] != 0 or chunk[1] != n - 12 \
                 or self.mav.signing.secret_key is not None:
@@ -161,20 +161,38 @@ class FrameDecoder:
             plan = self._plan(msg_id)
         if plan is None:
             return None
-        cls, unpack, size, crc_extra, to_args, names, base = plan
-        crc = chunk[n - 2] | (chunk[n - 1] << 8)
-        if crc16(crc_extra, crc16(chunk[1:n - 2])) != crc:
+        unpack, size, crc_extra, to_args = plan[1:5]
+        if crc16(crc_extra, crc16(chunk[1:n - 2])) != chunk[n - 2] | (chunk[n - 1] << 8):
             return None
         payload = chunk[10:n - 2]
         if len(payload) < size:
             payload += bytes(size - len(payload))      # MAVLink 2 strips trailing zeros
         elif len(payload) > size:
             payload = payload[:size]
+        return plan, to_args(unpack(payload))
+
+    def fields(self, chunk: bytes) -> tuple | None:
+        """The field values of one frame from :func:`split_frames`, in the order of the message
+        class's ``fieldnames``, for the frames :meth:`decode` reads (None for the others): what a
+        receiver on the hot path reads without building a message object."""
+        checked = self._checked(chunk)
+        return None if checked is None else checked[1]
+
+    def decode(self, chunk: bytes) -> Any | None:
+        """The message of one frame from :func:`split_frames`, as ``MAVLink.decode`` gives it; None
+        where that needs pymavlink's general path (then nothing is counted or changed)."""
+        checked = self._checked(chunk)
+        if checked is None:
+            return None
+        (cls, _, _, _, _, names, base), values = checked
+        n = len(chunk)
+        msg_id = chunk[7] | (chunk[8] << 8) | (chunk[9] << 16)
+        crc = chunk[n - 2] | (chunk[n - 1] << 8)
         # the instance cls(*fields) would be, built without its __init__ (a third of the cost)
         msg = cls.__new__(cls)
         attrs = msg.__dict__
         attrs.update(base)
-        attrs.update(zip(names, to_args(unpack(payload)), strict=True))
+        attrs.update(zip(names, values, strict=True))
         msgbuf = bytearray(chunk)
         attrs["_msgbuf"] = msgbuf
         attrs["_payload"] = msgbuf[6:n - 2]            # what MAVLink.decode stores there, too

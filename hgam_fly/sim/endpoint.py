@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import logging
 import math
+import operator
 import socket
 import struct
 import time
@@ -273,6 +274,10 @@ def _clip_int(x: float, lo: int, hi: int, default: int) -> int:
     return int(min(max(round(x), lo), hi))
 
 
+_SETPOINT_FIELDS = ("target_system", "target_component", "coordinate_frame", "type_mask", "x", "y", "z",
+                    "vx", "vy", "vz", "afx", "afy", "afz", "yaw", "yaw_rate")
+
+
 def _boot_ms(now_s: float) -> int:
     """time_boot_ms of a message stamped ``now_s`` seconds after boot (wraps as uint32)."""
     return int(now_s * 1000.0) & 0xFFFFFFFF
@@ -318,6 +323,9 @@ class VehicleEndpoint:
         self._outbox: dict[tuple, list[bytes | bytearray]] = {}
         self._dests: list[tuple] | None = None
         self._batch: StateFrameBatch | None = None     # packs the fast streams of a large fleet
+        # the fleet's live state arrays, if it has them: the fast streams read them (no snapshot)
+        self._arrays: Callable[[], tuple[np.ndarray, ...]] | None = (
+            fleet.state_arrays if hasattr(fleet, "state_arrays") and hasattr(fleet, "status_key") else None)
         self._status_key: tuple | None = None
         self._tlog_queue: list[bytes | FrameRun] = []    # with a batch: frames to log at flush
 
@@ -380,6 +388,13 @@ class VehicleEndpoint:
             m.MAVLINK_MSG_ID_HGAM_LOCKSTEP: self._on_lockstep,
             m.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_global_setpoint,
         }
+        # The message that comes every control period is handled from its field values alone
+        # (FrameDecoder.fields: no message object); the same handler takes the decoded message's.
+        sp = m.MAVLink_set_position_target_local_ned_message
+        self._setpoint_values = operator.itemgetter(*(sp.fieldnames.index(n) for n in _SETPOINT_FIELDS))
+        self._setpoint_names = sp.fieldnames
+        self._field_handlers: dict[int, tuple[str, Callable[[tuple, tuple], None]]] = {
+            m.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: (sp.msgname, self._on_setpoint_values)}
         self.status = StatusReporter(self._statustext)
         # the mission protocol (upload, download, clear, current item) over the fleet's navigator
         self.mission = MissionProtocol(fleet, index, send=self._send_message, to_ne=self._to_ne,
@@ -544,10 +559,10 @@ class VehicleEndpoint:
                 self._send_param_batch()
             return  # nothing due: skip the snapshot (the fleet's costliest call for us)
         snap = None
-        # With a batch, the fast streams need no snapshot: one is taken only when a slow stream
-        # is due, a command came, or the arming state, mode or failsafe changed.
-        key = self.fleet.status_key(self.index) if self._batch is not None else None
-        if self._batch is None or self._state_dirty or key != self._status_key:
+        # A fleet with state arrays needs no snapshot for the fast streams: one is taken only
+        # when a slow stream is due, a command came, or the arming state, mode or failsafe changed.
+        key = self.fleet.status_key(self.index) if self._arrays is not None else None
+        if key is None or self._state_dirty or key != self._status_key:
             self._status_key = key
             snap = self.fleet.snapshot(self.index)
             if (snap.armed, snap.main_mode, snap.sub_mode) != self._last_hb_key \
@@ -589,10 +604,10 @@ class VehicleEndpoint:
                     mav.seq = (mav.seq + 1) & 0xFF
                     self.counters.tx_messages += 1
                 else:
-                    if snap is None:
+                    if snap is None and (fast < 0 or self._arrays is None):
                         snap = self.fleet.snapshot(self.index)
                     try:
-                        msgs = builder(snap, now)
+                        msgs = builder(snap, now) if snap is not None else self._fast_frames(fast, now)
                     except Exception as err:
                         self.counters.tx_errors += 1
                         self._log_once(f"stream {name}", err)
@@ -719,10 +734,26 @@ class VehicleEndpoint:
             _clip_int(s.battery_current_a * 100.0, -1, 32767, -1), -1, -1, pct, 0, charge, [0, 0, 0, 0], 0, 0)]
 
     def _local_position(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        return [self._pack("LOCAL_POSITION_NED", _boot_ms(now), *s.pos_ned_m.tolist(), *s.vel_ned_m_s.tolist())]
+        return self._local_position_of(s.pos_ned_m, s.vel_ned_m_s, now)
+
+    def _local_position_of(self, pos: np.ndarray, vel: np.ndarray, now: float) -> list[Any]:
+        return [self._pack("LOCAL_POSITION_NED", _boot_ms(now), *pos.tolist(), *vel.tolist())]
 
     def _attitude(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        return [self._pack("ATTITUDE", _boot_ms(now), *s.att_rpy_rad.tolist(), *s.rates_rad_s.tolist())]
+        return self._attitude_of(s.att_rpy_rad, s.rates_rad_s, now)
+
+    def _attitude_of(self, att: np.ndarray, rates: np.ndarray, now: float) -> list[Any]:
+        return [self._pack("ATTITUDE", _boot_ms(now), *att.tolist(), *rates.tolist())]
+
+    def _fast_frames(self, fast: int, now: float) -> list[Any]:
+        """Fast stream ``FAST_STREAMS[fast]``, read from the fleet's state arrays (no snapshot)."""
+        pos, vel, att, rates, home = self._arrays()
+        i = self.index
+        if fast == 0:
+            return self._local_position_of(pos[i], vel[i], now)
+        if fast == 1:
+            return self._attitude_of(att[i], rates[i], now)
+        return self._global_position_of(pos[i], vel[i], float(att[i, 2]), float(home[i, 2]), now)
 
     @property
     def origin(self) -> tuple[float, float, float]:
@@ -763,11 +794,15 @@ class VehicleEndpoint:
         return int(self.fleet.reposition(self.index, target, yaw))
 
     def _global_position(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        pos = s.pos_ned_m.tolist()
+        return self._global_position_of(s.pos_ned_m, s.vel_ned_m_s, float(s.att_rpy_rad[2]), float(s.home_ned_m[2]),
+                                        now)
+
+    def _global_position_of(self, pos_ned_m: np.ndarray, vel_ned_m_s: np.ndarray, yaw: float, home_down_m: float,
+                            now: float) -> list[Any]:
+        pos = pos_ned_m.tolist()
         lat, lon, alt = ned_to_geodetic(pos, self._origin)
-        rel = float(s.home_ned_m[2]) - pos[2]
-        v = s.vel_ned_m_s.tolist()
-        yaw = float(s.att_rpy_rad[2])
+        rel = home_down_m - pos[2]
+        v = vel_ned_m_s.tolist()
         hdg = _clip_int(math.degrees(yaw) % 360.0 * 100.0, 0, 35999, UINT16_MAX) if math.isfinite(yaw) else UINT16_MAX
         return [self._pack("GLOBAL_POSITION_INT",
             _boot_ms(now), _clip_int(lat * 1e7, -900000000, 900000000, 0),
@@ -837,12 +872,12 @@ class VehicleEndpoint:
 
     # ------------------------------------------------------------------ receiving
 
-    def poll(self) -> int:
-        """Read and handle the datagrams waiting on the socket (at most ``max_datagrams_per_poll``),
-        then send the answers. Returns how many datagrams were read."""
+    def poll(self, max_datagrams: int | None = None) -> int:
+        """Read and handle the datagrams waiting on the socket (at most ``max_datagrams``, by default
+        ``max_datagrams_per_poll``), then send the answers. Returns how many datagrams were read."""
         n = 0
         try:
-            for _ in range(self.config.max_datagrams_per_poll):
+            for _ in range(self.config.max_datagrams_per_poll if max_datagrams is None else max_datagrams):
                 try:
                     data, addr = self.sock.recvfrom(65535)
                 except (BlockingIOError, InterruptedError):
@@ -862,7 +897,7 @@ class VehicleEndpoint:
         c = self.counters
         c.rx_datagrams += 1
         c.rx_bytes += len(data)
-        fast_decode, decode = self._decoder.decode, self.mav.decode
+        fast_decode, decode, fields = self._decoder.decode, self.mav.decode, self._decoder.fields
         for kind, chunk in split_frames(data):
             if kind == "junk":
                 c.rx_bad_prefix += 1
@@ -870,9 +905,17 @@ class VehicleEndpoint:
             if kind == "truncated":
                 c.rx_truncated += 1
                 continue
-            if chunk[0] == MAGIC_V2 and chunk[2] & ~IFLAG_SIGNED:
-                c.rx_malformed += 1  # an incompatibility flag we do not know: MAVLink says drop it
-                continue
+            if chunk[0] == MAGIC_V2:
+                if chunk[2] & ~IFLAG_SIGNED:
+                    c.rx_malformed += 1  # an incompatibility flag we do not know: MAVLink says drop it
+                    continue
+                fast = self._field_handlers.get(chunk[7] | (chunk[8] << 8) | (chunk[9] << 16))
+                if fast is not None:
+                    values = fields(chunk)
+                    if values is not None:
+                        if self._accept(chunk[5], chunk, addr):
+                            self._run(fast[0], fast[1], values, addr)
+                        continue
             try:
                 msg = fast_decode(chunk)
                 if msg is None:   # signed, damaged, or a message with arrays: pymavlink's checks decide
@@ -898,26 +941,35 @@ class VehicleEndpoint:
             c.rx_malformed += 1
 
     def _dispatch(self, msg: Any, addr: tuple) -> None:
-        c = self.counters
         mtype = msg.get_type()
         if mtype.startswith("UNKNOWN"):
-            c.rx_unknown_msgid += 1
+            self.counters.rx_unknown_msgid += 1
             return
-        if msg.get_srcSystem() == self.sysid:
-            c.rx_loopback += 1
+        if not self._accept(msg.get_srcSystem(), msg.get_msgbuf(), addr):
             return
-        c.rx_messages += 1
-        if self.tlog is not None:
-            self.tlog.write(self.epoch_us + self._now_us(), bytes(msg.get_msgbuf()))
-        self._note_peer(addr)
         handler = self._handlers.get(msg.get_msgId())
         if handler is None:
-            c.rx_ignored += 1
+            self.counters.rx_ignored += 1
             return
+        self._run(mtype, handler, msg, addr)
+
+    def _accept(self, src_system: int, frame: bytes | bytearray, addr: tuple) -> bool:
+        """Count and log a valid message from ``addr``; False (counted) for one of our own."""
+        c = self.counters
+        if src_system == self.sysid:
+            c.rx_loopback += 1
+            return False
+        c.rx_messages += 1
+        if self.tlog is not None:
+            self.tlog.write(self.epoch_us + self._now_us(), bytes(frame))
+        self._note_peer(addr)
+        return True
+
+    def _run(self, mtype: str, handler: Callable[[Any, tuple], None], arg: Any, addr: tuple) -> None:
         try:
-            handler(msg, addr)
+            handler(arg, addr)
         except Exception as err:
-            c.handler_errors += 1
+            self.counters.handler_errors += 1
             self._log_once(f"handle {mtype}", err)
 
     def _log_once(self, what: str, err: BaseException) -> None:
@@ -1048,11 +1100,15 @@ class VehicleEndpoint:
                                                  0, 0, self.sysid, [0] * 18)
 
     def _on_setpoint(self, msg: Any, addr: tuple) -> None:
-        if not self._for_me(msg.target_system, msg.target_component):
+        self._on_setpoint_values(tuple(getattr(msg, n) for n in self._setpoint_names), addr)
+
+    def _on_setpoint_values(self, values: tuple, addr: tuple) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED from its field values (in the message class's field order)."""
+        ts, tc, frame, mask, x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate = self._setpoint_values(values)
+        if not self._for_me(ts, tc):
             return
-        ok = self.fleet.set_position_target_local_ned(
-            self.index, int(msg.coordinate_frame), int(msg.type_mask), (msg.x, msg.y, msg.z),
-            (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), float(msg.yaw), float(msg.yaw_rate))
+        ok = self.fleet.set_position_target_local_ned(self.index, int(frame), int(mask), (x, y, z), (vx, vy, vz),
+                                                      (afx, afy, afz), float(yaw), float(yaw_rate))
         self._setpoint_taken(ok)
 
     def _setpoint_taken(self, ok: bool) -> None:

@@ -161,6 +161,7 @@ class Fleet:
         self._ob_yaw = np.full(v, np.nan)
         self._ob_yawrate = np.full(v, np.nan)
         self._ob_time = np.full(v, -np.inf)
+        self._setpoint_plans: dict[tuple[int, int], tuple | bool] = {}   # see _setpoint_plan
         self._mis_nav = np.zeros(v, np.int64)     # AUTO.MISSION: what the current item does (autopilot.MIS_*)
         self._mis_speed = np.full(v, np.nan)      # AUTO.MISSION: horizontal speed m/s, NaN: MPC_XY_CRUISE
         # the arrays the autopilot kernels work on, in hgam_fly.sim.autopilot.STATE_FIELDS order;
@@ -371,40 +372,30 @@ class Fleet:
         them): the position is an offset from where the vehicle is, in NED or in the heading
         frame; BODY_OFFSET_NED rotates velocity and acceleration as BODY_NED does."""
         # Scalar Python on purpose: this runs 20 times a second per vehicle, and numpy on
-        # 3-vectors costs more in call overhead than the physics of a vehicle.
+        # 3-vectors costs more in call overhead than the physics of a vehicle. What the frame and
+        # mask use is worked out once per (frame, mask) pair.
         if not 0 <= i < self.n_vehicles:
             self._check_index(i)
-        if frame != MAV_FRAME_LOCAL_NED and frame not in _OTHER_FRAMES:
+        plan = self._setpoint_plans.get((frame, type_mask))
+        if plan is None:
+            plan = self._setpoint_plan(frame, type_mask)
+        if not plan:
             return False
-        mask = int(type_mask)
-        if mask & TYPEMASK_FORCE:
-            return False
-        if frame == MAV_FRAME_BODY_NED:
-            mask |= _POS_BITS                   # PX4: a body-frame setpoint has no position
-            if mask & _VEL_BITS:
-                mask |= _VEL_BITS               # PX4: velocity all three, or none
+        pos_axes, vel_axes, acc_axes, use_yaw, use_yr = plan
         isfinite, nan = math.isfinite, math.nan
         p, v, a = [nan, nan, nan], [nan, nan, nan], [nan, nan, nan]
-        for k in range(3):
-            used = False
-            if not mask & TYPEMASK_POS[k]:
-                p[k] = x = float(pos[k])
-                if not isfinite(x):
-                    return False
-                used = True
-            if not mask & TYPEMASK_VEL[k]:
-                v[k] = x = float(vel[k])
-                if not isfinite(x):
-                    return False
-                used = True
-            if not mask & TYPEMASK_ACC[k]:
-                a[k] = x = float(acc[k])
-                if not isfinite(x):
-                    return False
-                used = True
-            if not used:
-                return False        # an axis with nothing to follow
-        use_yaw, use_yr = not mask & TYPEMASK_YAW, not mask & TYPEMASK_YAW_RATE
+        for k in pos_axes:
+            p[k] = x = float(pos[k])
+            if not isfinite(x):
+                return False
+        for k in vel_axes:
+            v[k] = x = float(vel[k])
+            if not isfinite(x):
+                return False
+        for k in acc_axes:
+            a[k] = x = float(acc[k])
+            if not isfinite(x):
+                return False
         yaw, yaw_rate = float(yaw), float(yaw_rate)
         if (use_yaw and not isfinite(yaw)) or (use_yr and not isfinite(yaw_rate)):
             return False
@@ -685,18 +676,40 @@ class Fleet:
         n, e, d = pos_ned_m.tolist()
         return bool(f[0] <= n <= f[1] and f[2] <= e <= f[3] and d >= f[4])
 
+    def _setpoint_plan(self, frame: int, type_mask: int) -> tuple | bool:
+        """What a setpoint of ``frame`` and ``type_mask`` uses: (position axes, velocity axes,
+        acceleration axes, yaw used, yaw rate used); False for a frame or mask refused whatever
+        the values. Kept per (frame, mask)."""
+        plan: tuple | bool = False
+        mask = int(type_mask)
+        if (frame == MAV_FRAME_LOCAL_NED or frame in _OTHER_FRAMES) and not mask & TYPEMASK_FORCE:
+            if frame == MAV_FRAME_BODY_NED:
+                mask |= _POS_BITS                   # PX4: a body-frame setpoint has no position
+                if mask & _VEL_BITS:
+                    mask |= _VEL_BITS               # PX4: velocity all three, or none
+            axes = [tuple(k for k in range(3) if not mask & bits[k]) for bits in (TYPEMASK_POS, TYPEMASK_VEL,
+                                                                                 TYPEMASK_ACC)]
+            if all(any(k in used for used in axes) for k in range(3)):   # else an axis with nothing to follow
+                plan = (*axes, not mask & TYPEMASK_YAW, not mask & TYPEMASK_YAW_RATE)
+        if len(self._setpoint_plans) < 4096:         # a client cycling through masks cannot grow it for ever
+            self._setpoint_plans[(frame, type_mask)] = plan
+        return plan
+
     def _setpoint_in_limits(self, i: int, pos: list[float], vel: list[float], acc: list[float],
                             yaw_rate: float) -> bool:
+        # plain scalar code (no comprehensions): this runs for every setpoint
         vxy2, vup, vdn, axy2, az_max, yr_max = self._limits[i]
         lim = self._emu.max_position_m
-        for x in pos:
-            if x == x and abs(x) > lim:             # x == x: not NaN (an unused axis)
-                return False
-        vx, vy, vz = [x if x == x else 0.0 for x in vel]
-        if vx * vx + vy * vy > vxy2 or not -vup <= vz <= vdn:
+        x, y, z = pos                               # x == x: not NaN (an unused axis)
+        if (x == x and abs(x) > lim) or (y == y and abs(y) > lim) or (z == z and abs(z) > lim):
             return False
-        ax, ay, az = [x if x == x else 0.0 for x in acc]
-        if ax * ax + ay * ay > axy2 or abs(az) > az_max:
+        x, y, z = vel
+        x, y, z = (x if x == x else 0.0), (y if y == y else 0.0), (z if z == z else 0.0)
+        if x * x + y * y > vxy2 or not -vup <= z <= vdn:
+            return False
+        x, y, z = acc
+        x, y, z = (x if x == x else 0.0), (y if y == y else 0.0), (z if z == z else 0.0)
+        if x * x + y * y > axy2 or abs(z) > az_max:
             return False
         return abs(yaw_rate) <= yr_max
 

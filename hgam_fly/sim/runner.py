@@ -85,6 +85,7 @@ class SimConfig:
     lockstep_timeout_s: float = 5.0
     lockstep_beacon_s: float = 0.5
     lockstep_on_setpoint: bool = True
+    max_lockstep_reads: int = 512          # lockstep: rounds of reads one service call may do
     geo_origin_deg: tuple[float, float] | None = None   # (lat, lon) of the local NED origin; None: PX4 SITL's
     stop_at_mission_end: bool = True        # with a mission world: the run ends when its episode does
     push_mission_step: bool = True          # with a mission world: each new step's lasers, PoIs and status
@@ -206,13 +207,23 @@ class Simulator:
 
     def service(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` for input on any vehicle's socket and handle all of it."""
-        try:
-            readable, _, _ = select.select(self._socks, [], [], max(timeout_s, 0.0))
-        except (OSError, ValueError):  # a socket closed under us by close() from another thread
-            self._stop.set()
-            return
-        for sock in readable:
-            self._by_fd[sock.fileno()].poll()
+        wait = max(timeout_s, 0.0)
+        # Real time: each readable socket is read until it is empty. Lockstep, where a client
+        # sends about one datagram per step: one datagram per readable socket, then select again
+        # without waiting until none is readable, which costs less than the read that comes back
+        # empty.
+        most = None if self.clock.realtime else 1
+        for _ in range(1 if most is None else self.config.max_lockstep_reads):
+            try:
+                readable, _, _ = select.select(self._socks, [], [], wait)
+            except (OSError, ValueError):  # a socket closed under us by close() from another thread
+                self._stop.set()
+                return
+            if not readable:
+                return
+            for sock in readable:
+                self._by_fd[sock.fileno()].poll(most)
+            wait = 0.0
 
     def all_ready(self) -> bool:
         return all(ep.lockstep_ready or ep.client_gone for ep in self._waited)
@@ -263,17 +274,22 @@ class Simulator:
             push = mark[0] and mark != self._mission_mark
             self._mission_mark = mark
         lockstep = not self.clock.realtime
+        # Each vehicle's frames of the step leave in one datagram per destination. Without a batch
+        # they leave as soon as they are built, so the first vehicle's client works while the
+        # next vehicle's telemetry is built; a batch fills every vehicle's frames at once, after
+        # all have queued theirs.
+        each = self.batch is None
         for ep in self.endpoints:
             if push:
                 ep.push_mission_step()
             ep.send_streams()
             if lockstep:
                 ep.announce_lockstep(step, self.clock.period_s)
-        # The step's frames leave together, one datagram per destination, and every vehicle's
-        # only once all are built: the first client woken may take this core, and the others'
-        # datagrams must not wait behind it for their telemetry to be built.
-        for ep in self.endpoints:
-            ep.flush()
+            if each:
+                ep.flush()
+        if not each:
+            for ep in self.endpoints:
+                ep.flush()
 
     def start(self) -> None:
         """Start the clock and send the first telemetry (step 0). :meth:`run` calls it; a test
