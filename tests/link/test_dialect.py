@@ -132,6 +132,7 @@ def test_frame_decoder_gives_the_messages_pymavlink_decode_gives():
                 continue
             fast += 1
             assert _same_message(mine, theirs), cls.msgname
+            assert decoder.fields(frame) == tuple(getattr(theirs, n) for n in cls.fieldnames), cls.msgname
             assert mine.get_msgbuf() == frame and mine.get_srcSystem() == 7 and mine.get_type() == cls.msgname
     assert fast > 1000     # most messages, among them every one the lockstep loop reads
 
@@ -148,6 +149,7 @@ def test_frame_decoder_leaves_damaged_signed_and_unknown_frames_to_pymavlink():
     unknown[7:10] = (0xABCDEF).to_bytes(3, "little")
     for refused in (bad_crc, frame[:-3], frame + b"\0", bytes(unknown), b"\xfe" + frame[1:]):
         assert decoder.decode(refused) is None
+        assert decoder.fields(refused) is None
     signer = m.MAVLink(None, 7, 190)
     setup_signing(signer, b"k" * 32, initial_timestamp=1000)
     assert decoder.decode(FramePacker(signer).pack("PING", 1, 2, 0, 0)) is None      # signed

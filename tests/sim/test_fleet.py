@@ -322,6 +322,34 @@ def test_bad_setpoints_are_rejected_and_change_nothing():
                                            np.full(3, NAN), 0.0, NAN)
 
 
+def test_a_setpoint_is_judged_the_same_whether_its_frame_and_mask_were_seen_before():
+    """The fleet works out once per (frame, mask) what a setpoint uses; a fleet that has seen
+    thousands of setpoints takes or refuses each one as a fleet that has seen none does, and
+    stores the same (both fly alike: they only take setpoints, never step)."""
+    rng = np.random.default_rng(11)
+    seasoned = flying()
+    values = np.array([0.0, 0.5, -1.0, 3.0, 40.0, NAN, math.inf])
+    frames = [1, 7, 8, 9, 11, 0]      # LOCAL_NED, the three others PX4 or MAVLink define, two refused
+    masks = [0x9C7, 0xDC7, 0xDF8, 0xC38, 0x1C7, 0xFFF, 0x9C7 | 512, 0x5C7, 0]
+    fresh = flying()
+    taken = 0
+    for _ in range(3000):
+        frame = int(rng.choice(frames))
+        mask = int(rng.choice(masks)) if rng.random() < 0.7 else int(rng.integers(0, 0x1000))
+        pos, vel, acc = (rng.choice(values, 3) for _ in range(3))
+        yaw, yaw_rate = float(rng.choice(values)), float(rng.choice(values[:4]))
+        fresh._setpoint_plans.clear()           # a fleet that has seen no setpoint
+        got = seasoned.set_position_target_local_ned(0, frame, mask, pos, vel, acc, yaw, yaw_rate)
+        want = fresh.set_position_target_local_ned(0, frame, mask, pos, vel, acc, yaw, yaw_rate)
+        assert got == want, (frame, hex(mask), pos, vel, acc, yaw, yaw_rate)
+        if got:
+            taken += 1
+            for name in ("_ob_pos", "_ob_vel", "_ob_acc", "_ob_yaw", "_ob_yawrate"):
+                np.testing.assert_array_equal(getattr(seasoned, name)[0], getattr(fresh, name)[0])
+    assert 100 < taken < 2900                  # both outcomes were tried
+    assert len(seasoned._setpoint_plans) <= 4096
+
+
 def test_position_setpoints_fly_to_the_point():
     f = flying()
     assert f.set_position_target_local_ned(0, 1, POS_MASK, np.array([10.0, -5.0, -12.0]), ZERO, ZERO, 0.0, 0.0)

@@ -108,14 +108,24 @@ def _take_off(fleet: Fleet) -> None:
         fleet.command_long(i, MAV_CMD_NAV_TAKEOFF, (-1.0, 0, 0, math.nan, math.nan, math.nan, 5.0 + i))
 
 
-def _datagrams(batch_from: int, tmp_path, n: int = 16, steps: int = 120) -> tuple[list, list, list]:
+class _NoArrays(Fleet):
+    """A fleet without state arrays: every stream is built from a snapshot."""
+
+    def __getattribute__(self, name):
+        if name == "state_arrays":
+            raise AttributeError(name)
+        return super().__getattribute__(name)
+
+
+def _datagrams(batch_from: int, tmp_path, n: int = 16, steps: int = 120,
+               fleet_type: type = Fleet, wind: np.ndarray | None = None) -> tuple[list, list, list]:
     """Every datagram each vehicle sent over ``steps`` lockstep-timed steps, its tlog and its
     counters (empty when the batch was not used)."""
     base = free_base_port(n)
     cfg = SimConfig(realtime=False, period_s=0.01, base_port=base, bind_base_port=base + 2000,
-                    batch_from_vehicles=batch_from, tlog_dir=tmp_path / str(batch_from))
+                    batch_from_vehicles=batch_from, tlog_dir=tmp_path / f"{batch_from}-{fleet_type.__name__}")
     sent: list[list[bytes]] = [[] for _ in range(n)]
-    fleet = Fleet(n, start_ned_m=np.array([[5.0 * i, 0.0, 0.0] for i in range(n)]))
+    fleet = fleet_type(n, start_ned_m=np.array([[5.0 * i, 0.0, 0.0] for i in range(n)]), wind=wind)
     with Simulator(fleet, cfg) as sim:
         for ep in sim.endpoints:
             ep._sendto = lambda data, addr, i=ep.index, send=ep._sendto: (sent[i].append(bytes(data)), send(data, addr))
@@ -144,6 +154,16 @@ def test_a_fleet_sends_the_same_datagrams_batched_or_not(tmp_path):
     m = load_dialect()
     names = {m.MAVLink(None).decode(bytearray(f)).get_type() for d in together[0] for f in _split(d)}
     assert {"LOCAL_POSITION_NED", "ATTITUDE", "GLOBAL_POSITION_INT", "HEARTBEAT", "STATUSTEXT"} <= names
+
+
+def test_streams_read_from_the_state_arrays_are_the_bytes_of_a_snapshot(tmp_path):
+    # in a side wind the flying vehicles lean and turn: every field of the fast streams moves
+    wind = np.array([1.5, -2.0, 0.0])
+    from_arrays, logs_arrays, _ = _datagrams(0, tmp_path, n=3, steps=300, wind=wind)
+    from_snapshots, logs_snapshots, _ = _datagrams(0, tmp_path, n=3, steps=300, fleet_type=_NoArrays, wind=wind)
+    assert sum(map(len, from_arrays)) > 3 * 100
+    assert from_arrays == from_snapshots
+    assert logs_arrays == logs_snapshots
 
 
 def _split(datagram: bytes) -> list[bytes]:
