@@ -369,18 +369,13 @@ def run_lockstep_bench(team: str = "2m1c", steps: int = 3000, period_s: float = 
     # what the vehicles alone cost per step (a fresh fleet, so the run above is not disturbed)
     alone = factory(n)
     step_s = _time_fleet_step(alone, period_s, reps=200)
-    t0 = time.perf_counter()
-    for _ in range(200):
-        for i in range(n):
-            alone.snapshot(i)
-    snap_s = (time.perf_counter() - t0) / 200
     per_step = report.wall_s / max(report.steps, 1)
     return {"team": team, "steps": report.steps, "sim_time_s": report.sim_time_s, "wall_s": report.wall_s,
             "realtime_factor": report.realtime_factor, "lockstep_timeouts": report.lockstep_timeouts,
             "client": client, "separate_process": separate_process,
             "dropped": sum(c["dropped"] for c in report.counters), "wall_per_step_us": per_step * 1e6,
-            "fleet_step_us": step_s * 1e6, "fleet_snapshots_us": snap_s * 1e6,
-            "fleet_bound_realtime_factor": period_s / (step_s + snap_s), "load_avg_1m": os.getloadavg()[0]}
+            "fleet_step_us": step_s * 1e6, "fleet_bound_realtime_factor": period_s / step_s,
+            "load_avg_1m": os.getloadavg()[0]}
 
 
 # ---------------------------------------------------------------------------- real time
@@ -499,9 +494,8 @@ def format_link_bench(results: dict[str, dict[str, Any]]) -> str:
         lines.append(f"lockstep {r['team']}: {r['steps']} steps ({r['sim_time_s']:.0f} s) in {r['wall_s']:.2f} s = "
                      f"{r['realtime_factor']:.1f}x real time, {r['lockstep_timeouts']} timeouts "
                      f"(client in {'its own process' if r['separate_process'] else 'a thread'}); "
-                     f"{r['wall_per_step_us']:.0f} us per step, of which the fleet's step and snapshots "
-                     f"{r['fleet_step_us'] + r['fleet_snapshots_us']:.0f} us (alone they allow "
-                     f"{r['fleet_bound_realtime_factor']:.0f}x)")
+                     f"{r['wall_per_step_us']:.0f} us per step, of which the fleet's step "
+                     f"{r['fleet_step_us']:.0f} us (alone it allows {r['fleet_bound_realtime_factor']:.0f}x)")
     for key in ("realtime_reference", "realtime"):
         if key in results:
             r = results[key]
