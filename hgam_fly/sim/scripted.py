@@ -54,9 +54,10 @@ class ScriptedLockstepClient:
                       for i, p in enumerate(ports)]
         for link in self.links:
             m = link.dialect
-            # what this client reads; an agent would add its mission messages (HGAM_*)
+            # what this client reads (the plan needs no telemetry); an agent would add
+            # LOCAL_POSITION_NED and its mission messages (HGAM_*)
             link.decode_only = {m.MAVLINK_MSG_ID_HGAM_LOCKSTEP, m.MAVLINK_MSG_ID_HEARTBEAT,
-                                m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, m.MAVLINK_MSG_ID_COMMAND_ACK}
+                                m.MAVLINK_MSG_ID_COMMAND_ACK}
         self._answered = [-1] * len(self.links)
 
     def close(self) -> None:
