@@ -113,12 +113,18 @@ def claim_agent(d):
         "one decision: perception, policy and the CasADi safety QP; target p99 ≤ 1 ms.")
 
 
+def runs(r):
+    """ ", the median of N runs (lo-hi x)" where the figure is the median of several runs."""
+    got = r.get("runs", [])
+    return f", the median of {len(got)} runs ({min(got):.0f}-{max(got):.0f}x)" if len(got) > 1 else ""
+
+
 def claim_sim(d):
     f, lk, rt, fz, st = d["fleet"], d["lockstep"], d["realtime"], d["fuzz"], d["step_response"]
     rows = [["velocity step 0 → 5 m/s", f"90% at {st['rise_time_s']:.2f} s, overshoot {100 * st['overshoot']:.1f}%"],
             [f"fleet of {f['n_vehicles']}, {f['physics_hz']} Hz physics", f"{f['real_time_factor']:.1f}x real time"],
             [f"lockstep {lk['team']}, scripted 50 Hz setpoints (target 100x)",
-             f"{lk['realtime_factor']:.1f}x real time"]]
+             f"{lk['realtime_factor']:.1f}x real time{runs(lk)}"]]
     for r in (d.get("realtime_reference"), rt):
         if r is not None:
             rows.append([f"real time, {r['n_vehicles']} vehicles, every stream (target p99 5 ms at 254)",
@@ -126,7 +132,7 @@ def claim_sim(d):
     if "mission" in d:
         m = d["mission"]
         rows.append([f"`hgam-fly sim --uavs {m['team']}`, agents, lockstep (target 50x)",
-                     f"{m['realtime_factor']:.1f}x real time over the flight; start-up and shutdown "
+                     f"{m['realtime_factor']:.1f}x real time over the flight{runs(m)}; start-up and shutdown "
                      f"{m['startup_s']:.1f} s apart"])
     mission = fz.get("mission")
     rows.append([f"{fz['sent']:,} random and mutated frames",

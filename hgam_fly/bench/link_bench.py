@@ -492,7 +492,7 @@ def format_link_bench(results: dict[str, dict[str, Any]]) -> str:
     if "lockstep" in results:
         r = results["lockstep"]
         lines.append(f"lockstep {r['team']}: {r['steps']} steps ({r['sim_time_s']:.0f} s) in {r['wall_s']:.2f} s = "
-                     f"{r['realtime_factor']:.1f}x real time, {r['lockstep_timeouts']} timeouts "
+                     f"{r['realtime_factor']:.1f}x real time{_runs(r)}, {r['lockstep_timeouts']} timeouts "
                      f"(client in {'its own process' if r['separate_process'] else 'a thread'}); "
                      f"{r['wall_per_step_us']:.0f} us per step, of which the fleet's step "
                      f"{r['fleet_step_us']:.0f} us (alone it allows {r['fleet_bound_realtime_factor']:.0f}x)")
@@ -506,8 +506,8 @@ def format_link_bench(results: dict[str, dict[str, Any]]) -> str:
     if "mission" in results:
         r = results["mission"]
         lines.append(f"hgam-fly sim --uavs {r['team']} (policy {r['policy']}, lockstep): {r['sim_time_s']:.0f} s of "
-                     f"flight in {r['flight_wall_s']:.1f} s = {r['realtime_factor']:.1f}x real time; start-up and "
-                     f"shutdown {r['startup_s']:.1f} s apart; C {r['C']:.3f}")
+                     f"flight in {r['flight_wall_s']:.1f} s = {r['realtime_factor']:.1f}x real time{_runs(r)}; "
+                     f"start-up and shutdown {r['startup_s']:.1f} s apart; C {r['C']:.3f}")
     return "\n".join(lines)
 
 
@@ -530,19 +530,36 @@ def run_mission_bench(team: str = "2m1c", policy: str | None = None, seed: int =
             "load_avg_1m": os.getloadavg()[0]}
 
 
+def median_run(run: Callable[[], dict[str, Any]], repeats: int) -> dict[str, Any]:
+    """The run whose ``realtime_factor`` is the median of ``repeats`` runs (of an even number, the upper
+    middle one), with every run's factor in ``runs``: a shared host's speed moves within minutes,
+    and one run says little."""
+    if repeats < 1:
+        raise ValueError(f"repeats must be at least 1, got {repeats}.")
+    results = sorted((run() for _ in range(repeats)), key=lambda r: r["realtime_factor"])
+    return {**results[len(results) // 2], "runs": [r["realtime_factor"] for r in results]}
+
+
 def run_link_bench(fuzz_frames: int = 100_000, lockstep_steps: int = 3000, realtime_s: float = 10.0,
-                   n_vehicles: int = 64, mission: bool = True,
-                   reference_vehicles: int = 64) -> dict[str, dict[str, Any]]:
+                   n_vehicles: int = 64, mission: bool = True, reference_vehicles: int = 64,
+                   repeats: int = 3) -> dict[str, dict[str, Any]]:
     """The figures of ``hgam-fly bench sim`` (print them with :func:`format_link_bench`): the fuzz, the
     lockstep team, real time with ``n_vehicles`` and, beside it in the same run, with
-    ``reference_vehicles`` (the earlier figure's fleet), and the whole mission with agents."""
-    out = {"fuzz": run_fuzz(fuzz_frames), "lockstep": run_lockstep_bench(steps=lockstep_steps)}
+    ``reference_vehicles`` (the earlier figure's fleet), and the whole mission with agents. The
+    lockstep team and the mission are the median of ``repeats`` runs."""
+    out = {"fuzz": run_fuzz(fuzz_frames),
+           "lockstep": median_run(lambda: run_lockstep_bench(steps=lockstep_steps), repeats)}
     if n_vehicles != reference_vehicles:
         out["realtime_reference"] = run_realtime_jitter_bench(reference_vehicles, duration_s=realtime_s)
     out["realtime"] = run_realtime_jitter_bench(n_vehicles, duration_s=realtime_s)
     if mission:
-        out["mission"] = run_mission_bench()
+        out["mission"] = median_run(run_mission_bench, repeats)
     return out
+
+
+def _runs(r: dict[str, Any]) -> str:
+    runs = r.get("runs", [])
+    return f" (median of {len(runs)} runs, {min(runs):.0f}-{max(runs):.0f}x)" if len(runs) > 1 else ""
 
 
 if __name__ == "__main__":

@@ -144,7 +144,8 @@ def cmd_bench_sim(args: argparse.Namespace) -> int:
     step = step_response()
     out.print(format_sim_bench(fleet, step))
     link = run_link_bench(fuzz_frames=args.fuzz_frames, lockstep_steps=args.lockstep_steps,
-                          realtime_s=args.realtime_s, n_vehicles=args.vehicles, mission=not args.no_mission)
+                          realtime_s=args.realtime_s, n_vehicles=args.vehicles, mission=not args.no_mission,
+                          repeats=args.repeats)
     out.print(format_link_bench(link))
     host = {"reference_ms_before": host_before, "reference_ms_after": python_reference_ms(),
             "reference_iterations": REFERENCE_ITERATIONS}
@@ -259,5 +260,7 @@ def add_commands(sub) -> None:
     bs.add_argument("--realtime-s", type=positive_float, default=10.0)
     bs.add_argument("--no-mission", action="store_true",
                     help="skip the whole mission with agents (hgam-fly sim --uavs 2m1c, timed)")
+    bs.add_argument("--repeats", type=positive_int, default=3,
+                    help="runs of the lockstep team and of the mission; the median is the figure")
     bs.add_argument("--json", default=None, metavar="FILE")
     bs.set_defaults(func=cmd_bench_sim)
