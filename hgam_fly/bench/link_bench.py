@@ -11,7 +11,8 @@
   in bursts that the vehicle drains before the next one, so every datagram is accounted for.
 - :func:`run_lockstep_bench`: a team (2m1c) on the lockstep clock, its scripted client
   (:class:`hgam_fly.sim.scripted.ScriptedLockstepClient`) in its own process answering every
-  50 Hz step with a setpoint; the figure is simulated time over wall time.
+  50 Hz step with a setpoint, polling for 300 µs after each input before it sleeps (as the
+  clock does, ``SimConfig.lockstep_spin_s``); the figure is simulated time over wall time.
 - :func:`run_realtime_jitter_bench`: 64 vehicles hovering on the real-time clock (100 Hz loop,
   the airframe's physics rate, 250 Hz for sih-quad, inside each step), every telemetry stream on
   (lasers and mission payload from fixed providers; the all-to-all team relay off), drained by a
@@ -326,10 +327,13 @@ def _upload_after_fuzz(sim: Any, link: Any, after: Callable[[Any], Any] | None) 
 
 # ---------------------------------------------------------------------------- lockstep
 
+CLIENT_SPIN_S = 300e-6   # the scripted client polls this long before it sleeps, as one with its own core may
+
+
 def _lockstep_client(ports: list[int], steps: int, ready: Any, result: Any) -> None:
     from hgam_fly.sim.scripted import ScriptedLockstepClient, ScriptedPlan
 
-    with ScriptedLockstepClient(ports, plan=ScriptedPlan(steps=steps)) as client:
+    with ScriptedLockstepClient(ports, plan=ScriptedPlan(steps=steps), spin_s=CLIENT_SPIN_S) as client:
         ready.set()
         stats = client.run(max_wall_s=300.0)
     result.put({"answered": stats.answered, "wall_s": stats.wall_s, "messages": stats.messages})
@@ -360,7 +364,7 @@ def run_lockstep_bench(team: str = "2m1c", steps: int = 3000, period_s: float = 
             client = result.get(timeout=30.0)
             proc.join(10.0)
         else:
-            with ScriptedLockstepClient(ports, plan=ScriptedPlan(steps=steps)) as c:
+            with ScriptedLockstepClient(ports, plan=ScriptedPlan(steps=steps), spin_s=CLIENT_SPIN_S) as c:
                 thread = sim.start_background(duration_s=steps * period_s, max_wall_s=600.0)
                 stats = c.run(max_wall_s=600.0)
                 thread.join(30.0)
@@ -372,7 +376,8 @@ def run_lockstep_bench(team: str = "2m1c", steps: int = 3000, period_s: float = 
     per_step = report.wall_s / max(report.steps, 1)
     return {"team": team, "steps": report.steps, "sim_time_s": report.sim_time_s, "wall_s": report.wall_s,
             "realtime_factor": report.realtime_factor, "lockstep_timeouts": report.lockstep_timeouts,
-            "client": client, "separate_process": separate_process,
+            "client": client, "separate_process": separate_process, "client_spin_s": CLIENT_SPIN_S,
+            "lockstep_spin_s": cfg.lockstep_spin_s,
             "dropped": sum(c["dropped"] for c in report.counters), "wall_per_step_us": per_step * 1e6,
             "fleet_step_us": step_s * 1e6, "fleet_bound_realtime_factor": period_s / step_s,
             "load_avg_1m": os.getloadavg()[0]}

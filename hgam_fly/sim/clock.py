@@ -124,20 +124,30 @@ class RealTimeClock:
 
 @dataclass
 class LockstepClock:
-    """Steps when every vehicle's client is done (see the module docstring for the protocol)."""
+    """Steps when every vehicle's client is done (see the module docstring for the protocol).
+
+    ``spin_s``: while the clients' answers have been coming within that many wall seconds (a
+    running average of the waits), the clock polls the sockets without sleeping for that long
+    before it sleeps: a process asleep on a virtual machine takes tens of microseconds to wake,
+    as long as a fast client's whole answer. Clients that take longer (agents deciding) find it
+    asleep at once; 0 never polls."""
 
     period_s: float = 0.02
     timeout_s: float = 5.0
     beacon_s: float = 0.5
+    spin_s: float = 300e-6
     realtime: bool = field(default=False, init=False)
     step: int = field(default=0, init=False)
     timeouts: int = field(default=0, init=False)
     wait_total_s: float = field(default=0.0, init=False)   # wall time spent waiting for clients
+    typical_wait_s: float = field(default=0.0, init=False)  # running average of the waits that waited
 
     def __post_init__(self) -> None:
         self.period_s = _check_period(self.period_s)
         if not self.timeout_s > 0.0:
             raise SimConfigError(f"the lockstep timeout must be > 0 seconds, got timeout_s={self.timeout_s}.")
+        if not 0.0 <= self.spin_s < 0.1:
+            raise SimConfigError(f"the lockstep spin must be in [0, 0.1) seconds, got spin_s={self.spin_s}.")
 
     def start(self) -> None:
         self.step = 0
@@ -154,9 +164,12 @@ class LockstepClock:
         start = time.perf_counter()
         deadline = start + self.timeout_s
         next_beacon = start + self.beacon_s
+        spin_until = start + (self.spin_s if self.typical_wait_s < self.spin_s else 0.0)
+        waited = False
         for _ in range(10_000_000):
             if host.all_ready() or host.stop_requested():
                 break
+            waited = True
             now = time.perf_counter()
             if now >= deadline:
                 self.timeouts += 1
@@ -165,8 +178,11 @@ class LockstepClock:
             if now >= next_beacon:
                 host.beacon()
                 next_beacon = now + self.beacon_s
-            host.service(min(deadline, next_beacon) - now)
-        self.wait_total_s += time.perf_counter() - start
+            host.service(0.0 if now < spin_until else min(deadline, next_beacon) - now)
+        took = time.perf_counter() - start
+        self.wait_total_s += took
+        if waited:
+            self.typical_wait_s += 0.1 * (took - self.typical_wait_s)
 
     def advance(self) -> None:
         self.step += 1

@@ -85,6 +85,7 @@ class SimConfig:
     lockstep_timeout_s: float = 5.0
     lockstep_beacon_s: float = 0.5
     lockstep_on_setpoint: bool = True
+    lockstep_spin_s: float = 300e-6        # lockstep: poll this long before sleeping (LockstepClock.spin_s)
     max_lockstep_reads: int = 512          # lockstep: rounds of reads one service call may do
     geo_origin_deg: tuple[float, float] | None = None   # (lat, lon) of the local NED origin; None: PX4 SITL's
     stop_at_mission_end: bool = True        # with a mission world: the run ends when its episode does
@@ -165,7 +166,8 @@ class Simulator:
             lasers = lasers if lasers is not None else mission.laser_provider()
         period = cfg.period()
         self.clock = RealTimeClock(period) if cfg.realtime else LockstepClock(period, cfg.lockstep_timeout_s,
-                                                                                  cfg.lockstep_beacon_s)
+                                                                                  cfg.lockstep_beacon_s,
+                                                                                  cfg.lockstep_spin_s)
         self.ports = PortPlan.for_team(n, cfg.base_port, cfg.bind_base_port, cfg.port_stride,
                                        remote_host=cfg.remote_host, bind_host=cfg.bind_host)
         self.epoch_us = int(time.time() * 1e6) if epoch_us is None else int(epoch_us)

@@ -48,7 +48,13 @@ class ScriptedLockstepClient:
     """One process's client for several vehicles (one UDP socket each)."""
 
     def __init__(self, ports: list[int], host: str = "127.0.0.1", plan: ScriptedPlan | None = None,
-                 signing_key: bytes | None = None) -> None:
+                 signing_key: bytes | None = None, spin_s: float = 0.0) -> None:
+        """``spin_s``: after each input, poll the sockets without sleeping for that long before
+        sleeping: a client with a core of its own answers the next step sooner (a process asleep
+        on a virtual machine takes tens of microseconds to wake). 0: always sleep."""
+        if not 0.0 <= spin_s < 0.1:
+            raise ValueError(f"spin_s must be in [0, 0.1) seconds, got {spin_s}.")
+        self.spin_s = spin_s
         self.plan = plan or ScriptedPlan()
         self.links = [VehicleLink(p, host, target_system=i + 1, signing_key=signing_key, link_id=i + 1)
                       for i, p in enumerate(ports)]
@@ -103,7 +109,7 @@ class ScriptedLockstepClient:
             now = time.perf_counter()
             if now - start > max_wall_s or now - last_input > idle_timeout_s:
                 break
-            readable, _, _ = select.select(socks, [], [], 0.1)
+            readable, _, _ = select.select(socks, [], [], 0.0 if now - last_input < self.spin_s else 0.1)
             if not readable:
                 continue
             last_input = time.perf_counter()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import time
 
 import pytest
 
@@ -81,6 +82,59 @@ def test_clock_settings_are_checked():
     for _ in range(3):
         clock.advance()
     assert clock.now_s() == pytest.approx(0.06)
+
+
+class _Host:
+    """A clock host whose client answers ``answer_s`` wall seconds after the wait starts; it
+    records the timeout of every service call."""
+
+    def __init__(self, answer_s: float) -> None:
+        self.answer_s, self.timeouts, self._ready_at = answer_s, [], 0.0
+
+    def begin(self) -> None:
+        self._ready_at = time.perf_counter() + self.answer_s
+
+    def service(self, timeout_s: float) -> None:
+        self.timeouts.append(timeout_s)
+        time.sleep(min(timeout_s, max(self._ready_at - time.perf_counter(), 0.0)))
+
+    def all_ready(self) -> bool:
+        return time.perf_counter() >= self._ready_at
+
+    def beacon(self) -> None:
+        pass
+
+    def timed_out(self) -> None:
+        pass
+
+    def stop_requested(self) -> bool:
+        return False
+
+
+def test_the_lockstep_clock_polls_for_fast_clients_and_sleeps_for_slow_ones():
+    with pytest.raises(SimConfigError, match="lockstep spin"):
+        LockstepClock(0.02, spin_s=-1e-6)
+    clock = LockstepClock(0.02, spin_s=0.02)
+    fast = _Host(answer_s=0.0005)
+    for _ in range(5):
+        fast.begin()
+        clock.wait(fast)
+    assert fast.timeouts and all(t == 0.0 for t in fast.timeouts)       # polled, never slept
+    assert 0.0 < clock.typical_wait_s < 0.02
+    slow = _Host(answer_s=0.08)                                          # an agent deciding
+    for _ in range(5):
+        slow.begin()
+        clock.wait(slow)
+    assert clock.typical_wait_s > 0.02
+    slow.timeouts.clear()
+    slow.begin()
+    clock.wait(slow)
+    assert slow.timeouts[0] > 0.0                                        # asleep at once
+    never = LockstepClock(0.02, spin_s=0.0)
+    fast.timeouts.clear()
+    fast.begin()
+    never.wait(fast)
+    assert fast.timeouts[0] > 0.0
 
 
 def _state(i: int, t: float) -> SharedState:
