@@ -35,7 +35,8 @@ MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
 IFLAG_SIGNED = 0x01
 SIGNATURE_LEN = 13
-_HEADER = struct.Struct("<BBBBBBBHB")
+_MAGIC = bytes([MAGIC_V2])
+_HEADER = struct.Struct("<BBBBBBHB")    # after the start marker: length, flags, seq, system, component, id
 _SIGN_TS = struct.Struct("<BQ")
 _CRC = struct.Struct("<H")
 _START = re.compile(b"[\xfd\xfe]")
@@ -70,6 +71,7 @@ class FramePacker:
         module = sys.modules[type(mav).__module__]
         self._classes = {cls.msgname: cls for cls in module.mavlink_map.values()}
         self._plans: dict[str, tuple] = {}
+        self._packers: dict[str, Callable[..., bytes]] = {}
 
     def _plan(self, name: str) -> tuple:
         cls = self._classes[name]
@@ -104,24 +106,37 @@ class FramePacker:
     def pack(self, name: str, *args: Any) -> bytes:
         """The frame of message ``name`` with fields ``args`` in the order of ``MAVLink.<name>_encode``;
         trailing fields left out (MAVLink 2 extensions) are zero."""
+        return (self._packers.get(name) or self.packer(name))(*args)
+
+    def packer(self, name: str) -> Callable[..., bytes]:
+        """``pack`` for message ``name`` alone: ``packer(name)(*args) == pack(name, *args)``, with
+        the message's plan bound once (the hot path of a sender of a few message kinds)."""
+        got = self._packers.get(name)
+        if got is not None:
+            return got
         plan = self._plans.get(name) or self._plan(name)
         pack_payload, crc_extra, id_low, id_high, flatten, n_fields, defaults = plan
-        if len(args) < n_fields:
-            args = args + defaults[len(args):]
-        payload = pack_payload(*flatten(args))
-        stripped = payload.rstrip(b"\x00") or payload[:1]
         mav = self.mav
-        signing = mav.signing
-        signed = signing.sign_outgoing
-        body = _HEADER.pack(MAGIC_V2, len(stripped), IFLAG_SIGNED if signed else 0, 0, mav.seq, mav.srcSystem,
-                            mav.srcComponent, id_low, id_high) + stripped
-        frame = body + _CRC.pack(crc16(crc_extra, crc16(body[1:])))
-        mav.seq = (mav.seq + 1) & 0xFF
-        if signed:
-            frame += _SIGN_TS.pack(signing.link_id, signing.timestamp)[:7]
-            frame += hashlib.sha256(signing.secret_key + frame).digest()[:6]
-            signing.timestamp += 1
-        return frame
+
+        def pack_message(*args: Any) -> bytes:
+            if len(args) < n_fields:
+                args = args + defaults[len(args):]
+            payload = pack_payload(*flatten(args)).rstrip(b"\x00") or b"\x00"   # MAVLink 2: never empty
+            signing = mav.signing
+            signed = signing.sign_outgoing
+            seq = mav.seq
+            head = _HEADER.pack(len(payload), IFLAG_SIGNED if signed else 0, 0, seq, mav.srcSystem,
+                                mav.srcComponent, id_low, id_high)
+            frame = _MAGIC + head + payload + _CRC.pack(crc16(crc_extra, crc16(payload, crc16(head))))
+            mav.seq = (seq + 1) & 0xFF
+            if signed:
+                frame += _SIGN_TS.pack(signing.link_id, signing.timestamp)[:7]
+                frame += hashlib.sha256(signing.secret_key + frame).digest()[:6]
+                signing.timestamp += 1
+            return frame
+
+        self._packers[name] = pack_message
+        return pack_message
 
 
 class FrameDecoder:

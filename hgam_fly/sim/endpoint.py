@@ -468,8 +468,9 @@ class VehicleEndpoint:
         sends the queue, several frames per datagram as PX4 does."""
         if frame is None:
             return
-        self.counters.tx_messages += 1
-        self.counters.tx_bytes += len(frame)
+        c = self.counters
+        c.tx_messages += 1
+        c.tx_bytes += len(frame)
         if self.tlog is not None:
             if self._batch is None:
                 self.tlog.write(self.epoch_us + self._now_us(), frame)
@@ -478,13 +479,19 @@ class VehicleEndpoint:
         self._queue(frame, to)
 
     def _queue(self, frame: bytes | bytearray, to: tuple | None) -> None:
-        if to is None:
-            if self._dests is None:
-                self._dests = self._destinations()   # once per flush cycle, not per frame
-            for addr in self._dests:
-                self._outbox.setdefault(addr, []).append(frame)
-        else:
-            self._outbox.setdefault(to, []).append(frame)
+        outbox = self._outbox
+        if to is not None:
+            outbox.setdefault(to, []).append(frame)
+            return
+        dests = self._dests
+        if dests is None:
+            dests = self._dests = self._destinations()   # once per flush cycle, not per frame
+        for addr in dests:
+            queued = outbox.get(addr)
+            if queued is None:
+                outbox[addr] = [frame]
+            else:
+                queued.append(frame)
 
     def attach_batch(self, batch: StateFrameBatch) -> bool:
         """Pack this vehicle's fast streams with ``batch`` (False, and nothing changes, when the
