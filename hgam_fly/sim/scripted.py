@@ -21,6 +21,7 @@ import select
 import time
 from dataclasses import dataclass, field
 
+from hgam_fly.errors import SimConfigError
 from hgam_fly.link.client import VehicleLink
 
 
@@ -53,7 +54,7 @@ class ScriptedLockstepClient:
         sleeping: a client with a core of its own answers the next step sooner (a process asleep
         on a virtual machine takes tens of microseconds to wake). 0: always sleep."""
         if not 0.0 <= spin_s < 0.1:
-            raise ValueError(f"spin_s must be in [0, 0.1) seconds, got {spin_s}.")
+            raise SimConfigError(f"the client's spin_s must be in [0, 0.1) seconds, got {spin_s}.")
         self.spin_s = spin_s
         self.plan = plan or ScriptedPlan()
         self.links = [VehicleLink(p, host, target_system=i + 1, signing_key=signing_key, link_id=i + 1)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from hgam_fly.bench.link_bench import format_link_bench, median_run, run_lockstep_bench
+from hgam_fly.bench.link_bench import CLIENT_SPIN_S, format_link_bench, median_run, run_lockstep_bench
+from hgam_fly.errors import SimConfigError
+from hgam_fly.sim.scripted import ScriptedLockstepClient
 
 
 def test_the_median_run_is_kept_with_every_run_s_factor():
@@ -24,5 +26,8 @@ def test_a_short_lockstep_run_answers_every_step_and_prints_its_runs():
     assert r["sim_time_s"] == pytest.approx(200 * 0.02)
     assert r["realtime_factor"] == pytest.approx(r["sim_time_s"] / r["wall_s"])
     assert len(r["runs"]) == 2 and r["realtime_factor"] in r["runs"]
+    assert r["client_spin_s"] == CLIENT_SPIN_S and r["lockstep_spin_s"] > 0.0
     line = format_link_bench({"lockstep": r})
     assert "200 steps (4 s)" in line and "median of 2 runs" in line
+    with pytest.raises(SimConfigError, match="spin_s"):
+        ScriptedLockstepClient([], spin_s=0.5)
