@@ -218,7 +218,7 @@ class Simulator:
         """Wait up to ``timeout_s`` for input on any vehicle's socket and handle all of it."""
         wait = max(timeout_s, 0.0)
         # Real time: each readable socket is read until it is empty. Lockstep, where a client
-        # sends about one datagram per step: one datagram per readable socket, then select again
+        # sends about one datagram per step: one datagram per readable socket, then look again
         # without waiting until none is readable, which costs less than the read that comes back
         # empty.
         most = None if self.clock.realtime else 1
