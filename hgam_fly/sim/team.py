@@ -51,8 +51,8 @@ from hgam_fly.compiling import collector_paused
 from hgam_fly.errors import SimError
 from hgam_fly.jsonio import write_json
 from hgam_fly.link.px4 import mode_name
+from hgam_fly.sim.fleet import Fleet
 from hgam_fly.sim.runner import DEFAULT_TLOG_DIR, SimConfig, SimReport, Simulator, make_fleet
-from hgam_fly.sim.warm import warm_autopilot
 
 FLY_PERIOD_S = 0.05   # lockstep control period: setpoints at 20 Hz of vehicle time (MAVSDK's rate), 10 per mission step
 AGENT_WAIT_NOTE_S = 2.0   # say why the start-up waits once the agents take longer than this
@@ -225,7 +225,7 @@ def fly_mission(profile: str | Path = "paper-2m1c", policy: str = "greedy", seed
         with collector_paused():     # numba's compiler garbage: one collection after the warm-up
             autopilot = load_airframe(airframe).autopilot
             mission = MissionWorld(profile, seed, world=world, on_station_m=float(autopilot.NAV_MC_ALT_RAD))
-            warm_autopilot(airframe)
+            Fleet(1, airframe=airframe)    # its first tick compiles (or loads) the autopilot
             unneeded = (*(() if safety else ("safety-filter",)), *(() if mission.n_cuav else ("encoders",)))
             compile_shared(str(profile), str(world), str(airframe), skip=unneeded)
             for name in ("dynamics", "dialect"):
