@@ -753,7 +753,8 @@ class VehicleEndpoint:
         return [self._pack("ATTITUDE", _boot_ms(now), *att.tolist(), *rates.tolist())]
 
     def _fast_frames(self, fast: int, now: float) -> list[Any]:
-        """Fast stream ``FAST_STREAMS[fast]``, read from the fleet's state arrays (no snapshot)."""
+        """Fast stream ``FAST_STREAMS[fast]`` (LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT, in
+        that order), read from the fleet's state arrays (no snapshot)."""
         pos, vel, att, rates, home = self._arrays()
         i = self.index
         if fast == 0:
