@@ -91,6 +91,23 @@ class BodyParams(NamedTuple):
     avionics_current_a: float
 
 
+# The record dtype of the kernel's copy of BodyParams (a numba call unboxes a record array at a
+# fraction of a named tuple's cost).
+BODY_DTYPE = np.dtype([(name, np.float64) for name in BodyParams._fields])
+
+# The blocks of MultirotorBodies: (len, N, 3) float64 vectors, (len, N) float64 scalars and
+# (len, N) bool flags; the kernels index them with the constants below.
+VECTOR_FIELDS = ("pos", "vel", "att", "rates", "acc", "vel_ref", "vel_int", "pos_sp", "vel_sp", "acc_sp", "wind")
+(V_POS, V_VEL, V_ATT, V_RATES, V_ACC, V_VEL_REF, V_VEL_INT, V_POS_SP, V_VEL_SP, V_ACC_SP,
+ V_WIND) = range(len(VECTOR_FIELDS))
+SCALAR_FIELDS = ("thrust", "soc", "current_a", "voltage_v", "ground_s", "path_m", "yaw_sp", "yawrate_sp",
+                 "vxy_max", "vz_up", "vz_dn")
+(S_THRUST, S_SOC, S_CURRENT_A, S_VOLTAGE_V, S_GROUND_S, S_PATH_M, S_YAW_SP, S_YAWRATE_SP, S_VXY_MAX, S_VZ_UP,
+ S_VZ_DN) = range(len(SCALAR_FIELDS))
+FLAG_FIELDS = ("motors_on", "idle")
+F_MOTORS_ON, F_IDLE = range(len(FLAG_FIELDS))
+
+
 def body_params(airframe: Airframe) -> BodyParams:
     b, bat = airframe.body, airframe.battery
     # Around hover each rotor has half its thrust (torque) to spare either way; in an X frame a
@@ -141,43 +158,33 @@ class MultirotorBodies:
     def __init__(self, airframe: Airframe, n: int):
         self.airframe = airframe
         self.body = body_params(airframe)
+        self._body = np.array([tuple(self.body)], BODY_DTYPE)   # the kernel's copy: a (1,) record array
         self.n = n
-        f = np.float64
-        self.pos = np.zeros((n, 3), f)
-        self.vel = np.zeros((n, 3), f)
-        self.att = np.zeros((n, 3), f)
-        self.rates = np.zeros((n, 3), f)
-        self.thrust = np.zeros(n, f)
-        self.acc = np.zeros((n, 3), f)
-        self.soc = np.full(n, airframe.battery.initial_fraction)
-        self.current_a = np.zeros(n, f)
-        self.voltage_v = np.zeros(n, f)
-        self.ground_s = np.full(n, np.inf)
-        self.path_m = np.zeros(n, f)
-        self.vel_ref = np.zeros((n, 3), f)
-        self.vel_int = np.zeros((n, 3), f)
-        self.pos_sp = np.full((n, 3), np.nan)
-        self.vel_sp = np.zeros((n, 3), f)
-        self.acc_sp = np.full((n, 3), np.nan)
-        self.yaw_sp = np.zeros(n, f)
-        self.yawrate_sp = np.full(n, np.nan)
+        # Every array the kernel steps is a row of one of three blocks: a compiled call unboxes
+        # each array argument (~0.15 us apiece), so three blocks cost a physics call a tenth of
+        # what its 25 arrays did. The rows are updated in place, never rebound.
+        self.vectors = np.zeros((len(VECTOR_FIELDS), n, 3))
+        self.scalars = np.zeros((len(SCALAR_FIELDS), n))
+        self.flags = np.zeros((len(FLAG_FIELDS), n), bool)
+        for block, names in ((self.vectors, VECTOR_FIELDS), (self.scalars, SCALAR_FIELDS), (self.flags, FLAG_FIELDS)):
+            for k, name in enumerate(names):
+                setattr(self, name, block[k])
+        self.soc[:] = airframe.battery.initial_fraction
+        self.ground_s[:] = np.inf
+        self.pos_sp[:] = np.nan
+        self.acc_sp[:] = np.nan
+        self.yawrate_sp[:] = np.nan
         ap = airframe.autopilot
-        self.vxy_max = np.full(n, ap.MPC_XY_VEL_MAX)
-        self.vz_up = np.full(n, ap.MPC_Z_VEL_MAX_UP)
-        self.vz_dn = np.full(n, ap.MPC_Z_VEL_MAX_DN)
-        self.motors_on = np.zeros(n, bool)
-        self.idle = np.zeros(n, bool)
-        self.wind = np.zeros((n, 3), f)
+        self.vxy_max[:] = ap.MPC_XY_VEL_MAX
+        self.vz_up[:] = ap.MPC_Z_VEL_MAX_UP
+        self.vz_dn[:] = ap.MPC_Z_VEL_MAX_DN
         self.params = np.tile(param_row(airframe), (n, 1))
         self._update_voltage()
 
     def advance(self, sel: np.ndarray, n_sub: int, h_s: float) -> None:
         """Step the vehicles listed in ``sel`` (K,) int64 by ``n_sub`` physics steps of ``h_s``."""
-        _advance(np.ascontiguousarray(sel, dtype=np.int64), int(n_sub), float(h_s), self.body, self.params,
-                 self.motors_on, self.idle, self.pos_sp, self.vel_sp, self.acc_sp, self.yaw_sp, self.yawrate_sp,
-                 self.vxy_max, self.vz_up, self.vz_dn, self.wind, self.pos, self.vel, self.att, self.rates,
-                 self.thrust, self.vel_ref, self.vel_int, self.acc, self.soc, self.current_a, self.voltage_v,
-                 self.ground_s, self.path_m)
+        _advance(np.ascontiguousarray(sel, dtype=np.int64), int(n_sub), float(h_s), self._body, self.params,
+                 self.vectors, self.scalars, self.flags)
 
     def trim_hover(self, idx: np.ndarray) -> None:
         """Put vehicles ``idx`` in trimmed hover where they are: level, still, thrust equal to weight
@@ -227,9 +234,16 @@ def _rate_step(w: float, w_sp: float, k: float, dw_max: float) -> float:
 
 
 @njit(cache=True)
-def _advance(sel, n_sub, h, body, prm, motors_on, idle, pos_sp, vel_sp, acc_sp, yaw_sp, yawrate_sp,
-             vxy_max, vz_up, vz_dn, wind, pos, vel, att, rates, thrust, vel_ref, vel_int, acc, soc,
-             current, voltage, ground_s, path_m):
+def _advance(sel, n_sub, h, body_rec, prm, vectors, scalars, flags):
+    body = body_rec[0]
+    pos, vel, att, rates, acc = vectors[V_POS], vectors[V_VEL], vectors[V_ATT], vectors[V_RATES], vectors[V_ACC]
+    vel_ref, vel_int, wind = vectors[V_VEL_REF], vectors[V_VEL_INT], vectors[V_WIND]
+    pos_sp, vel_sp, acc_sp = vectors[V_POS_SP], vectors[V_VEL_SP], vectors[V_ACC_SP]
+    thrust, soc, current, voltage = scalars[S_THRUST], scalars[S_SOC], scalars[S_CURRENT_A], scalars[S_VOLTAGE_V]
+    ground_s, path_m = scalars[S_GROUND_S], scalars[S_PATH_M]
+    yaw_sp, yawrate_sp = scalars[S_YAW_SP], scalars[S_YAWRATE_SP]
+    vxy_max, vz_up, vz_dn = scalars[S_VXY_MAX], scalars[S_VZ_UP], scalars[S_VZ_DN]
+    motors_on, idle = flags[F_MOTORS_ON], flags[F_IDLE]
     g = body.gravity_m_s2
     k_motor = 1.0 - math.exp(-h / body.motor_tau_s)
     drag_m = body.drag_n_per_m_s / body.mass_kg

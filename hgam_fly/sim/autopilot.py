@@ -14,8 +14,10 @@ The one-vehicle kernels and the helpers are inner kernels (:func:`hgam_fly.compi
 compiled into the tick, and run from their source when the fleet calls them for a command, with
 the same numbers (a test compares the two).
 
-:func:`autopilot_tick` takes the fleet's arrays in the order of :data:`STATE_FIELDS` (the fleet
-keeps them as one tuple, ``Fleet._state``, and splats it): vehicle axis first, V vehicles. The
+:data:`STATE_FIELDS` names the fleet's arrays, vehicle axis first, V vehicles. Each is a row of
+a block (:data:`FLEET_VECTORS` and the others, the bodies' in
+:mod:`hgam_fly.dynamics.multirotor`), and :func:`autopilot_tick` takes the blocks
+(:data:`TICK_ARGS`; the fleet keeps them as one tuple, ``Fleet._tick_args``, and splats it). The
 one-vehicle kernels take the vehicle's index, then only the arrays they use, named as in
 :data:`STATE_FIELDS` (:func:`state_args`; a 42-array signature costs half a second of compile
 per kernel on a first run). Parameters are
@@ -35,6 +37,23 @@ import numpy as np
 from numba import njit
 
 from hgam_fly.compiling import inner_kernel
+from hgam_fly.dynamics.multirotor import (
+    F_IDLE,
+    F_MOTORS_ON,
+    S_GROUND_S,
+    S_SOC,
+    S_VXY_MAX,
+    S_VZ_DN,
+    S_VZ_UP,
+    S_YAW_SP,
+    S_YAWRATE_SP,
+    V_ACC_SP,
+    V_ATT,
+    V_POS,
+    V_POS_SP,
+    V_VEL,
+    V_VEL_SP,
+)
 from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN
 
 AUTO, OFFBOARD = PX4_MAIN["AUTO"], PX4_MAIN["OFFBOARD"]
@@ -81,6 +100,21 @@ STATE_FIELDS = (
     # AUTO.MISSION: (V,) int64 MIS_* of the current item, (V,) horizontal speed m/s (NaN: MPC_XY_CRUISE)
     "mis_nav", "mis_speed",
 )
+
+
+# The fleet's own arrays are rows of four blocks, as the bodies' are of three
+# (:data:`hgam_fly.dynamics.multirotor.VECTOR_FIELDS` and the others): the tick takes the seven
+# blocks (:data:`TICK_ARGS`), as a compiled call unboxes each array argument (~0.15 us apiece).
+FLEET_VECTORS = ("home", "target", "ob_pos", "ob_vel", "ob_acc")                 # (V, 3) float64 each
+FV_HOME, FV_TARGET, FV_OB_POS, FV_OB_VEL, FV_OB_ACC = range(len(FLEET_VECTORS))
+FLEET_SCALARS = ("target_yaw", "ob_yaw", "ob_yawrate", "ob_time", "mis_speed")   # (V,) float64 each
+FS_TARGET_YAW, FS_OB_YAW, FS_OB_YAWRATE, FS_OB_TIME, FS_MIS_SPEED = range(len(FLEET_SCALARS))
+FLEET_FLAGS = ("armed", "landed", "flew", "gf_breached")                         # (V,) bool each
+FF_ARMED, FF_LANDED, FF_FLEW, FF_GF_BREACHED = range(len(FLEET_FLAGS))
+FLEET_MODES = ("main_mode", "sub_mode", "failsafe_code", "rtl_phase", "bat_level", "mis_nav")   # (V,) int64 each
+FM_MAIN_MODE, FM_SUB_MODE, FM_FAILSAFE_CODE, FM_RTL_PHASE, FM_BAT_LEVEL, FM_MIS_NAV = range(len(FLEET_MODES))
+TICK_ARGS = ("params", "cols", "emu", "has_fence", "fence", "body_vectors", "body_scalars", "body_flags",
+             "vectors", "scalars", "flags", "modes", "land_ne")
 
 
 # --- scalar helpers (numpy's NaN semantics, so results match the array code bit for bit) --------
@@ -211,11 +245,23 @@ def write_setpoints(i, params, cols, emu, pos, armed, landed, main_mode, sub_mod
 
 # --- kernels over vehicles ---------------------------------------------------------------------------
 @njit(cache=True)
-def autopilot_tick(time_s, params, cols, emu, has_fence, fence, pos, vel, att, ground_s, soc, armed, landed,
-                   main_mode, sub_mode, home, failsafe_code, target, target_yaw, land_ne, rtl_phase, flew, bat_level,
-                   gf_breached, ob_pos, ob_vel, ob_acc, ob_yaw, ob_yawrate, ob_time, pos_sp, vel_sp, acc_sp, yaw_sp,
-                   yawrate_sp, vxy_max, vz_up, vz_dn, motors_on, idle, mis_nav, mis_speed):
+def autopilot_tick(time_s, params, cols, emu, has_fence, fence, body_vectors, body_scalars, body_flags, vectors,
+                   scalars, flags, modes, land_ne):
     """One autopilot tick at simulation time ``time_s`` for every vehicle (see the module docstring)."""
+    pos, vel, att = body_vectors[V_POS], body_vectors[V_VEL], body_vectors[V_ATT]
+    pos_sp, vel_sp, acc_sp = body_vectors[V_POS_SP], body_vectors[V_VEL_SP], body_vectors[V_ACC_SP]
+    ground_s, soc, yaw_sp, yawrate_sp = (body_scalars[S_GROUND_S], body_scalars[S_SOC], body_scalars[S_YAW_SP],
+                                         body_scalars[S_YAWRATE_SP])
+    vxy_max, vz_up, vz_dn = body_scalars[S_VXY_MAX], body_scalars[S_VZ_UP], body_scalars[S_VZ_DN]
+    motors_on, idle = body_flags[F_MOTORS_ON], body_flags[F_IDLE]
+    home, target, ob_pos, ob_vel, ob_acc = (vectors[FV_HOME], vectors[FV_TARGET], vectors[FV_OB_POS],
+                                            vectors[FV_OB_VEL], vectors[FV_OB_ACC])
+    target_yaw, ob_yaw, ob_yawrate, ob_time, mis_speed = (scalars[FS_TARGET_YAW], scalars[FS_OB_YAW],
+                                                           scalars[FS_OB_YAWRATE], scalars[FS_OB_TIME],
+                                                           scalars[FS_MIS_SPEED])
+    armed, landed, flew, gf_breached = flags[FF_ARMED], flags[FF_LANDED], flags[FF_FLEW], flags[FF_GF_BREACHED]
+    main_mode, sub_mode, failsafe_code = modes[FM_MAIN_MODE], modes[FM_SUB_MODE], modes[FM_FAILSAFE_CODE]
+    rtl_phase, bat_level, mis_nav = modes[FM_RTL_PHASE], modes[FM_BAT_LEVEL], modes[FM_MIS_NAV]
     for i in range(pos.shape[0]):
         # land detector; touchdown in Land or Return's landing disarms, otherwise COM_DISARM_LAND after a flight
         trig_s = params[i, cols[P_LNDMC_TRIG_TIME]]

@@ -89,7 +89,7 @@ from hgam_fly.link.px4 import (
     TYPEMASK_YAW_RATE,
 )
 from hgam_fly.sim import autopilot
-from hgam_fly.sim.autopilot import FAILSAFES, FS_NONE, MIS_LAND, RTL_LAND, STATE_FIELDS
+from hgam_fly.sim.autopilot import FAILSAFES, FS_NONE, MIS_LAND, RTL_LAND
 from hgam_fly.sim.fleet_api import VehicleSnapshot
 from hgam_fly.sim.navigator import Navigator, NavItem
 
@@ -142,30 +142,28 @@ class Fleet:
         self._emu = af.emulation
         self._fence = self._check_fence(geofence_ned_m)
         self.healthy = np.ones(v, bool)
-        self.armed = np.zeros(v, bool)
-        self.landed = np.ones(v, bool)
-        self.main_mode = np.full(v, AUTO, np.int64)
-        self.sub_mode = np.full(v, LOITER, np.int64)
-        self.home_ned_m = np.zeros((v, 3))
-        self.failsafe_code = np.zeros(v, np.int64)
-        self._target = np.zeros((v, 3))       # Hold / Takeoff / Return target, NED m
-        self._target_yaw = np.zeros(v)
+        # the autopilot's arrays, each a row of one of four blocks (autopilot.FLEET_VECTORS and the
+        # others; the tick takes the blocks); every one is updated in place from here on, never rebound
+        self._vectors = np.zeros((len(autopilot.FLEET_VECTORS), v, 3))
+        self._scalars = np.zeros((len(autopilot.FLEET_SCALARS), v))
+        self._flags = np.zeros((len(autopilot.FLEET_FLAGS), v), bool)
+        self._modes = np.zeros((len(autopilot.FLEET_MODES), v), np.int64)
+        (self.home_ned_m, self._target,                          # Hold / Takeoff / Return target, NED m
+         self._ob_pos, self._ob_vel, self._ob_acc) = self._vectors
+        self._target_yaw, self._ob_yaw, self._ob_yawrate, self._ob_time, self._mis_speed = self._scalars
+        self.armed, self.landed, self._flew, self._gf_breached = self._flags
+        (self.main_mode, self.sub_mode, self.failsafe_code, self._rtl_phase, self._bat_level,
+         self._mis_nav) = self._modes                            # _mis_nav: what AUTO.MISSION's item does (MIS_*)
+        self.landed[:] = True
+        self.main_mode[:] = AUTO
+        self.sub_mode[:] = LOITER
+        self._ob_pos[:] = self._ob_vel[:] = self._ob_acc[:] = np.nan
+        self._ob_yaw[:] = self._ob_yawrate[:] = np.nan
+        self._ob_time[:] = -np.inf
+        self._mis_speed[:] = np.nan     # AUTO.MISSION: horizontal speed m/s, NaN: MPC_XY_CRUISE
         self._land_ne = np.zeros((v, 2))
-        self._rtl_phase = np.zeros(v, np.int64)
-        self._flew = np.zeros(v, bool)
-        self._bat_level = np.zeros(v, np.int64)
-        self._gf_breached = np.zeros(v, bool)
-        self._ob_pos = np.full((v, 3), np.nan)
-        self._ob_vel = np.full((v, 3), np.nan)
-        self._ob_acc = np.full((v, 3), np.nan)
-        self._ob_yaw = np.full(v, np.nan)
-        self._ob_yawrate = np.full(v, np.nan)
-        self._ob_time = np.full(v, -np.inf)
         self._setpoint_plans: dict[tuple[int, int], tuple | bool] = {}   # see _setpoint_plan
-        self._mis_nav = np.zeros(v, np.int64)     # AUTO.MISSION: what the current item does (autopilot.MIS_*)
-        self._mis_speed = np.full(v, np.nan)      # AUTO.MISSION: horizontal speed m/s, NaN: MPC_XY_CRUISE
-        # the arrays the autopilot kernels work on, in hgam_fly.sim.autopilot.STATE_FIELDS order;
-        # every one is updated in place from here on, never rebound
+        # every array the autopilot kernels work on, by its name in hgam_fly.sim.autopilot.STATE_FIELDS
         b = self.bodies
         fence = self._fence if self._fence is not None else np.zeros(6)
         emu = np.array([self._emu.takeoff_climb_m, self._emu.takeoff_climb_rate_m_s, self._emu.geofence_margin_m])
@@ -183,7 +181,9 @@ class Fleet:
             "yawrate_sp": b.yawrate_sp, "vxy_max": b.vxy_max, "vz_up": b.vz_up, "vz_dn": b.vz_dn,
             "motors_on": b.motors_on, "idle": b.idle, "mis_nav": self._mis_nav, "mis_speed": self._mis_speed,
         }
-        self._state = tuple(named[name] for name in STATE_FIELDS)
+        named.update({"body_vectors": b.vectors, "body_scalars": b.scalars, "body_flags": b.flags,
+                      "vectors": self._vectors, "scalars": self._scalars, "flags": self._flags, "modes": self._modes})
+        self._tick_args = tuple(named[name] for name in autopilot.TICK_ARGS)
         # the one-vehicle kernels take only the arrays they name (autopilot.state_args)
         self._kernel_args = {entry: tuple(named[name] for name in autopilot.state_args(entry))
                             for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return,
@@ -512,7 +512,7 @@ class Fleet:
             self._update_wind()
         if self.navigator.any:
             self.navigator.tick(self._k * self._h)
-        autopilot.autopilot_tick(self._k * self._h, *self._state)
+        autopilot.autopilot_tick(self._k * self._h, *self._tick_args)
 
     def _write_setpoints(self, i: int) -> None:
         """Vehicle ``i``'s controller setpoints from its mode, after a command to it, as the tick

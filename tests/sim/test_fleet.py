@@ -471,22 +471,46 @@ def test_same_commands_give_bit_identical_flights():
     np.testing.assert_array_equal(run(), run())
 
 
+def _address(a: np.ndarray) -> tuple[int, tuple]:
+    return a.__array_interface__["data"][0], a.shape
+
+
 def test_the_autopilot_kernels_take_the_fleet_state_in_one_order():
     import inspect
+
+    from hgam_fly.dynamics import multirotor
 
     def params(kernel) -> tuple[str, ...]:
         return tuple(inspect.signature(kernel.py_func).parameters)
 
-    # the fleet splats its state tuple into every kernel: a name out of place would wire the wrong array
-    assert params(autopilot.autopilot_tick) == ("time_s", *autopilot.STATE_FIELDS)
+    # the fleet splats its block tuple into the tick: a name out of place would wire the wrong block
+    assert params(autopilot.autopilot_tick) == ("time_s", *autopilot.TICK_ARGS)
     fleet = Fleet(2)
-    assert len(fleet._state) == len(autopilot.STATE_FIELDS)
-    # a one-vehicle kernel takes the index, then fleet arrays by name: the fleet wires each by its name
+    b = fleet.bodies
+    blocks = {"body_vectors": (b.vectors, multirotor.VECTOR_FIELDS),
+              "body_scalars": (b.scalars, multirotor.SCALAR_FIELDS), "body_flags": (b.flags, multirotor.FLAG_FIELDS),
+              "vectors": (fleet._vectors, autopilot.FLEET_VECTORS),
+              "scalars": (fleet._scalars, autopilot.FLEET_SCALARS), "flags": (fleet._flags, autopilot.FLEET_FLAGS),
+              "modes": (fleet._modes, autopilot.FLEET_MODES)}
+    for name, arg in zip(autopilot.TICK_ARGS, fleet._tick_args, strict=True):
+        if name in blocks:
+            assert arg is blocks[name][0]
+    # every state array but the constants and land_ne is a row of exactly one block
+    rows = {field: block[k] for block, fields in blocks.values() for k, field in enumerate(fields)}
+    assert sum(len(fields) for _, fields in blocks.values()) == len(rows)
+    assert set(autopilot.STATE_FIELDS) - set(rows) == {"params", "cols", "emu", "has_fence", "fence", "land_ne"}
+    # a one-vehicle kernel takes the index, then fleet arrays by name: the fleet wires each by its
+    # name, to the very row of its block that the tick reads
     for entry in (autopilot.enter_hold, autopilot.enter_land, autopilot.enter_return, autopilot.write_setpoints):
         names = params(entry)
         assert names[0] == "i" and set(names[1:]) <= set(autopilot.STATE_FIELDS)
-        wired = fleet._kernel_args[entry]
-        assert all(a is fleet._state[autopilot.STATE_FIELDS.index(n)] for a, n in zip(wired, names[1:], strict=True))
+        for a, n in zip(fleet._kernel_args[entry], names[1:], strict=True):
+            if n in rows:
+                assert _address(a) == _address(rows[n]), n
+    # and the attributes the fleet's Python code reads are those rows too
+    assert _address(fleet.armed) == _address(rows["armed"]) and _address(b.pos) == _address(rows["pos"])
+    assert _address(fleet.home_ned_m) == _address(rows["home"])
+    assert _address(fleet._mis_nav) == _address(rows["mis_nav"])
     with pytest.raises(TypeError, match="not fleet state fields"):
         autopilot.state_args(njit(lambda i, speed: None))
 
@@ -524,7 +548,7 @@ def test_the_one_vehicle_kernels_called_from_python_give_the_compiled_numbers():
         entry = entries[kind]
         entry(i, *fleets[0]._kernel_args[entry])                     # from its source
         compiled[kind](i, fleets[1]._kernel_args[entry])
-        for name, a, b in zip(autopilot.STATE_FIELDS, fleets[0]._state, fleets[1]._state, strict=True):
+        for name, a, b in zip(autopilot.TICK_ARGS, fleets[0]._tick_args, fleets[1]._tick_args, strict=True):
             np.testing.assert_array_equal(a, b, err_msg=f"{entry.__name__}: {name}")
 
 
