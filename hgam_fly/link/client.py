@@ -137,6 +137,40 @@ class VehicleLink:
                     h(msg)
         return out
 
+    def pump_fields(self, msg_id: int, max_datagrams: int = 10_000) -> list[tuple]:
+        """The field values of every message ``msg_id`` from the vehicle in what has arrived, each
+        in the order of its class's ``fieldnames``; other frames are skipped (counted in
+        ``skipped``). Unsigned frames are read without building message objects (the hot path of
+        a client that needs one message, such as a lockstep client); on a signed link every
+        frame takes :meth:`pump`, which checks its signature."""
+        if self.mav.signing.secret_key is not None:
+            names = self._m.mavlink_map[msg_id].fieldnames
+            return [tuple(getattr(msg, n) for n in names) for msg in self.pump(0.0, max_datagrams)
+                    if msg.get_msgId() == msg_id]
+        out: list[tuple] = []
+        recvfrom, fields = self.sock.recvfrom, self._decoder.fields
+        for _ in range(max_datagrams):
+            try:
+                data, addr = recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            for kind, chunk in split_frames(data):
+                if kind != "frame" or _msg_id(chunk) != msg_id:
+                    self.skipped += 1
+                    continue
+                values = fields(chunk)
+                if values is None:          # damaged (CRC, length): dropped as pump drops it
+                    continue
+                src = chunk[5]
+                if self.target_system is None:
+                    self.target_system = src
+                if src != self.target_system:
+                    continue
+                self.vehicle_addr = addr
+                self.received += 1
+                out.append(values)
+        return out
+
     def send(self, msg: Any) -> None:
         if self.vehicle_addr is None:
             raise LinkError("no frame has come from the vehicle yet, so its address is unknown; "

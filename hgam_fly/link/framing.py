@@ -71,7 +71,8 @@ class FramePacker:
         module = sys.modules[type(mav).__module__]
         self._classes = {cls.msgname: cls for cls in module.mavlink_map.values()}
         self._plans: dict[str, tuple] = {}
-        self._packers: dict[str, Callable[..., bytes]] = {}
+        # name -> the bound packer of :meth:`packer`, for each message packed so far
+        self.packers: dict[str, Callable[..., bytes]] = {}
 
     def _plan(self, name: str) -> tuple:
         cls = self._classes[name]
@@ -106,12 +107,12 @@ class FramePacker:
     def pack(self, name: str, *args: Any) -> bytes:
         """The frame of message ``name`` with fields ``args`` in the order of ``MAVLink.<name>_encode``;
         trailing fields left out (MAVLink 2 extensions) are zero."""
-        return (self._packers.get(name) or self.packer(name))(*args)
+        return (self.packers.get(name) or self.packer(name))(*args)
 
     def packer(self, name: str) -> Callable[..., bytes]:
         """``pack`` for message ``name`` alone: ``packer(name)(*args) == pack(name, *args)``, with
         the message's plan bound once (the hot path of a sender of a few message kinds)."""
-        got = self._packers.get(name)
+        got = self.packers.get(name)
         if got is not None:
             return got
         plan = self._plans.get(name) or self._plan(name)
@@ -135,7 +136,7 @@ class FramePacker:
                 signing.timestamp += 1
             return frame
 
-        self._packers[name] = pack_message
+        self.packers[name] = pack_message
         return pack_message
 
 

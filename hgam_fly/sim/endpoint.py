@@ -319,6 +319,7 @@ class VehicleEndpoint:
             setup_signing(self.mav, self.config.signing_key, allow_unsigned=self.config.allow_unsigned,
                           link_id=self.index & 0xFF)
         self._packer = FramePacker(self.mav)
+        self._packers = self._packer.packers     # name -> bound packer, filled on first use
         self._decoder = FrameDecoder(self.mav)
         self._outbox: dict[tuple, list[bytes | bytearray]] = {}
         self._dests: list[tuple] | None = None
@@ -457,7 +458,7 @@ class VehicleEndpoint:
     def _pack(self, name: str, *args: Any) -> bytes | None:
         """The frame of one message (signed if signing is on); None, counted, if a value does not fit."""
         try:
-            return self._packer.pack(name, *args)
+            return (self._packers.get(name) or self._packer.packer(name))(*args)
         except (struct.error, TypeError, ValueError, OverflowError) as err:  # a bug upstream, not input
             self.counters.tx_errors += 1
             self._log_once(f"pack {name}", err)
@@ -696,7 +697,7 @@ class VehicleEndpoint:
         if period_s != self._beacon_period_s:    # the period is the same every step: convert it once
             self._beacon_period_s = period_s
             self._beacon_period_us = _clip_int(period_s * 1e6, 0, 0xFFFFFFFF, 0)
-        self.send(self._pack("HGAM_LOCKSTEP", self._now_us(), self.lockstep_step & 0xFFFFFFFF,
+        self.send(self._pack("HGAM_LOCKSTEP", round(self.now_s() * 1e6), self.lockstep_step & 0xFFFFFFFF,
                              self._beacon_period_us, 0))
 
     # ------------------------------------------------------------------ stream builders
@@ -906,7 +907,10 @@ class VehicleEndpoint:
         c.rx_datagrams += 1
         c.rx_bytes += len(data)
         fast_decode, decode, fields = self._decoder.decode, self.mav.decode, self._decoder.fields
-        for kind, chunk in split_frames(data):
+        n = len(data)
+        # the usual datagram, one unsigned MAVLink 2 frame, needs no splitting
+        one = n >= 12 and data[0] == MAGIC_V2 and data[2] == 0 and data[1] == n - 12
+        for kind, chunk in ((("frame", data),) if one else split_frames(data)):
             if kind == "junk":
                 c.rx_bad_prefix += 1
                 continue

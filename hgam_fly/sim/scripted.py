@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 from hgam_fly.errors import SimConfigError
 from hgam_fly.link.client import VehicleLink
+from hgam_fly.link.dialect import load_dialect
 
 
 @dataclass
@@ -42,7 +43,7 @@ class ScriptedPlan:
 class ClientStats:
     answered: list[int] = field(default_factory=list)   # steps answered per vehicle
     wall_s: float = 0.0
-    messages: int = 0
+    messages: int = 0      # HGAM_LOCKSTEP messages read
 
 
 class ScriptedLockstepClient:
@@ -59,12 +60,11 @@ class ScriptedLockstepClient:
         self.plan = plan or ScriptedPlan()
         self.links = [VehicleLink(p, host, target_system=i + 1, signing_key=signing_key, link_id=i + 1)
                       for i, p in enumerate(ports)]
-        for link in self.links:
-            m = link.dialect
-            # what this client reads (the plan needs no telemetry); an agent would add
-            # LOCAL_POSITION_NED and its mission messages (HGAM_*)
-            link.decode_only = {m.MAVLINK_MSG_ID_HGAM_LOCKSTEP, m.MAVLINK_MSG_ID_HEARTBEAT,
-                                m.MAVLINK_MSG_ID_COMMAND_ACK}
+        m = load_dialect()
+        # the one message this client reads (the plan needs no telemetry; an agent would add
+        # LOCAL_POSITION_NED and its mission messages, HGAM_*): read from its field values
+        self._lockstep_id = m.MAVLINK_MSG_ID_HGAM_LOCKSTEP
+        self._step_field = m.MAVLink_hgam_lockstep_message.fieldnames.index("step")
         self._answered = [-1] * len(self.links)
 
     def close(self) -> None:
@@ -118,10 +118,11 @@ class ScriptedLockstepClient:
                 v = vehicle_of[sock]
                 # one datagram per socket and wake-up: a vehicle sends one per step, and select
                 # reports the socket again if more are waiting (no read that comes back empty)
-                for msg in self.links[v].pump(0.0, max_datagrams=1):
+                for values in self.links[v].pump_fields(self._lockstep_id, max_datagrams=1):
                     stats.messages += 1
-                    if msg.get_type() == "HGAM_LOCKSTEP" and msg.step > answered[v]:
-                        self._act(v, int(msg.step))
+                    step = values[self._step_field]
+                    if step > answered[v]:
+                        self._act(v, int(step))
         stats.answered = list(answered)
         stats.wall_s = time.perf_counter() - start
         return stats
