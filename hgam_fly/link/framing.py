@@ -126,9 +126,9 @@ class FramePacker:
             signing = mav.signing
             signed = signing.sign_outgoing
             seq = mav.seq
-            head = _HEADER.pack(len(payload), IFLAG_SIGNED if signed else 0, 0, seq, mav.srcSystem,
-                                mav.srcComponent, id_low, id_high)
-            frame = _MAGIC + head + payload + _CRC.pack(crc16(crc_extra, crc16(payload, crc16(head))))
+            body = _HEADER.pack(len(payload), IFLAG_SIGNED if signed else 0, 0, seq, mav.srcSystem,
+                                mav.srcComponent, id_low, id_high) + payload    # what the CRC covers
+            frame = _MAGIC + body + _CRC.pack(crc16(crc_extra, crc16(body)))
             mav.seq = (seq + 1) & 0xFF
             if signed:
                 frame += _SIGN_TS.pack(signing.link_id, signing.timestamp)[:7]

@@ -580,7 +580,10 @@ class VehicleEndpoint:
             self.status.vehicle(snap)
         self._state_dirty = False
         if self._earliest_fast <= due_by:
-            self._earliest_fast, snap = self._send_due(self._fast_on, now, snap)
+            if self._arrays is not None and self._batch is None:
+                self._earliest_fast = self._send_fast_due(now)
+            else:
+                self._earliest_fast, snap = self._send_due(self._fast_on, now, snap)
         if self._earliest_slow <= due_by:
             self._earliest_slow, snap = self._send_due(self._slow_on, now, snap)
         self._earliest_due = min(self._earliest_fast, self._earliest_slow)
@@ -612,10 +615,10 @@ class VehicleEndpoint:
                     mav.seq = (mav.seq + 1) & 0xFF
                     self.counters.tx_messages += 1
                 else:
-                    if snap is None and (fast < 0 or self._arrays is None):
+                    if snap is None:
                         snap = self.fleet.snapshot(self.index)
                     try:
-                        msgs = builder(snap, now) if snap is not None else self._fast_frames(fast, now)
+                        msgs = builder(snap, now)
                     except Exception as err:
                         self.counters.tx_errors += 1
                         self._log_once(f"stream {name}", err)
@@ -753,16 +756,37 @@ class VehicleEndpoint:
     def _attitude_of(self, att: np.ndarray, rates: np.ndarray, now: float) -> list[Any]:
         return [self._pack("ATTITUDE", _boot_ms(now), *att.tolist(), *rates.tolist())]
 
-    def _fast_frames(self, fast: int, now: float) -> list[Any]:
-        """Fast stream ``FAST_STREAMS[fast]`` (LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT, in
-        that order), read from the fleet's state arrays (no snapshot)."""
+    def _send_fast_due(self, now: float) -> float:
+        """Send the due fast streams (LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT, in that
+        order) of a fleet with state arrays and no batch, packed straight from the arrays (no
+        snapshot): the work of every control period. Returns the earliest time one is due next."""
+        due_by = now + 1e-9
+        next_due = self._next_due
+        earliest = math.inf
         pos, vel, att, rates, home = self._arrays()
         i = self.index
-        if fast == 0:
-            return self._local_position_of(pos[i], vel[i], now)
-        if fast == 1:
-            return self._attitude_of(att[i], rates[i], now)
-        return self._global_position_of(pos[i], vel[i], float(att[i, 2]), float(home[i, 2]), now)
+        for name, interval, _, fast in self._fast_on:
+            due = next_due[name]
+            if due <= due_by:
+                nxt = due + interval
+                # never burst to catch up: a late stream resumes its rate from now
+                due = next_due[name] = nxt if nxt > now else now + interval
+                if fast == 0:
+                    self.send(self._pack(name, _boot_ms(now), *pos[i].tolist(), *vel[i].tolist()))
+                elif fast == 1:
+                    self.send(self._pack(name, _boot_ms(now), *att[i].tolist(), *rates[i].tolist()))
+                else:
+                    try:
+                        frames = self._global_position_of(pos[i], vel[i], float(att[i, 2]), float(home[i, 2]), now)
+                    except Exception as err:
+                        self.counters.tx_errors += 1
+                        self._log_once(f"stream {name}", err)
+                        frames = []
+                    for frame in frames:
+                        self.send(frame)
+            if due < earliest:
+                earliest = due
+        return earliest
 
     @property
     def origin(self) -> tuple[float, float, float]:
