@@ -22,7 +22,7 @@ import select
 import socket
 import time
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from hgam_fly.errors import LinkError, LinkTimeoutError
@@ -101,40 +101,26 @@ class VehicleLink:
         out: list[Any] = []
         if timeout_s > 0 and not select.select([self.sock], [], [], timeout_s)[0]:
             return out
-        recvfrom, fast_decode = self.sock.recvfrom, self._decoder.decode
+        fast_decode = self._decoder.decode
         wanted = self.decode_only
-        for _ in range(max_datagrams):
+        for chunk, addr in self._frames(max_datagrams):
+            if wanted is not None and _msg_id(chunk) not in wanted:
+                self.skipped += 1
+                continue
             try:
-                data, addr = recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            for kind, chunk in split_frames(data):
-                if kind != "frame":
-                    continue
-                if wanted is not None and _msg_id(chunk) not in wanted:
-                    self.skipped += 1
-                    continue
-                try:
-                    msg = fast_decode(chunk)
-                    if msg is None:
-                        msg = self.mav.decode(bytearray(chunk))
-                except Exception:  # a frame we cannot check or read: a client ignores it
-                    continue
-                mtype = msg.get_type()
-                if mtype.startswith("UNKNOWN"):
-                    continue
-                src = msg.get_srcSystem()
-                if self.target_system is None:
-                    self.target_system = src
-                if src != self.target_system:
-                    continue
-                self.vehicle_addr = addr
-                self.latest[mtype] = msg
-                self.received += 1
-                out.append(msg)
-                self._pending.append(msg)
-                for h in self._handlers:
-                    h(msg)
+                msg = fast_decode(chunk)
+                if msg is None:
+                    msg = self.mav.decode(bytearray(chunk))
+            except Exception:  # a frame we cannot check or read: a client ignores it
+                continue
+            mtype = msg.get_type()
+            if mtype.startswith("UNKNOWN") or not self._from_vehicle(msg.get_srcSystem(), addr):
+                continue
+            self.latest[mtype] = msg
+            out.append(msg)
+            self._pending.append(msg)
+            for h in self._handlers:
+                h(msg)
         return out
 
     def pump_fields(self, msg_id: int, max_datagrams: int = 10_000) -> list[tuple]:
@@ -148,28 +134,39 @@ class VehicleLink:
             return [tuple(getattr(msg, n) for n in names) for msg in self.pump(0.0, max_datagrams)
                     if msg.get_msgId() == msg_id]
         out: list[tuple] = []
-        recvfrom, fields = self.sock.recvfrom, self._decoder.fields
+        fields = self._decoder.fields
+        for chunk, addr in self._frames(max_datagrams):
+            if _msg_id(chunk) != msg_id:
+                self.skipped += 1
+                continue
+            values = fields(chunk)
+            # a damaged frame (CRC, length) is dropped, as pump drops it
+            if values is not None and self._from_vehicle(chunk[5], addr):
+                out.append(values)
+        return out
+
+    def _frames(self, max_datagrams: int) -> Iterator[tuple[bytes, tuple]]:
+        """Each frame of the datagrams that have arrived (at most ``max_datagrams``), with its sender."""
+        recvfrom = self.sock.recvfrom
         for _ in range(max_datagrams):
             try:
                 data, addr = recvfrom(65535)
             except (BlockingIOError, InterruptedError):
-                break
+                return
             for kind, chunk in split_frames(data):
-                if kind != "frame" or _msg_id(chunk) != msg_id:
-                    self.skipped += 1
-                    continue
-                values = fields(chunk)
-                if values is None:          # damaged (CRC, length): dropped as pump drops it
-                    continue
-                src = chunk[5]
-                if self.target_system is None:
-                    self.target_system = src
-                if src != self.target_system:
-                    continue
-                self.vehicle_addr = addr
-                self.received += 1
-                out.append(values)
-        return out
+                if kind == "frame":
+                    yield chunk, addr
+
+    def _from_vehicle(self, src_system: int, addr: tuple) -> bool:
+        """Whether a message from ``src_system`` is the vehicle's (the first sender's, without a
+        ``target_system``); counts it and keeps its address if so."""
+        if self.target_system is None:
+            self.target_system = src_system
+        if src_system != self.target_system:
+            return False
+        self.vehicle_addr = addr
+        self.received += 1
+        return True
 
     def send(self, msg: Any) -> None:
         if self.vehicle_addr is None:
