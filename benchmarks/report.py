@@ -115,8 +115,9 @@ def claim_agent(d):
 
 def runs(r):
     """ ", the median of N runs (lo-hi x)" where the figure is the median of several runs."""
-    got = r.get("runs", [])
-    return f", the median of {len(got)} runs ({min(got):.0f}-{max(got):.0f}x)" if len(got) > 1 else ""
+    got, hosts = r.get("runs", []), r.get("runs_host_ms", [])
+    host = f"; host loop {min(hosts):.0f}-{max(hosts):.0f} ms, {r['host_ms']:.0f} before this one" if hosts else ""
+    return f", the median of {len(got)} runs ({min(got):.0f}-{max(got):.0f}x{host})" if len(got) > 1 else ""
 
 
 def claim_sim(d):

@@ -535,14 +535,24 @@ def run_mission_bench(team: str = "2m1c", policy: str | None = None, seed: int =
             "load_avg_1m": os.getloadavg()[0]}
 
 
-def median_run(run: Callable[[], dict[str, Any]], repeats: int) -> dict[str, Any]:
+def median_run(run: Callable[[], dict[str, Any]], repeats: int,
+               host_ms: Callable[[], float] | None = None) -> dict[str, Any]:
     """The run whose ``realtime_factor`` is the median of ``repeats`` runs (of an even number, the upper
     middle one), with every run's factor in ``runs``: a shared host's speed moves within minutes,
-    and one run says little."""
+    and one run says little. ``host_ms`` (default :func:`~hgam_fly.bench.host.python_reference_ms`)
+    is timed right before each run, and kept beside its factor in ``runs_host_ms``: what the
+    machine's speed was when that run was taken."""
     if repeats < 1:
         raise ValueError(f"repeats must be at least 1, got {repeats}.")
-    results = sorted((run() for _ in range(repeats)), key=lambda r: r["realtime_factor"])
-    return {**results[len(results) // 2], "runs": [r["realtime_factor"] for r in results]}
+    if host_ms is None:
+        from hgam_fly.bench.host import python_reference_ms as host_ms
+    results = []
+    for _ in range(repeats):
+        before = host_ms()
+        results.append({**run(), "host_ms": before})
+    results.sort(key=lambda r: r["realtime_factor"])
+    return {**results[len(results) // 2], "runs": [r["realtime_factor"] for r in results],
+            "runs_host_ms": [r["host_ms"] for r in results]}
 
 
 def run_link_bench(fuzz_frames: int = 100_000, lockstep_steps: int = 3000, realtime_s: float = 10.0,
@@ -563,8 +573,10 @@ def run_link_bench(fuzz_frames: int = 100_000, lockstep_steps: int = 3000, realt
 
 
 def _runs(r: dict[str, Any]) -> str:
-    runs = r.get("runs", [])
-    return f" (median of {len(runs)} runs, {min(runs):.0f}-{max(runs):.0f}x)" if len(runs) > 1 else ""
+    runs, hosts = r.get("runs", []), r.get("runs_host_ms", [])
+    host = (f"; the host loop {min(hosts):.0f}-{max(hosts):.0f} ms before them, {r['host_ms']:.0f} before "
+            "this one" if hosts else "")
+    return f" (median of {len(runs)} runs, {min(runs):.0f}-{max(runs):.0f}x{host})" if len(runs) > 1 else ""
 
 
 if __name__ == "__main__":
