@@ -283,13 +283,15 @@ def _boot_ms(now_s: float) -> int:
     return int(now_s * 1000.0) & 0xFFFFFFFF
 
 
-def _range_cm(r_m: float, max_cm: int) -> int:
-    """OBSTACLE_DISTANCE's value of one range: centimetres clipped to [0, max_cm]; max_cm + 1
-    (free) at or past max_cm, and for a range that is not finite."""
-    if not math.isfinite(r_m):
-        return max_cm + 1
-    cm = round(r_m * 100.0)
-    return max_cm + 1 if cm >= max_cm else max(cm, 0)
+def ranges_cm(ranges_m: np.ndarray, max_cm: int) -> list[int]:
+    """OBSTACLE_DISTANCE's 72 ``distances`` from up to 72 ranges (m): whole centimetres (rounded
+    half to even) clipped to [0, max_cm]; max_cm + 1 (free) at or past max_cm and for a range
+    that is not finite; UINT16_MAX (unused) after the last range. One numpy pass, as a scan
+    goes out ten times a second per vehicle."""
+    cm = np.round(np.asarray(ranges_m, dtype=np.float64).ravel()[:72] * 100.0)
+    free = ~np.isfinite(cm) | (cm >= max_cm)
+    out = np.where(free, max_cm + 1, np.maximum(cm, 0.0)).astype(np.int64).tolist()
+    return out + [UINT16_MAX] * (72 - len(out))
 
 
 class VehicleEndpoint:
@@ -861,10 +863,8 @@ class VehicleEndpoint:
         if scan is None:
             return []
         max_cm = _clip_int(scan.max_m * 100.0, 1, UINT16_MAX - 2, 4000)
-        dist = [_range_cm(r, max_cm) for r in np.asarray(scan.ranges_m, dtype=np.float64).ravel()[:72].tolist()]
-        dist += [UINT16_MAX] * (72 - len(dist))
         return [self._pack("OBSTACLE_DISTANCE",
-            round(now * 1e6), self._m.MAV_DISTANCE_SENSOR_LASER, dist, 0,
+            round(now * 1e6), self._m.MAV_DISTANCE_SENSOR_LASER, ranges_cm(scan.ranges_m, max_cm), 0,
             _clip_int(scan.min_m * 100.0, 0, UINT16_MAX, 0), max_cm, float(scan.increment_deg),
             float(scan.angle_offset_deg), int(scan.frame) & 0xFF)]
 

@@ -15,7 +15,7 @@ from hgam_fly.errors import SimConfigError
 from hgam_fly.link.framing import FramePacker
 from hgam_fly.link.geodesy import EARTH_RADIUS_M
 from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN, decode_custom_mode, encode_custom_mode
-from hgam_fly.sim.endpoint import EndpointConfig, PortPlan
+from hgam_fly.sim.endpoint import EndpointConfig, PortPlan, ranges_cm
 from hgam_fly.sim.runner import SimConfig
 from tests.sim.fakes import Rig
 
@@ -320,6 +320,16 @@ def test_mission_payload_pois_and_team_states_are_sent():
         assert obst.distances[:5] == [50, 1000, 4001, 4001, 0xFFFF] and obst.increment_f == 90.0
     finally:
         r.close()
+
+
+def test_laser_ranges_become_obstacle_distance_centimetres():
+    # worked by hand, max 40 m: 0.5 m -> 50; 0.125 m -> 12.5 -> 12 (half to even); 0.135 m ->
+    # 13.500000000000002 -> 14; below zero -> 0; 39.994 m -> 3999; at or past 40 m, inf and NaN ->
+    # 4001 (free); then UINT16_MAX up to 72 values
+    got = ranges_cm(np.array([0.5, 0.125, 0.135, -2.0, 39.994, 39.996, 40.0, np.inf, -np.inf, np.nan]), 4000)
+    assert got[:10] == [50, 12, 14, 0, 3999, 4001, 4001, 4001, 4001, 4001]
+    assert got[10:] == [0xFFFF] * 62 and len(ranges_cm(np.zeros(100), 4000)) == 72
+    assert ranges_cm(np.zeros((2, 3)), 10) == [0] * 6 + [0xFFFF] * 66       # any shape, flattened
 
 
 def test_lasers_and_payload_streams_cannot_be_enabled_without_providers(rig):
