@@ -27,7 +27,7 @@ from typing import Any
 
 from hgam_fly.errors import LinkError, LinkTimeoutError
 from hgam_fly.link.dialect import load_dialect
-from hgam_fly.link.framing import FrameDecoder, FramePacker, split_frames
+from hgam_fly.link.framing import FrameDecoder, FramePacker, datagram_frames
 from hgam_fly.link.px4 import PX4_AUTO_SUB, PX4_MAIN, decode_custom_mode
 from hgam_fly.link.signing import setup_signing
 
@@ -153,7 +153,7 @@ class VehicleLink:
                 data, addr = recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 return
-            for kind, chunk in split_frames(data):
+            for kind, chunk in datagram_frames(data):
                 if kind == "frame":
                     yield chunk, addr
 

@@ -28,7 +28,7 @@ import operator
 import re
 import struct
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 MAGIC_V2 = 0xFD
@@ -215,6 +215,15 @@ class FrameDecoder:
         attrs["_crc"] = crc
         attrs["_header"] = self._header(msg_id, 0, chunk[3], chunk[1], chunk[4], chunk[5], chunk[6])
         return msg
+
+
+def datagram_frames(data: bytes) -> Iterable[tuple[str, bytes]]:
+    """:func:`split_frames` of a datagram; the usual one, a single unsigned MAVLink 2 frame, comes
+    back as it is, without a generator (the hot path of every lockstep step)."""
+    n = len(data)
+    if n >= 12 and data[0] == MAGIC_V2 and data[2] == 0 and data[1] == n - 12:
+        return (("frame", data),)
+    return split_frames(data)
 
 
 def split_frames(data: bytes) -> Iterator[tuple[str, bytes]]:

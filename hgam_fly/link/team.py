@@ -36,7 +36,7 @@ from urllib.parse import urlsplit
 
 from hgam_fly.errors import LinkConfigError
 from hgam_fly.link.dialect import load_dialect
-from hgam_fly.link.framing import IFLAG_SIGNED, FrameDecoder, FramePacker, split_frames
+from hgam_fly.link.framing import IFLAG_SIGNED, FrameDecoder, FramePacker, datagram_frames
 from hgam_fly.link.signing import setup_signing
 
 COMPONENT_ONBOARD_COMPUTER = 191
@@ -181,7 +181,7 @@ class TeamLink:
                 break
             except OSError:
                 break
-            for kind, chunk in split_frames(data):
+            for kind, chunk in datagram_frames(data):
                 if kind != "frame":
                     c.malformed += 1
                     continue

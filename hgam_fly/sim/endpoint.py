@@ -58,7 +58,7 @@ import numpy as np
 from hgam_fly.errors import SimConfigError
 from hgam_fly.link.client import LOCKSTEP_GOODBYE
 from hgam_fly.link.dialect import load_dialect
-from hgam_fly.link.framing import IFLAG_SIGNED, MAGIC_V2, FrameDecoder, FramePacker, split_frames
+from hgam_fly.link.framing import IFLAG_SIGNED, MAGIC_V2, FrameDecoder, FramePacker, datagram_frames
 from hgam_fly.link.geodesy import geodetic_to_ned, ned_to_geodetic
 from hgam_fly.link.px4 import (
     MAV_CMD_DO_REPOSITION,
@@ -931,10 +931,7 @@ class VehicleEndpoint:
         c.rx_datagrams += 1
         c.rx_bytes += len(data)
         fast_decode, decode, fields = self._decoder.decode, self.mav.decode, self._decoder.fields
-        n = len(data)
-        # the usual datagram, one unsigned MAVLink 2 frame, needs no splitting
-        one = n >= 12 and data[0] == MAGIC_V2 and data[2] == 0 and data[1] == n - 12
-        for kind, chunk in ((("frame", data),) if one else split_frames(data)):
+        for kind, chunk in datagram_frames(data):
             if kind == "junk":
                 c.rx_bad_prefix += 1
                 continue

@@ -15,7 +15,7 @@ import pytest
 
 from hgam_fly.errors import DialectError
 from hgam_fly.link.dialect import DIALECT_XML, dialect_hash, generate, load_dialect, module_path
-from hgam_fly.link.framing import FrameDecoder, FramePacker, split_frames
+from hgam_fly.link.framing import FrameDecoder, FramePacker, datagram_frames, split_frames
 from hgam_fly.link.signing import setup_signing
 from hgam_fly.link.tlog import read_tlog
 from hgam_fly.sim.runner import SimConfig, Simulator
@@ -164,6 +164,17 @@ def test_split_frames_cuts_by_length_and_reports_junk_and_truncation():
     a, b = packer.pack("PING", 1, 2, 0, 0), packer.pack("HEARTBEAT", 2, 12, 1, 0, 3, 3)
     data = b"xy" + a + b + b[:5]
     assert list(split_frames(data)) == [("junk", b"xy"), ("frame", a), ("frame", b), ("truncated", b[:5])]
+
+
+def test_datagram_frames_is_split_frames_for_every_kind_of_datagram():
+    m = load_dialect()
+    packer = FramePacker(m.MAVLink(None, 1, 1))
+    a, b = packer.pack("PING", 1, 2, 0, 0), packer.pack("HEARTBEAT", 2, 12, 1, 0, 3, 3)
+    signed = bytearray(a)
+    signed[2] = 0x01                                  # flagged signed: no shortcut, whatever its length
+    for data in (a, a + b, b"xy" + a, a[:-1], a + b"\x00", bytes(signed), b"", a[:11]):
+        assert list(datagram_frames(data)) == list(split_frames(data)), data
+    assert datagram_frames(a) == (("frame", a),)     # the one-frame datagram: no generator
 
 
 def test_every_run_writes_a_tlog_per_vehicle_that_mavlogdump_reads(tmp_path):
