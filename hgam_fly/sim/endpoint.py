@@ -747,16 +747,16 @@ class VehicleEndpoint:
             _clip_int(s.battery_current_a * 100.0, -1, 32767, -1), -1, -1, pct, 0, charge, [0, 0, 0, 0], 0, 0)]
 
     def _local_position(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        return self._local_position_of(s.pos_ned_m, s.vel_ned_m_s, now)
+        return [self._local_position_of(s.pos_ned_m, s.vel_ned_m_s, now)]
 
-    def _local_position_of(self, pos: np.ndarray, vel: np.ndarray, now: float) -> list[Any]:
-        return [self._pack("LOCAL_POSITION_NED", _boot_ms(now), *pos.tolist(), *vel.tolist())]
+    def _local_position_of(self, pos: np.ndarray, vel: np.ndarray, now: float) -> bytes | None:
+        return self._pack("LOCAL_POSITION_NED", _boot_ms(now), *pos.tolist(), *vel.tolist())
 
     def _attitude(self, s: VehicleSnapshot, now: float) -> list[Any]:
-        return self._attitude_of(s.att_rpy_rad, s.rates_rad_s, now)
+        return [self._attitude_of(s.att_rpy_rad, s.rates_rad_s, now)]
 
-    def _attitude_of(self, att: np.ndarray, rates: np.ndarray, now: float) -> list[Any]:
-        return [self._pack("ATTITUDE", _boot_ms(now), *att.tolist(), *rates.tolist())]
+    def _attitude_of(self, att: np.ndarray, rates: np.ndarray, now: float) -> bytes | None:
+        return self._pack("ATTITUDE", _boot_ms(now), *att.tolist(), *rates.tolist())
 
     def _send_fast_due(self, now: float) -> float:
         """Send the due fast streams (LOCAL_POSITION_NED, ATTITUDE, GLOBAL_POSITION_INT, in that
@@ -774,9 +774,9 @@ class VehicleEndpoint:
                 # never burst to catch up: a late stream resumes its rate from now
                 due = next_due[name] = nxt if nxt > now else now + interval
                 if fast == 0:
-                    self.send(self._pack(name, _boot_ms(now), *pos[i].tolist(), *vel[i].tolist()))
+                    self.send(self._local_position_of(pos[i], vel[i], now))
                 elif fast == 1:
-                    self.send(self._pack(name, _boot_ms(now), *att[i].tolist(), *rates[i].tolist()))
+                    self.send(self._attitude_of(att[i], rates[i], now))
                 else:
                     try:
                         frames = self._global_position_of(pos[i], vel[i], float(att[i, 2]), float(home[i, 2]), now)
