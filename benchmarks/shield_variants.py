@@ -26,25 +26,28 @@ from hgam_fly.jsonio import write_json  # noqa: E402
 from hgam_fly.profile import load_profile  # noqa: E402
 from hgam_fly.provenance import provenance  # noqa: E402
 
-VARIANTS = {                  # name: (brake margin or None, battery hold fraction or None)
-    "steering only (as trained)": (None, None),
-    "hold 5%": (None, 0.05),
-    "hold 3%, brake 0.08": (0.08, 0.03),
-    "hold 5%, brake 0.05": (0.05, 0.05),
-    "hold 5%, brake 0.08 (shipped)": (0.08, 0.05),
-    "hold 10%, brake 0.08": (0.08, 0.10),
-    "hold 5%, brake 0.12": (0.12, 0.05),
+VARIANTS = {                  # name: (brake margin or None, battery hold fraction or None, back-off)
+    "steering only (as trained)": (None, None, False),
+    "hold 5%": (None, 0.05, False),
+    "hold 3%, brake 0.08": (0.08, 0.03, False),
+    "hold 5%, brake 0.05": (0.05, 0.05, False),
+    "hold 5%, brake 0.08 (the specialists' manifests)": (0.08, 0.05, False),
+    "hold 5%, brake 0.08, back-off (export's flight stages)": (0.08, 0.05, True),
+    "hold 10%, brake 0.08": (0.08, 0.10, False),
+    "hold 5%, brake 0.12": (0.12, 0.05, False),
 }
 BLOCKS = (10000, 10300)
 EPISODES = 300
 
 
-def _shield(margin: float | None, hold: float | None) -> dict:
+def _shield(margin: float | None, hold: float | None, back_off: bool) -> dict:
     d = Shield.from_profile(load_profile("paper-2m1c"), flight=True).to_dict()
     if margin is None:
         d.pop("brake")
     else:
         d["brake"]["margin"] = margin
+        if not back_off:
+            d["brake"].pop("back_off", None)
     if hold is None:
         d.pop("battery_hold")
     else:
@@ -58,16 +61,16 @@ def main() -> int:
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory(prefix="hgam-shield-") as tmp:
-        for name, (margin, hold) in VARIANTS.items():
+        for name, (margin, hold, back_off) in VARIANTS.items():
             folders = []
             for seed in (0, 1, 2):
                 dst = Path(tmp) / f"v{len(rows)}-s{seed}"
                 shutil.copytree(ROOT / "policies" / f"paper-2m1c-hgam-s{seed}", dst)
                 manifest = json.loads((dst / "manifest.json").read_text())
-                manifest["action"]["shield"] = _shield(margin, hold)
+                manifest["action"]["shield"] = _shield(margin, hold, back_off)
                 (dst / "manifest.json").write_text(json.dumps(manifest))
                 folders.append(str(dst))
-            row = {"variant": name, "brake_margin": margin, "hold_below": hold, "blocks": {}}
+            row = {"variant": name, "brake_margin": margin, "hold_below": hold, "back_off": back_off, "blocks": {}}
             for first in BLOCKS:
                 out = Path(tmp) / f"v{len(rows)}-{first}.json"
                 subprocess.run([str(Path(sys.executable).parent / "hgam-fly"), "eval", "--profile", "paper-2m1c",

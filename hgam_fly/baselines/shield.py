@@ -17,7 +17,11 @@ same code as the batched evaluation):
    whose end keeps every such point farther than ``radius + margin`` from the UAV's centre is
    flown; if none does, the UAV hovers. Steering alone leaves the UAV to be squeezed between two
    surfaces (a wall and a box, a corridor narrower than its repulsion): the brake is what keeps
-   it from touching either.
+   it from touching either. With ``back_off``, a hover (asked for or braked to) whose own point
+   is already inside that margin, because a wind drifted the UAV there or an obstacle appeared
+   beside it, flies a step straight away from the closest hit point instead, whole, 1/2 or 1/4,
+   the first that ends outside the margin; a hover stays a hover when none does. A hovering UAV
+   otherwise drifts with the wind until it touches what it hovers beside.
 
 The stages a policy flies with are written in its manifest (``action.shield``, :meth:`to_dict`);
 a manifest without ``brake`` or ``battery_hold`` flies without them.
@@ -35,14 +39,30 @@ from hgam_fly.errors import PolicyError
 
 BRAKE_MARGIN = 0.08       # units of clearance beyond the UAV radius the brake keeps (chosen on validation seeds)
 HOLD_BELOW = 0.05         # battery fraction under which a MUAV holds position (chosen on validation seeds)
+BRAKE_BACK_OFF = True     # a hover inside the margin steps away (chosen on validation seeds of the windy world)
 BRAKE_SCALES = (1.0, 0.5, 0.25)
 STAGES = ("flight", "steering")   # what an exported policy flies with: every stage, or the steering alone
 
 
 @njit(cache=True)
-def _brake_rows(actions, ranges, dirs, view, radius, step, hover, full, margin, out):
+def _clear_after(mx, my, ranges_k, dirs, view, keep2):
+    """True when a move (mx, my) ends farther than sqrt(keep2) from every laser hit point of one
+    row (ranges_k (N,) in units)."""
+    for b in range(ranges_k.shape[0]):
+        r = ranges_k[b]
+        if r >= view - 1e-6:                    # the beam sees nothing within the view range
+            continue
+        hx, hy = r * dirs[b, 0] - mx, r * dirs[b, 1] - my
+        if hx * hx + hy * hy <= keep2:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _brake_rows(actions, ranges, dirs, view, radius, step, hover, full, margin, back_off, out):
     """The brake of the module docstring for K rows: actions (K, 2), ranges (K, N) in units,
-    dirs (N, 2) beam unit vectors; writes out (K, 2)."""
+    dirs (N, 2) beam unit vectors, ``back_off`` whether a hover inside the margin backs off;
+    writes out (K, 2)."""
     keep2 = (radius + margin) * (radius + margin)
     for k in range(actions.shape[0]):
         ax, ay = actions[k, 0], actions[k, 1]
@@ -50,32 +70,33 @@ def _brake_rows(actions, ranges, dirs, view, radius, step, hover, full, margin, 
         frac = min(max((norm - hover) / (full - hover), 0.0), 1.0)
         out[k, 0] = ax
         out[k, 1] = ay
-        if frac <= 0.0:
-            continue
-        ux, uy = ax / norm, ay / norm
         flown = False
-        for scale in BRAKE_SCALES:
-            f = frac * scale
-            mx, my = ux * f * step, uy * f * step
-            clear = True
-            for b in range(ranges.shape[1]):
-                r = ranges[k, b]
-                if r >= view - 1e-6:            # the beam sees nothing within the view range
-                    continue
-                hx, hy = r * dirs[b, 0] - mx, r * dirs[b, 1] - my
-                if hx * hx + hy * hy <= keep2:
-                    clear = False
+        if frac > 0.0:
+            ux, uy = ax / norm, ay / norm
+            for scale in BRAKE_SCALES:
+                f = frac * scale
+                if _clear_after(ux * f * step, uy * f * step, ranges[k], dirs, view, keep2):
+                    if scale < 1.0:             # the action norm whose step is f of a full one
+                        n_new = hover + f * (full - hover)
+                        out[k, 0] = ux * n_new
+                        out[k, 1] = uy * n_new
+                    flown = True
                     break
-            if clear:
-                if scale < 1.0:                 # the action norm whose step is f of a full one
-                    n_new = hover + f * (full - hover)
-                    out[k, 0] = ux * n_new
-                    out[k, 1] = uy * n_new
-                flown = True
+            if not flown:
+                out[k, 0] = 0.0
+                out[k, 1] = 0.0
+        if flown or not back_off or _clear_after(0.0, 0.0, ranges[k], dirs, view, keep2):
+            continue
+        near = 0                                # hovering inside the margin: away from the closest hit
+        for b in range(ranges.shape[1]):
+            if ranges[k, b] < ranges[k, near]:
+                near = b
+        for scale in BRAKE_SCALES:
+            if _clear_after(-dirs[near, 0] * scale * step, -dirs[near, 1] * scale * step, ranges[k], dirs, view, keep2):
+                n_new = hover + scale * (full - hover)
+                out[k, 0] = -dirs[near, 0] * n_new
+                out[k, 1] = -dirs[near, 1] * n_new
                 break
-        if not flown:
-            out[k, 0] = 0.0
-            out[k, 1] = 0.0
 
 
 BRAKE_KEYS = ("radius", "step_length", "hover_below_norm", "full_step_norm", "margin")
@@ -108,6 +129,7 @@ class Shield:
         _require(brake, BRAKE_KEYS, "brake")
         _require(battery_hold, ("below", "energy_at"), "battery_hold")
         self.brake = None if brake is None else {k: float(brake[k]) for k in BRAKE_KEYS}
+        self.back_off = brake is not None and bool(brake.get("back_off", False))
         self.hold = None if battery_hold is None else (float(battery_hold["below"]), int(battery_hold["energy_at"]))
 
     @classmethod
@@ -119,7 +141,7 @@ class Shield:
 
             u = profile.uav
             brake = {"radius": u.radius, "step_length": u.step_length, "hover_below_norm": u.hover_below_norm,
-                     "full_step_norm": u.full_step_norm, "margin": BRAKE_MARGIN}
+                     "full_step_norm": u.full_step_norm, "margin": BRAKE_MARGIN, "back_off": BRAKE_BACK_OFF}
             hold = {"below": HOLD_BELOW, "energy_at": observation_specs(profile)["muav"].offset("energy")}
         return cls(profile.sensors.laser_beams, profile.view_range, 2.5 * profile.uav.radius + profile.uav.step_length,
                    brake, hold)
@@ -139,6 +161,11 @@ class Shield:
         if self.brake is not None:
             d["brake"] = {**self.brake, "meaning": "the step is shortened to 1/2, 1/4 or hover until its end keeps "
                                                    "every laser hit point farther than radius + margin"}
+            if self.back_off:
+                d["brake"]["back_off"] = True
+                d["brake"]["meaning"] += ("; a hover that is itself inside that margin flies a step, or 1/2 or "
+                                          "1/4 of one, straight away from the closest hit point, the first that "
+                                          "ends outside it")
         return d
 
     def __call__(self, obs: np.ndarray, actions: np.ndarray, role: str = "muav") -> np.ndarray:
@@ -153,7 +180,8 @@ class Shield:
             rows = np.ascontiguousarray(out.reshape(-1, 2), np.float64)
             braked = np.empty_like(rows)
             _brake_rows(rows, np.ascontiguousarray(ranges.reshape(-1, self.beams), np.float64), self.dirs, self.view,
-                        b["radius"], b["step_length"], b["hover_below_norm"], b["full_step_norm"], b["margin"], braked)
+                        b["radius"], b["step_length"], b["hover_below_norm"], b["full_step_norm"], b["margin"],
+                        self.back_off, braked)
             out = braked.reshape(*lead, 2)
         return out
 
@@ -167,4 +195,4 @@ class Shield:
         return out
 
 
-__all__ = ["BRAKE_MARGIN", "HOLD_BELOW", "STAGES", "Shield"]
+__all__ = ["BRAKE_BACK_OFF", "BRAKE_MARGIN", "HOLD_BELOW", "STAGES", "Shield"]

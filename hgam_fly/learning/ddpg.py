@@ -125,7 +125,8 @@ class RoleActors:
             sl = self.role_slice(role)
             nodes = bundle["graph"][:, sl]
             s, dn = nodes.shape[2], nodes.shape[3]
-            out.append(actors[role](obs.reshape(k * n, d), nodes.reshape(k * n, s, dn),
+            # contiguous: a Linear on a strided (K n, S, Dn) view runs as a batched product
+            out.append(actors[role](obs.reshape(k * n, d), nodes.reshape(k * n, s, dn).contiguous(),
                                     bundle["graph_mask"][:, sl].reshape(k * n, s)).reshape(k, n, 2))
         return torch.cat(out, dim=1)
 

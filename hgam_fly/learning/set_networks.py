@@ -111,11 +111,12 @@ class GraphCritic(nn.Module):
         return h
 
     def _heads(self, h: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([h, g], dim=-1)
+        # one contiguous input per type: a Linear on a slice of (B, U, 2H) runs as a batched
+        # product with its weight expanded B times when no gradient is taken (the target's pass)
         m = self.n_muav
-        q = self.muav_head(x[:, :m]).squeeze(-1)
+        q = self.muav_head(torch.cat([h[:, :m], g[:, :m]], dim=-1)).squeeze(-1)
         if self.n_cuav > 0:
-            q = torch.cat([q, self.cuav_head(x[:, m:]).squeeze(-1)], dim=1)
+            q = torch.cat([q, self.cuav_head(torch.cat([h[:, m:], g[:, m:]], dim=-1)).squeeze(-1)], dim=1)
         return q
 
     def _adjacency(self, alive: torch.Tensor) -> torch.Tensor:

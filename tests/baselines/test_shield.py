@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from hgam_fly.baselines.shield import BRAKE_MARGIN, HOLD_BELOW, Shield
+from hgam_fly.baselines.shield import BRAKE_BACK_OFF, BRAKE_MARGIN, HOLD_BELOW, Shield
 from hgam_fly.profile import load_profile
 from hgam_fly.resources import resource_dir
 
@@ -54,6 +54,61 @@ def test_the_brake_lets_a_uav_fly_away_from_what_is_close_behind_it():
     np.testing.assert_allclose(out, [1.0, 0.0])
 
 
+def _backing_off() -> Shield:
+    return Shield(16, VIEW, 1e-6, brake={**BRAKE, "back_off": True})
+
+
+@pytest.mark.parametrize("hits, action, expected", [
+    # a hover 0.21 from a wall ahead (+x) is inside 0.2 + 0.08: a full step straight back (-x)
+    # ends 0.34 from it, so it is flown at the full-step norm 0.5
+    ({0: 0.21}, (0.01, 0.0), (-0.5, 0.0)),
+    # 0.25 from the wall every step towards it ends inside 0.28 and the hover is inside too: back
+    ({0: 0.25}, (1.0, 0.0), (-0.5, 0.0)),
+    # braked to a hover 0.30 from the wall: the hover point keeps 0.28, so it stays a hover
+    ({0: 0.30}, (1.0, 0.0), (0.0, 0.0)),
+    # the wall ahead at 0.26 and one behind at 0.45: the full step back ends 0.45 - 0.13 = 0.32
+    # from the one behind, clear of 0.28: flown
+    ({0: 0.26, 8: 0.45}, (0.0, 0.0), (-0.5, 0.0)),
+    # the one behind at 0.40: a full step ends 0.27 from it, half a step (0.065) ends 0.335 from
+    # it and 0.325 from the wall ahead: flown with the half-step norm 0.275
+    ({0: 0.26, 8: 0.40}, (0.0, 0.0), (-0.275, 0.0)),
+    # squeezed, 0.25 from both: every step back ends inside the margin of the one behind: hover
+    ({0: 0.25, 8: 0.25}, (0.0, 0.0), (0.0, 0.0)),
+    # the closest hit (beam 4, +y, 0.22) decides the direction, not the first one that is seen
+    ({0: 0.27, 4: 0.22}, (0.0, 0.0), (0.0, -0.5)),
+])
+def test_back_off_moves_a_hover_out_of_the_margin_by_hand(hits, action, expected):
+    out = _backing_off()(_obs(hits), np.array(action), role="muav")
+    np.testing.assert_allclose(out, expected, atol=1e-12)
+
+
+def test_back_off_changes_nothing_but_hovers_inside_the_margin():
+    rng = np.random.default_rng(11)
+    k = 4000
+    ranges = np.where(rng.random((k, 16)) < 0.3, rng.uniform(0.1, 1.0, (k, 16)), VIEW)
+    obs = np.concatenate([ranges / VIEW, np.ones((k, 1))], axis=1)
+    act = np.where(rng.random((k, 1)) < 0.3, 0.0, rng.uniform(-1.0, 1.0, (k, 2)))
+    plain, backed = _brake_only()(obs, act), _backing_off()(obs, act)
+    hits = ranges[..., None] * _brake_only().dirs                              # (K, N, 2)
+    seen = ranges < VIEW
+    norm = np.linalg.norm(plain, axis=1)
+    hovers = np.clip((norm - 0.05) / 0.45, 0.0, 1.0) == 0.0
+    inside = hovers & (_clearance(hits, seen, np.zeros((k, 2))) <= 0.28)
+    changed = np.any(backed != plain, axis=1)
+    assert inside.sum() > 100 and changed.sum() > 50              # both outcomes occur in the sample
+    assert not np.any(changed & ~inside)                          # only hovers inside the margin change
+    n_b = np.linalg.norm(backed[changed], axis=1)
+    frac = np.clip((n_b - 0.05) / 0.45, 0.0, 1.0)
+    move = backed[changed] / n_b[:, None] * (frac * 0.13)[:, None]
+    assert np.all(_clearance(hits[changed], seen[changed], move) > 0.28)
+
+
+def _clearance(hits, seen, move):
+    """The distance (K,) from each row's end of ``move`` (K, 2) to its closest seen hit point."""
+    gap = np.linalg.norm(hits - move[:, None, :], axis=-1)
+    return np.where(seen, gap, np.inf).min(axis=1)
+
+
 def test_the_battery_hold_stops_a_low_muav_and_nothing_else():
     shield = Shield(16, VIEW, 1e-6, battery_hold={"below": 0.05, "energy_at": 16})
     act = np.array([0.6, 0.8])
@@ -74,9 +129,7 @@ def test_whatever_the_brake_flies_keeps_every_seen_surface_clear():
     norm_in, norm_out = np.linalg.norm(act, axis=1), np.linalg.norm(out, axis=1)
     frac = np.clip((norm_out - 0.05) / 0.45, 0.0, 1.0)
     move = out / np.maximum(norm_out, 1e-12)[:, None] * (frac * 0.13)[:, None]
-    hits = ranges[..., None] * dirs                                           # (K, N, 2)
-    gap = np.linalg.norm(hits - move[:, None, :], axis=-1)
-    gap = np.where(ranges < VIEW, gap, np.inf).min(axis=1)
+    gap = _clearance(ranges[..., None] * dirs, ranges < VIEW, move)
     flew = frac > 0
     assert flew.sum() > k // 3 and (~flew).sum() > 0       # both outcomes occur in the sample
     assert np.all(gap[flew] > 0.2 + 0.08)
@@ -91,20 +144,24 @@ def test_stages_travel_in_the_manifest_and_old_manifests_fly_without_them():
     prof = load_profile("paper-2m1c")
     flight = Shield.from_profile(prof, flight=True)
     back = Shield.from_dict(json.loads(json.dumps(flight.to_dict())))
-    assert back.brake == flight.brake and back.hold == flight.hold
-    assert back.brake["margin"] == BRAKE_MARGIN and back.hold == (HOLD_BELOW, 21)
+    assert back.brake == flight.brake and back.hold == flight.hold and back.back_off == flight.back_off
+    assert back.brake["margin"] == BRAKE_MARGIN and back.hold == (HOLD_BELOW, 21) and flight.back_off is BRAKE_BACK_OFF
     trained = Shield.from_profile(prof)
     assert trained.brake is None and trained.hold is None
     assert Shield.from_dict(trained.to_dict()).brake is None
 
 
-def test_the_shipped_paper_specialists_fly_with_brake_and_hold():
-    for name in ("paper-2m1c-hgam", "paper-2m1c-hgam-s0", "paper-2m1c-hgam-s1", "paper-2m1c-hgam-s2"):
-        manifest = json.loads((resource_dir("policies") / name / "manifest.json").read_text())
-        shield = Shield.from_dict(manifest["action"]["shield"])
-        assert shield.brake is not None and shield.hold is not None, name
-        energy = next(f for f in manifest["observation"]["muav"]["fields"] if f["name"] == "energy")
-        assert shield.hold[1] == energy["start"], name
+@pytest.mark.parametrize("name, back_off", [
+    *[(name, False) for name in ("paper-2m1c-hgam", "paper-2m1c-hgam-s0", "paper-2m1c-hgam-s1", "paper-2m1c-hgam-s2")],
+    ("generalist-hgam", True),
+])
+def test_the_shipped_hgam_policies_fly_with_brake_and_hold(name, back_off):
+    manifest = json.loads((resource_dir("policies") / name / "manifest.json").read_text())
+    shield = Shield.from_dict(manifest["action"]["shield"])
+    assert shield.brake is not None and shield.hold is not None
+    assert shield.back_off is back_off
+    energy = next(f for f in manifest["observation"]["muav"]["fields"] if f["name"] == "energy")
+    assert shield.hold[1] == energy["start"]
 
 
 def test_the_cli_offers_the_shields_stage_sets():
