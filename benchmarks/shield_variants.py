@@ -4,8 +4,9 @@ dry endings of ``hgam-s0..s2`` on two blocks of 300 validation episodes per vari
     python benchmarks/shield_variants.py --json docs/figures/shield-variants.json
 
 Each variant is the shipped folder with its manifest's ``action.shield`` changed, in a temporary
-folder, flown with ``hgam-fly eval``. The shipped stages (hold below 5%, brake margin 0.08) were
-chosen from this table; evaluation seeds are not used.
+folder, flown with ``hgam-fly eval``. The stages (hold below 5%, brake margin 0.08) were chosen
+from this table; back-off, chosen on the windy world (``benchmarks/generalist_shield.py``), is
+checked here to change nothing where no wind blows. Evaluation seeds are not used.
 """
 
 from __future__ import annotations
@@ -40,19 +41,13 @@ BLOCKS = (10000, 10300)
 EPISODES = 300
 
 
-def _shield(margin: float | None, hold: float | None, back_off: bool) -> dict:
-    d = Shield.from_profile(load_profile("paper-2m1c"), flight=True).to_dict()
-    if margin is None:
-        d.pop("brake")
-    else:
-        d["brake"]["margin"] = margin
-        if not back_off:
-            d["brake"].pop("back_off", None)
-    if hold is None:
-        d.pop("battery_hold")
-    else:
-        d["battery_hold"]["below"] = hold
-    return d
+def variant_shield(margin: float | None, hold: float | None, back_off: bool) -> dict:
+    """The manifest's ``action.shield`` of the flight stages with the brake margin and hold fraction
+    given (None: without that stage) and back-off on or off."""
+    flight = Shield.from_profile(load_profile("paper-2m1c"), flight=True)
+    brake = None if margin is None else {**flight.brake, "margin": margin, "back_off": back_off}
+    hold_stage = None if hold is None else {"below": hold, "energy_at": flight.hold[1]}
+    return Shield(flight.beams, flight.view, flight.safe, brake, hold_stage).to_dict()
 
 
 def main() -> int:
@@ -67,7 +62,7 @@ def main() -> int:
                 dst = Path(tmp) / f"v{len(rows)}-s{seed}"
                 shutil.copytree(ROOT / "policies" / f"paper-2m1c-hgam-s{seed}", dst)
                 manifest = json.loads((dst / "manifest.json").read_text())
-                manifest["action"]["shield"] = _shield(margin, hold, back_off)
+                manifest["action"]["shield"] = variant_shield(margin, hold, back_off)
                 (dst / "manifest.json").write_text(json.dumps(manifest))
                 folders.append(str(dst))
             row = {"variant": name, "brake_margin": margin, "hold_below": hold, "back_off": back_off, "blocks": {}}

@@ -1,0 +1,86 @@
+"""The shield's flight stages on the generalist, chosen on validation seeds: C, F and failed
+missions of ``policies/generalist-hgam`` with three shields, on every case of the generalist's
+evaluation (``benchmarks/generalist_eval.py``), beside greedy-cover and, in dynamic worlds, the
+planner.
+
+    python benchmarks/generalist_shield.py --json docs/figures/generalist-shield.json
+
+Each variant is the shipped folder with its manifest's ``action.shield`` changed, in a temporary
+folder (``benchmarks/shield_variants.py``'s ``variant_shield``). Seeds ``--seed`` .. (validation
+range 10000..19999); evaluation seeds are not used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from generalist_eval import CASES  # noqa: E402
+from shield_variants import variant_shield  # noqa: E402
+
+from hgam_fly.jsonio import write_json  # noqa: E402
+from hgam_fly.provenance import provenance  # noqa: E402
+
+VARIANTS = {                  # name: (brake margin or None, battery hold fraction or None, back-off)
+    "steering only (as trained)": (None, None, False),
+    "brake 0.08, hold 5%": (0.08, 0.05, False),
+    "brake 0.08, hold 5%, back-off (shipped)": (0.08, 0.05, True),
+}
+
+
+def _scores(r: dict) -> dict:
+    return {"C": r["C"]["mean"], "F": r["F"]["mean"], "collisions": int(r["collisions"]),
+            "depletions": int(r["depletions"])}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--episodes", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=10_000, help="first validation seed (10000..19999)")
+    ap.add_argument("--json", default=None, metavar="FILE")
+    args = ap.parse_args()
+    if not (10_000 <= args.seed and args.seed + args.episodes <= 20_000):
+        ap.error("the seeds must lie in the validation range 10000..19999")
+    cases = {}
+    with tempfile.TemporaryDirectory(prefix="hgam-gen-shield-") as tmp:
+        folders = []
+        for i, (margin, hold, back_off) in enumerate(VARIANTS.values()):
+            dst = Path(tmp) / f"v{i}"
+            shutil.copytree(ROOT / "policies" / "generalist-hgam", dst)
+            manifest = json.loads((dst / "manifest.json").read_text())
+            manifest["action"]["shield"] = variant_shield(margin, hold, back_off)
+            (dst / "manifest.json").write_text(json.dumps(manifest))
+            folders.append(str(dst))
+        for name, profile, team, kind in CASES:
+            baselines = ["greedy-cover", *(["planner"] if kind == "dynamic" else [])]
+            out = Path(tmp) / f"{name}.json"
+            subprocess.run([str(Path(sys.executable).parent / "hgam-fly"), "eval", "--profile", profile,
+                            *(["--uavs", team] if team else []), "--policy", ",".join(folders + baselines),
+                            "--episodes", str(args.episodes), "--seed", str(args.seed), "--json", str(out)],
+                           check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+            res = list(json.loads(out.read_text())["results"].values())
+            cases[name] = {"kind": kind, "variants": {v: _scores(r) for v, r in zip(VARIANTS, res, strict=False)},
+                           "baselines": {b: _scores(r) for b, r in zip(baselines, res[len(VARIANTS):], strict=True)}}
+            cells = "; ".join(f"{v}: {s['C']:.3f} ({s['collisions']}+{s['depletions']})"
+                              for v, s in {**cases[name]["variants"], **cases[name]["baselines"]}.items())
+            print(f"{name}: {cells}", flush=True)
+    if args.json:
+        command = " ".join(["python", "benchmarks/generalist_shield.py", *sys.argv[1:]])
+        write_json(args.json, {"policy": "generalist-hgam", "episodes": args.episodes, "seed": args.seed,
+                               "variants": {k: {"brake_margin": m, "hold_below": h, "back_off": b}
+                                            for k, (m, h, b) in VARIANTS.items()},
+                               "cases": cases, "run": {**provenance([]), "command": command}})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
