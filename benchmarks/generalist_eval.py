@@ -1,9 +1,11 @@
 """The generalist HGAM against the baselines on worlds and teams it was not trained on, in one file.
 
     python benchmarks/generalist_eval.py --episodes 100 --seed 0 --json docs/figures/generalist-eval.json
+    python benchmarks/generalist_eval.py --episodes 100 --seed 100 --json docs/figures/generalist-eval-100.json \
+        --case-dir docs/figures/generalist-100        # a second, fresh block of evaluation seeds
 
 Every case is one ``hgam-fly eval`` (evaluation seeds ``--seed`` ..; each case's own JSON next to
-the aggregate, in ``docs/figures/generalist/``), policies by the names a user types: ``hgam``
+the aggregate, in ``docs/figures/generalist/`` or ``--case-dir``), policies by the names a user types: ``hgam``
 resolves to the shipped generalist wherever no specialist of that profile and team is shipped.
 
 - dynamic worlds (every shipped dynamic profile): hgam, greedy-cover, planner and the privileged
@@ -46,8 +48,10 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0, help="first evaluation seed (0..9999)")
     ap.add_argument("--json", default=str(ROOT / "docs" / "figures" / "generalist-eval.json"))
     ap.add_argument("--only", default=None, help="comma-separated case names (default: all)")
+    ap.add_argument("--case-dir", default=None,
+                    help="folder of each case's own JSON (default: generalist/ beside --json)")
     args = ap.parse_args()
-    out_dir = Path(args.json).with_suffix("").parent / "generalist"
+    out_dir = Path(args.case_dir) if args.case_dir else Path(args.json).parent / "generalist"
     only = set(args.only.split(",")) if args.only else None
     cases = {}
     for name, profile, team, kind in CASES:

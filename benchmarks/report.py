@@ -222,13 +222,30 @@ def claim_generalist(d):
         upper = num(r["planner-replan"]["C"]["mean"]) if "planner-replan" in r else ""
         label = name + (" (zero-shot)" if c["kind"] == "zero-shot" else "")
         rows.append([label, c.get("team") or "", stat(h["C"]), num(gc["C"]["mean"]), num(pl["C"]["mean"]), upper,
-                     f"{h['C']['mean'] / ref:.2f}" if ref else "n/a", f"{num(h['F']['mean'])} / {num(gc['F']['mean'])}",
+                     f"{h['C']['mean'] / ref:.3f}" if ref else "n/a", f"{num(h['F']['mean'])} / {num(gc['F']['mean'])}",
                      f"{h['collisions']:.0f}+{h['depletions']:.0f} / {gc['collisions']:.0f}+{gc['depletions']:.0f}"])
     return table(["case", "team", "C hgam", "greedy-cover", "planner", "planner-replan", "hgam / ref.",
                   "F hgam / g-c", "collided+dry hgam / g-c"], rows), (
         f"the shipped generalist, evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}. planner-replan "
         "re-plans from the full state: the privileged upper bound. ref.: the better of greedy-cover and planner "
         "in dynamic worlds (target 1.05), else greedy-cover (target 1.00, F too).")
+
+
+def claim_generalist_shield(d):
+    variants = list(d["variants"])
+    rows = []
+    for name, c in d["cases"].items():
+        cells = [f"{num(v['C'])} ({v['collisions']}+{v['depletions']})" for v in c["variants"].values()]
+        base = c["baselines"]
+        rows.append([name, *cells, num(base["greedy-cover"]["C"]),
+                     num(base["planner"]["C"]) if "planner" in base else "",
+                     " / ".join(num(v["F"]) for v in c["variants"].values()) + f" / {num(base['greedy-cover']['F'])}"])
+    lo, hi = d["seed"], d["seed"] + d["episodes"] - 1
+    return table(["case", *[f"C {v} (collided+dry)" for v in variants], "greedy-cover C", "planner C",
+                  "F of each shield / greedy-cover"], rows), (
+        f"the shipped generalist's actors with three action shields, validation seeds {lo}..{hi} "
+        "(the choice of its manifest's stages; `hgam_fly/baselines/shield.py`), C with the missions ended by a "
+        "collision + a MUAV run dry, beside greedy-cover and, in dynamic worlds, the planner.")
 
 
 def claim_loop_dynamic(d):
@@ -253,7 +270,8 @@ def claim_generalist_seeds(d):
              *[num(v["C"]) for v in c["seeds"].values()]] for name, c in d["cases"].items()]
     return table(["case", "team", "C, mean (sd) of the seeds", *names], rows), (
         f"the generalist's recipe trained with {len(names)} seeds, each seed's checkpoint chosen by `hgam-fly select` "
-        f"on validation seeds, all evaluated on evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}.")
+        f"on validation seeds, all evaluated on evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}, "
+        "each folder flown with the shield its manifest names.")
 
 
 def claim_generalist_time(d):
@@ -431,6 +449,9 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
     ("A world that changes mid-mission: the specialist", "eval-paper-2m1c-dynamic.json", claim_dynamic, False),
     ("One HGAM for any team and a changing world", "generalist-eval.json", claim_generalist, True),
+    ("The generalist on a second block of evaluation seeds", "generalist-eval-100.json", claim_generalist, False),
+    ("The generalist's shield, chosen on validation seeds", "generalist-shield.json", claim_generalist_shield,
+     False),
     ("The generalist over three training seeds", "generalist-seeds.json", claim_generalist_seeds, False),
     ("The generalist's training time", "generalist-time.json", claim_generalist_time, False),
     ("Does attention help? An ablation on the family", "ablation-family.json", claim_ablation, False),

@@ -35,6 +35,7 @@ import numpy as np
 from numba import njit
 
 from hgam_fly.baselines.steering import steer
+from hgam_fly.compiling import inner_kernel
 from hgam_fly.errors import PolicyError
 
 BRAKE_MARGIN = 0.08       # units of clearance beyond the UAV radius the brake keeps (chosen on validation seeds)
@@ -44,7 +45,7 @@ BRAKE_SCALES = (1.0, 0.5, 0.25)
 STAGES = ("flight", "steering")   # what an exported policy flies with: every stage, or the steering alone
 
 
-@njit(cache=True)
+@inner_kernel
 def _clear_after(mx, my, ranges_k, dirs, view, keep2):
     """True when a move (mx, my) ends farther than sqrt(keep2) from every laser hit point of one
     row (ranges_k (N,) in units)."""
