@@ -59,6 +59,12 @@ def source(d: dict, name: str) -> str:
 
 # --- the claims ---------------------------------------------------------------------------------
 
+def worst_cell(episodes: list[dict]) -> str:
+    """The three worst episodes as "C (ending, seed)", lowest C first (``by``: whose episode)."""
+    return "; ".join(f"{num(w['C'], 2)} ({w['cause']}, {w['by'] + ' ' if 'by' in w else ''}seed {w['seed']})"
+                     for w in sorted(episodes, key=lambda w: w["C"])[:3]) or "n/a"
+
+
 def eval_table(d: dict, names: list[str] | None = None, paper: dict | None = None, seeds3: list[str] | None = None):
     res = d["results"]
     names = [n for n in (names or list(res)) if n in res]
@@ -73,6 +79,10 @@ def eval_table(d: dict, names: list[str] | None = None, paper: dict | None = Non
         rows.append(row + ([num(paper[key])] if paper else []))
     rows.append(["ended by collision / depletion"] + (["" ] if seeds3 else [])
                 + [f"{res[n]['collisions']:.0f} / {res[n]['depletions']:.0f}" for n in names] + ([""] if paper else []))
+    if any("worst" in res[n] for n in [*names, *(seeds3 or [])]):
+        pooled = [{**w, "by": s[5:]} for s in seeds3 or [] for w in res[s].get("worst", [])]
+        rows.append(["worst 3: C (ending, seed)"] + ([worst_cell(pooled)] if seeds3 else [])
+                    + [worst_cell(res[n].get("worst", [])) for n in names] + ([""] if paper else []))
     return table(header, rows)
 
 
@@ -224,8 +234,11 @@ def claim_generalist(d):
         rows.append([label, c.get("team") or "", stat(h["C"]), num(gc["C"]["mean"]), num(pl["C"]["mean"]), upper,
                      f"{h['C']['mean'] / ref:.3f}" if ref else "n/a", f"{num(h['F']['mean'])} / {num(gc['F']['mean'])}",
                      f"{h['collisions']:.0f}+{h['depletions']:.0f} / {gc['collisions']:.0f}+{gc['depletions']:.0f}"])
+    worst = [[name, worst_cell(c["results"]["hgam"].get("worst", [])),
+              worst_cell(c["results"]["greedy-cover"].get("worst", []))] for name, c in d["cases"].items()]
     return table(["case", "team", "C hgam", "greedy-cover", "planner", "planner-replan", "hgam / ref.",
-                  "F hgam / g-c", "collided+dry hgam / g-c"], rows), (
+                  "F hgam / g-c", "collided+dry hgam / g-c"], rows) + "\n\nThe worst episodes:\n\n" + table(
+        ["case", "hgam: C (ending, seed)", "greedy-cover: C (ending, seed)"], worst), (
         f"the shipped generalist, evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}. planner-replan "
         "re-plans from the full state: the privileged upper bound. ref.: the better of greedy-cover and planner "
         "in dynamic worlds (target 1.05), else greedy-cover (target 1.00, F too).")
