@@ -239,7 +239,8 @@ def claim_generalist(d):
     return table(["case", "team", "C hgam", "greedy-cover", "planner", "planner-replan", "hgam / ref.",
                   "F hgam / g-c", "collided+dry hgam / g-c"], rows) + "\n\nThe worst episodes:\n\n" + table(
         ["case", "hgam: C (ending, seed)", "greedy-cover: C (ending, seed)"], worst), (
-        f"the shipped generalist, evaluation seeds {d['seed']}..{d['seed'] + d['episodes'] - 1}. planner-replan "
+        f"the shipped generalist with the shield its manifest names, evaluation seeds "
+        f"{d['seed']}..{d['seed'] + d['episodes'] - 1}. planner-replan "
         "re-plans from the full state: the privileged upper bound. ref.: the better of greedy-cover and planner "
         "in dynamic worlds (target 1.05), else greedy-cover (target 1.00, F too).")
 
