@@ -309,9 +309,10 @@ def claim_ablation(d):
     for name, r in d["results"].items():
         wall = d["train_wall_s"].get(name)
         rows.append([ABLATION_LABELS.get(name, name), stat(r["C"]), stat(r["F"]),
-                     f"{r['collisions']:.0f} / {r['depletions']:.0f}", f"{wall / 60:.0f} min" if wall else ""])
+                     f"{r['collisions']:.0f} / {r['depletions']:.0f}", f"{wall / 60:.0f} min" if wall else "",
+                     worst_cell(r.get("worst", []))])
     lo, hi = d["eval_seeds"]
-    return table(["variant", "C", "F", "collisions / depletions", "training"], rows), (
+    return table(["variant", "C", "F", "collisions / depletions", "training", "worst 3: C (ending, seed)"], rows), (
         f"the {d['family']} family, one training seed each, {d['budget']:,} env steps of the same recipe (DAgger "
         f"from greedy-cover, then CTDE fine-tuning; two trainings side by side), the last checkpoint of each; "
         f"evaluation seeds {lo}..{hi} of the family, mean ± 95% interval over episodes. Curves: "
@@ -342,11 +343,13 @@ def claim_fresh_blocks(d):
         vals = {k: statistics.mean(res[s][k]["mean"] for s in seeds) for k, _ in METRICS}
         fails = sum(res[s]["collisions"] + res[s]["depletions"] for s in seeds)
         shipped = res.get("hgam")
+        pooled = [{**w, "by": s[5:]} for s in seeds for w in res[s].get("worst", [])]
         rows.append([block, *[num(vals[k]) for k, _ in METRICS], f"{fails:.0f} of {len(seeds) * d['episodes']}",
                      num(shipped["C"]["mean"]) if shipped else "",
-                     f"{shipped['collisions'] + shipped['depletions']:.0f} of {d['episodes']}" if shipped else ""])
+                     f"{shipped['collisions'] + shipped['depletions']:.0f} of {d['episodes']}" if shipped else "",
+                     worst_cell(pooled)])
     return table(["evaluation seeds", *[f"{label} (3 seeds)" for _, label in METRICS], "failed missions (3 seeds)",
-                  "C shipped hgam", "failed, shipped hgam"], rows), (
+                  "C shipped hgam", "failed, shipped hgam", "worst 3 of the seeds: C (ending, seed)"], rows), (
         f"{d['profile']}, local view, the three HGAM seeds and the shipped `hgam` as they ship (action shield with "
         "brake and battery hold) on disjoint blocks of evaluation seeds; a failed mission ends in a collision or "
         "with a MUAV run dry. Targets: C, ω ≥ 0.93, D ≥ 0.61, F ≥ 0.97, failed missions ≤ 3%.")
