@@ -19,9 +19,11 @@ same code as the batched evaluation):
    surfaces (a wall and a box, a corridor narrower than its repulsion): the brake is what keeps
    it from touching either. With ``back_off``, a hover (asked for or braked to) whose own point
    is already inside that margin, because a wind drifted the UAV there or an obstacle appeared
-   beside it, flies a step straight away from the closest hit point instead, whole, 1/2 or 1/4,
-   the first that ends outside the margin; a hover stays a hover when none does. A hovering UAV
-   otherwise drifts with the wind until it touches what it hovers beside.
+   beside it, flies the step out instead: along one of the beams' directions, whole, 1/2 or
+   1/4, the one whose end is farthest from every hit point (out of a corner, that is the
+   diagonal; between two walls, along them). A hover stays a hover when no step ends farther
+   from them than the hover point. A hovering UAV otherwise drifts with the wind until it
+   touches what it hovers beside.
 
 The stages a policy flies with are written in its manifest (``action.shield``, :meth:`to_dict`);
 a manifest without ``brake`` or ``battery_hold`` flies without them.
@@ -46,17 +48,17 @@ STAGES = ("flight", "steering")   # what an exported policy flies with: every st
 
 
 @inner_kernel
-def _clear_after(mx, my, ranges_k, dirs, view, keep2):
-    """True when a move (mx, my) ends farther than sqrt(keep2) from every laser hit point of one
-    row (ranges_k (N,) in units)."""
+def _clearance_after(mx, my, ranges_k, dirs, view):
+    """The squared distance from the end of a move (mx, my) to the closest laser hit point of one
+    row (ranges_k (N,) in units); inf when no beam sees anything."""
+    best = np.inf
     for b in range(ranges_k.shape[0]):
         r = ranges_k[b]
         if r >= view - 1e-6:                    # the beam sees nothing within the view range
             continue
         hx, hy = r * dirs[b, 0] - mx, r * dirs[b, 1] - my
-        if hx * hx + hy * hy <= keep2:
-            return False
-    return True
+        best = min(best, hx * hx + hy * hy)
+    return best
 
 
 @njit(cache=True)
@@ -76,7 +78,7 @@ def _brake_rows(actions, ranges, dirs, view, radius, step, hover, full, margin, 
             ux, uy = ax / norm, ay / norm
             for scale in BRAKE_SCALES:
                 f = frac * scale
-                if _clear_after(ux * f * step, uy * f * step, ranges[k], dirs, view, keep2):
+                if _clearance_after(ux * f * step, uy * f * step, ranges[k], dirs, view) > keep2:
                     if scale < 1.0:             # the action norm whose step is f of a full one
                         n_new = hover + f * (full - hover)
                         out[k, 0] = ux * n_new
@@ -86,18 +88,21 @@ def _brake_rows(actions, ranges, dirs, view, radius, step, hover, full, margin, 
             if not flown:
                 out[k, 0] = 0.0
                 out[k, 1] = 0.0
-        if flown or not back_off or _clear_after(0.0, 0.0, ranges[k], dirs, view, keep2):
+        if flown or not back_off:
             continue
-        near = 0                                # hovering inside the margin: away from the closest hit
-        for b in range(ranges.shape[1]):
-            if ranges[k, b] < ranges[k, near]:
-                near = b
-        for scale in BRAKE_SCALES:
-            if _clear_after(-dirs[near, 0] * scale * step, -dirs[near, 1] * scale * step, ranges[k], dirs, view, keep2):
-                n_new = hover + scale * (full - hover)
-                out[k, 0] = -dirs[near, 0] * n_new
-                out[k, 1] = -dirs[near, 1] * n_new
-                break
+        best = _clearance_after(0.0, 0.0, ranges[k], dirs, view)
+        if best > keep2:
+            continue
+        # hovering inside the margin: the step out (along a beam's direction, whole, 1/2 or 1/4)
+        # whose end is farthest from every hit point, if farther than the hover point itself
+        for j in range(dirs.shape[0]):
+            for scale in BRAKE_SCALES:
+                gap = _clearance_after(-dirs[j, 0] * scale * step, -dirs[j, 1] * scale * step, ranges[k], dirs, view)
+                if gap > best:
+                    best = gap
+                    n_new = hover + scale * (full - hover)
+                    out[k, 0] = -dirs[j, 0] * n_new
+                    out[k, 1] = -dirs[j, 1] * n_new
 
 
 BRAKE_KEYS = ("radius", "step_length", "hover_below_norm", "full_step_norm", "margin")
@@ -164,9 +169,9 @@ class Shield:
                                                    "every laser hit point farther than radius + margin"}
             if self.back_off:
                 d["brake"]["back_off"] = True
-                d["brake"]["meaning"] += ("; a hover that is itself inside that margin flies a step, or 1/2 or "
-                                          "1/4 of one, straight away from the closest hit point, the first that "
-                                          "ends outside it")
+                d["brake"]["meaning"] += ("; a hover that is itself inside that margin flies the step (along a "
+                                          "beam's direction, whole, 1/2 or 1/4) whose end is farthest from every "
+                                          "hit point, if farther than the hover point")
         return d
 
     def __call__(self, obs: np.ndarray, actions: np.ndarray, role: str = "muav") -> np.ndarray:

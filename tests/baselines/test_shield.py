@@ -60,22 +60,25 @@ def _backing_off() -> Shield:
 
 @pytest.mark.parametrize("hits, action, expected", [
     # a hover 0.21 from a wall ahead (+x) is inside 0.2 + 0.08: a full step straight back (-x)
-    # ends 0.34 from it, so it is flown at the full-step norm 0.5
+    # ends 0.34 from it, farther than any other step (a full step at 22.5 degrees off it: 0.334),
+    # so it is flown at the full-step norm 0.5
     ({0: 0.21}, (0.01, 0.0), (-0.5, 0.0)),
     # 0.25 from the wall every step towards it ends inside 0.28 and the hover is inside too: back
     ({0: 0.25}, (1.0, 0.0), (-0.5, 0.0)),
     # braked to a hover 0.30 from the wall: the hover point keeps 0.28, so it stays a hover
     ({0: 0.30}, (1.0, 0.0), (0.0, 0.0)),
-    # the wall ahead at 0.26 and one behind at 0.45: the full step back ends 0.45 - 0.13 = 0.32
-    # from the one behind, clear of 0.28: flown
-    ({0: 0.26, 8: 0.45}, (0.0, 0.0), (-0.5, 0.0)),
-    # the one behind at 0.40: a full step ends 0.27 from it, half a step (0.065) ends 0.335 from
-    # it and 0.325 from the wall ahead: flown with the half-step norm 0.275
-    ({0: 0.26, 8: 0.40}, (0.0, 0.0), (-0.275, 0.0)),
-    # squeezed, 0.25 from both: every step back ends inside the margin of the one behind: hover
-    ({0: 0.25, 8: 0.25}, (0.0, 0.0), (0.0, 0.0)),
-    # the closest hit (beam 4, +y, 0.22) decides the direction, not the first one that is seen
-    ({0: 0.27, 4: 0.22}, (0.0, 0.0), (0.0, -0.5)),
+    # a corner, 0.22 from a wall ahead (+x) and one to the left (+y): straight back ends 0.2555
+    # from the left one; the diagonal out, a full step along 225 degrees, ends
+    # hypot(0.22 + 0.0919, 0.0919) = 0.3252 from both: flown with norm 0.5, (-0.3536, -0.3536)
+    ({0: 0.22, 4: 0.22}, (0.0, 0.0), (-0.5 / 2**0.5, -0.5 / 2**0.5)),
+    # between two walls 0.25 away on either side: a full step along them ends hypot(0.25, 0.13)
+    # = 0.2818 from both, the farthest; the first of the two ways (-y) is flown
+    ({0: 0.25, 8: 0.25}, (0.0, 0.0), (0.0, -0.5)),
+    # a wall 0.26 ahead and one 0.45 behind: straight back ends 0.32 from the one behind, the
+    # diagonal hypot(0.45 - 0.0919, 0.0919) = 0.3697 and hypot(0.26 + 0.0919, 0.0919) = 0.3637
+    ({0: 0.26, 8: 0.45}, (0.0, 0.0), (-0.5 / 2**0.5, -0.5 / 2**0.5)),
+    # boxed in, 0.2 from four walls: every step ends closer to one of them than the hover point
+    ({0: 0.2, 4: 0.2, 8: 0.2, 12: 0.2}, (0.0, 0.0), (0.0, 0.0)),
 ])
 def test_back_off_moves_a_hover_out_of_the_margin_by_hand(hits, action, expected):
     out = _backing_off()(_obs(hits), np.array(action), role="muav")
@@ -100,7 +103,19 @@ def test_back_off_changes_nothing_but_hovers_inside_the_margin():
     n_b = np.linalg.norm(backed[changed], axis=1)
     frac = np.clip((n_b - 0.05) / 0.45, 0.0, 1.0)
     move = backed[changed] / n_b[:, None] * (frac * 0.13)[:, None]
-    assert np.all(_clearance(hits[changed], seen[changed], move) > 0.28)
+    before = _clearance(hits[changed], seen[changed], np.zeros((changed.sum(), 2)))
+    after = _clearance(hits[changed], seen[changed], move)
+    assert np.all(after > before)                                 # every step out ends farther off
+    # a hover inside the margin stays one only when no step along a beam direction (whole, 1/2,
+    # 1/4) would end farther from every hit point
+    stuck = inside & ~changed
+    assert stuck.sum() > 0
+    here = _clearance(hits[stuck], seen[stuck], np.zeros((stuck.sum(), 2)))
+    dirs = _brake_only().dirs
+    for d in dirs:
+        for scale in (1.0, 0.5, 0.25):
+            move = np.broadcast_to(d * scale * 0.13, (stuck.sum(), 2))
+            assert np.all(_clearance(hits[stuck], seen[stuck], move) <= here + 1e-12)
 
 
 def _clearance(hits, seen, move):
