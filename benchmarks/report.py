@@ -466,7 +466,7 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
     ("A world that changes mid-mission: the specialist", "eval-paper-2m1c-dynamic.json", claim_dynamic, False),
     ("One HGAM for any team and a changing world", "generalist-eval.json", claim_generalist, True),
-    ("The generalist on a second block of evaluation seeds", "generalist-eval-100.json", claim_generalist, False),
+    ("The generalist on a second block of evaluation seeds", "generalist-eval-300.json", claim_generalist, False),
     ("The generalist's shield, chosen on validation seeds", "generalist-shield.json", claim_generalist_shield,
      False),
     ("The generalist over three training seeds", "generalist-seeds.json", claim_generalist_seeds, False),
