@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Every figure in docs/results.md and the README, measured again on the code as it is, one command
 # after another (never beside another heavy job: the timings would say so), then the report.
-# About 25 minutes on a 2-core machine, and 50 more for the team figures (SKIP_TEAM=1 leaves those
-# as they are). Run from the repository root with hgam-fly installed.
+# About 45 minutes on a 2-core machine, and 50 more for the team figures (SKIP_TEAM=1 leaves those
+# as they are). The figures of training runs (the generalist's seeds and time, the ablation, the
+# sweeps) need those runs and are not measured here. Run from the repository root with hgam-fly
+# installed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 F=docs/figures
@@ -14,6 +16,17 @@ hgam-fly eval --profile paper-2m1c-global --policy hgam,maddpg,maac,greedy,greed
     --seed 0 --json $F/table3-global.json
 hgam-fly eval --profile paper-2m1c-dynamic --policy policies/paper-2m1c-hgam,greedy,greedy-cover,planner --episodes 100 --seed 0 \
     --json $F/eval-paper-2m1c-dynamic.json --plot $F/paths-paper-2m1c-dynamic.png
+python benchmarks/table2_fresh.py --json $F/table2-fresh.json
+python benchmarks/shield_variants.py --json $F/shield-variants.json
+python benchmarks/generalist_eval.py --episodes 100 --seed 200 --json $F/generalist-eval.json
+python benchmarks/generalist_eval.py --episodes 100 --seed 300 --json $F/generalist-eval-300.json \
+    --case-dir $F/generalist-300
+python benchmarks/generalist_shield.py --json $F/generalist-shield.json
+for policy in hgam planner-mission; do
+    hgam-fly sim --profile paper-2m1c-dynamic --policy $policy --seed 100 --episodes 10 --tlog-dir runs/sim \
+        --json $F/sim-dynamic-$policy.json
+done
+hgam-fly sim --policy planner-mission --seed 100 --episodes 20 --tlog-dir runs/sim --json $F/sim-planner-mission.json
 hgam-fly sim --uavs 2m1c --json $F/sim-2m1c.json
 cp "$(python -c "import json; print(json.load(open('$F/sim-2m1c.json'))['episodes'][0]['run_dir'])")/trajectory.png" \
     $F/sim-trajectory.png
