@@ -6,7 +6,7 @@ planner.
     python benchmarks/generalist_shield.py --json docs/figures/generalist-shield.json
 
 Each variant is the shipped folder with its manifest's ``action.shield`` changed, in a temporary
-folder (``benchmarks/shield_variants.py``'s ``variant_shield``). Seeds ``--seed`` .. (validation
+folder (``benchmarks/shield_variants.py``'s ``variant_folder``). Seeds ``--seed`` .. (validation
 range 10000..19999); evaluation seeds are not used.
 """
 
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -25,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from generalist_eval import CASES  # noqa: E402
-from shield_variants import variant_shield  # noqa: E402
+from shield_variants import variant_folder  # noqa: E402
 
 from hgam_fly.jsonio import write_json  # noqa: E402
 from hgam_fly.provenance import provenance  # noqa: E402
@@ -52,14 +51,8 @@ def main() -> int:
         ap.error("the seeds must lie in the validation range 10000..19999")
     cases = {}
     with tempfile.TemporaryDirectory(prefix="hgam-gen-shield-") as tmp:
-        folders = []
-        for i, (margin, hold, back_off) in enumerate(VARIANTS.values()):
-            dst = Path(tmp) / f"v{i}"
-            shutil.copytree(ROOT / "policies" / "generalist-hgam", dst)
-            manifest = json.loads((dst / "manifest.json").read_text())
-            manifest["action"]["shield"] = variant_shield(margin, hold, back_off)
-            (dst / "manifest.json").write_text(json.dumps(manifest))
-            folders.append(str(dst))
+        folders = [variant_folder("generalist-hgam", Path(tmp) / f"v{i}", *stages)
+                   for i, stages in enumerate(VARIANTS.values())]
         for name, profile, team, kind in CASES:
             baselines = ["greedy-cover", *(["planner"] if kind == "dynamic" else [])]
             out = Path(tmp) / f"{name}.json"
@@ -68,7 +61,8 @@ def main() -> int:
                             "--episodes", str(args.episodes), "--seed", str(args.seed), "--json", str(out)],
                            check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
             res = list(json.loads(out.read_text())["results"].values())
-            cases[name] = {"kind": kind, "variants": {v: _scores(r) for v, r in zip(VARIANTS, res, strict=False)},
+            variants = {v: _scores(r) for v, r in zip(VARIANTS, res[:len(VARIANTS)], strict=True)}
+            cases[name] = {"kind": kind, "variants": variants,
                            "baselines": {b: _scores(r) for b, r in zip(baselines, res[len(VARIANTS):], strict=True)}}
             cells = "; ".join(f"{v}: {s['C']:.3f} ({s['collisions']}+{s['depletions']})"
                               for v, s in {**cases[name]["variants"], **cases[name]["baselines"]}.items())

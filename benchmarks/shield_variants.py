@@ -50,6 +50,15 @@ def variant_shield(margin: float | None, hold: float | None, back_off: bool) -> 
     return Shield(flight.beams, flight.view, flight.safe, brake, hold_stage).to_dict()
 
 
+def variant_folder(policy: str, dst: Path, margin: float | None, hold: float | None, back_off: bool) -> str:
+    """A copy of the shipped ``policies/<policy>`` at ``dst`` flying :func:`variant_shield`'s stages."""
+    shutil.copytree(ROOT / "policies" / policy, dst)
+    manifest = json.loads((dst / "manifest.json").read_text())
+    manifest["action"]["shield"] = variant_shield(margin, hold, back_off)
+    (dst / "manifest.json").write_text(json.dumps(manifest))
+    return str(dst)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--json", default=None, metavar="FILE")
@@ -57,14 +66,8 @@ def main() -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="hgam-shield-") as tmp:
         for name, (margin, hold, back_off) in VARIANTS.items():
-            folders = []
-            for seed in (0, 1, 2):
-                dst = Path(tmp) / f"v{len(rows)}-s{seed}"
-                shutil.copytree(ROOT / "policies" / f"paper-2m1c-hgam-s{seed}", dst)
-                manifest = json.loads((dst / "manifest.json").read_text())
-                manifest["action"]["shield"] = variant_shield(margin, hold, back_off)
-                (dst / "manifest.json").write_text(json.dumps(manifest))
-                folders.append(str(dst))
+            folders = [variant_folder(f"paper-2m1c-hgam-s{seed}", Path(tmp) / f"v{len(rows)}-s{seed}", margin, hold,
+                                      back_off) for seed in (0, 1, 2)]
             row = {"variant": name, "brake_margin": margin, "hold_below": hold, "back_off": back_off, "blocks": {}}
             for first in BLOCKS:
                 out = Path(tmp) / f"v{len(rows)}-{first}.json"
