@@ -234,15 +234,20 @@ def claim_generalist(d):
         rows.append([label, c.get("team") or "", stat(h["C"]), num(gc["C"]["mean"]), num(pl["C"]["mean"]), upper,
                      f"{h['C']['mean'] / ref:.3f}" if ref else "n/a", f"{num(h['F']['mean'])} / {num(gc['F']['mean'])}",
                      f"{h['collisions']:.0f}+{h['depletions']:.0f} / {gc['collisions']:.0f}+{gc['depletions']:.0f}"])
-    worst = [[name, worst_cell(c["results"]["hgam"].get("worst", [])),
-              worst_cell(c["results"]["greedy-cover"].get("worst", []))] for name, c in d["cases"].items()]
     return table(["case", "team", "C hgam", "greedy-cover", "planner", "planner-replan", "hgam / ref.",
-                  "F hgam / g-c", "collided+dry hgam / g-c"], rows) + "\n\nThe worst episodes:\n\n" + table(
-        ["case", "hgam: C (ending, seed)", "greedy-cover: C (ending, seed)"], worst), (
+                  "F hgam / g-c", "collided+dry hgam / g-c"], rows), (
         f"the shipped generalist with the shield its manifest names, evaluation seeds "
         f"{d['seed']}..{d['seed'] + d['episodes'] - 1}. planner-replan "
         "re-plans from the full state: the privileged upper bound. ref.: the better of greedy-cover and planner "
         "in dynamic worlds (target 1.05), else greedy-cover (target 1.00, F too).")
+
+
+def claim_generalist_worst(d):
+    rows = [[name, worst_cell(c["results"]["hgam"].get("worst", [])),
+             worst_cell(c["results"]["greedy-cover"].get("worst", []))] for name, c in d["cases"].items()]
+    return table(["case", "hgam: C (ending, seed)", "greedy-cover: C (ending, seed)"], rows), (
+        f"the three worst episodes of the shipped generalist and of greedy-cover in each case, evaluation seeds "
+        f"{d['seed']}..{d['seed'] + d['episodes'] - 1}.")
 
 
 def claim_generalist_shield(d):
@@ -466,7 +471,10 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("The paper's Table 3: global view", "table3-global.json", claim_table3, False),
     ("A world that changes mid-mission: the specialist", "eval-paper-2m1c-dynamic.json", claim_dynamic, False),
     ("One HGAM for any team and a changing world", "generalist-eval.json", claim_generalist, True),
+    ("The generalist's worst episodes", "generalist-eval.json", claim_generalist_worst, False),
     ("The generalist on a second block of evaluation seeds", "generalist-eval-300.json", claim_generalist, False),
+    ("The generalist's worst episodes on the second block", "generalist-eval-300.json", claim_generalist_worst,
+     False),
     ("The generalist's shield, chosen on validation seeds", "generalist-shield.json", claim_generalist_shield,
      False),
     ("The generalist over three training seeds", "generalist-seeds.json", claim_generalist_seeds, False),
