@@ -1,5 +1,5 @@
 """The shield's flight stages on the generalist, chosen on validation seeds: C, F and failed
-missions of ``policies/generalist-hgam`` with three shields, on every case of the generalist's
+missions of ``policies/generalist-hgam`` with six shields, on every case of the generalist's
 evaluation (``benchmarks/generalist_eval.py``), beside greedy-cover and, in dynamic worlds, the
 planner.
 
@@ -26,13 +26,19 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from generalist_eval import CASES  # noqa: E402
 from shield_variants import variant_folder  # noqa: E402
 
+from hgam_fly.baselines.shield import RENDEZVOUS  # noqa: E402
 from hgam_fly.jsonio import write_json  # noqa: E402
 from hgam_fly.provenance import provenance  # noqa: E402
 
-VARIANTS = {                  # name: (brake margin or None, battery hold fraction or None, back-off)
-    "steering only (as trained)": (None, None, False),
-    "brake 0.08, hold 5%": (0.08, 0.05, False),
-    "brake 0.08, hold 5%, back-off (shipped)": (0.08, 0.05, True),
+# name: (brake margin or None, battery hold fraction or None, back-off, rendezvous: None without it,
+# else what it changes of export's thresholds)
+VARIANTS = {
+    "steering only (as trained)": (None, None, False, None),
+    "brake 0.08, hold 5%": (0.08, 0.05, False, None),
+    "brake 0.08, hold 5%, back-off": (0.08, 0.05, True, None),
+    "+ rendezvous (shipped)": (0.08, 0.05, True, {}),
+    "+ rendezvous, return below 20%": (0.08, 0.05, True, {"return_below": 0.2}),
+    "+ rendezvous, charge to 90%": (0.08, 0.05, True, {"charge_to": 0.9}),
 }
 
 
@@ -70,8 +76,9 @@ def main() -> int:
     if args.json:
         command = " ".join(["python", "benchmarks/generalist_shield.py", *sys.argv[1:]])
         write_json(args.json, {"policy": "generalist-hgam", "episodes": args.episodes, "seed": args.seed,
-                               "variants": {k: {"brake_margin": m, "hold_below": h, "back_off": b}
-                                            for k, (m, h, b) in VARIANTS.items()},
+                               "variants": {k: {"brake_margin": m, "hold_below": h, "back_off": b,
+                                                "rendezvous": None if r is None else {**RENDEZVOUS, **r}}
+                                            for k, (m, h, b, r) in VARIANTS.items()},
                                "cases": cases, "run": {**provenance([]), "command": command}})
     return 0
 

@@ -262,7 +262,7 @@ def claim_generalist_shield(d):
     lo, hi = d["seed"], d["seed"] + d["episodes"] - 1
     return table(["case", *[f"C {v} (collided+dry)" for v in variants], "greedy-cover C", "planner C",
                   "F of each shield / greedy-cover"], rows), (
-        f"the shipped generalist's actors with three action shields, validation seeds {lo}..{hi} "
+        f"the shipped generalist's actors with {len(variants)} action shields, validation seeds {lo}..{hi} "
         "(the choice of its manifest's stages; `hgam_fly/baselines/shield.py`), C with the missions ended by a "
         "collision + a MUAV run dry, beside greedy-cover and, in dynamic worlds, the planner.")
 

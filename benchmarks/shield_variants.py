@@ -41,20 +41,23 @@ BLOCKS = (10000, 10300)
 EPISODES = 300
 
 
-def variant_shield(margin: float | None, hold: float | None, back_off: bool) -> dict:
+def variant_shield(margin: float | None, hold: float | None, back_off: bool, rendezvous: dict | None = None) -> dict:
     """The manifest's ``action.shield`` of the flight stages with the brake margin and hold fraction
-    given (None: without that stage) and back-off on or off."""
+    given (None: without that stage), back-off on or off, and the rendezvous with the thresholds
+    ``rendezvous`` overrides (None: without it; ``{}``: export's)."""
     flight = Shield.from_profile(load_profile("paper-2m1c"), flight=True)
     brake = None if margin is None else {**flight.brake, "margin": margin, "back_off": back_off}
     hold_stage = None if hold is None else {"below": hold, "energy_at": flight.hold[1]}
-    return Shield(flight.beams, flight.view, flight.safe, brake, hold_stage).to_dict()
+    meet = None if rendezvous is None else {**flight.rendezvous, **rendezvous}
+    return Shield(flight.beams, flight.view, flight.safe, brake, hold_stage, meet).to_dict()
 
 
-def variant_folder(policy: str, dst: Path, margin: float | None, hold: float | None, back_off: bool) -> str:
+def variant_folder(policy: str, dst: Path, margin: float | None, hold: float | None, back_off: bool,
+                   rendezvous: dict | None = None) -> str:
     """A copy of the shipped ``policies/<policy>`` at ``dst`` flying :func:`variant_shield`'s stages."""
     shutil.copytree(ROOT / "policies" / policy, dst)
     manifest = json.loads((dst / "manifest.json").read_text())
-    manifest["action"]["shield"] = variant_shield(margin, hold, back_off)
+    manifest["action"]["shield"] = variant_shield(margin, hold, back_off, rendezvous)
     (dst / "manifest.json").write_text(json.dumps(manifest))
     return str(dst)
 

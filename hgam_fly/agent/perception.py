@@ -24,6 +24,11 @@ define them; mission frame: x east, y north, mission units):
 - ``HGAM_MISSION_STATUS``: own mission step ``t``, mission energy (remaining, charged,
   consumed), alive.
 
+The team link is silent once no mate's HGAM_TEAM_STATE has arrived for ``LINK_SILENT_STEPS``
+mission steps; :meth:`Perception.team_link` then gives the shield's rendezvous its row (as the
+batched env's ``Observation.link``): the offset to the nearest CUAV mate where its last report
+placed it (a MUAV), or to where this UAV was when it last heard a mate (a CUAV).
+
 Beside an external autopilot the mission world runs inside the agent (:mod:`hgam_fly.agent.fly`):
 it hands its payload and laser scan straight to :meth:`Perception.take_payload` and
 :meth:`Perception.take_laser_scan`, the same fields the messages above carry, and
@@ -65,6 +70,8 @@ from hgam_fly.world.observation import (
     observation_specs,
     scratch_size,
 )
+
+LINK_SILENT_STEPS = 3   # mission steps without any mate's state after which the team link counts as silent
 
 UINT16_MAX = 0xFFFF
 ROLE_MUAV, ROLE_CUAV = 0, 1
@@ -174,6 +181,9 @@ class Perception:
         self.mates_ok = np.zeros(u, bool)
         self.team_energy = np.zeros((m, 2))
         self.team_ok = np.zeros(m, bool)
+        self.heard_step = -math.inf            # mission step at which the newest mate's state arrived
+        self._pos_when_heard = np.zeros(2)     # own position then: a CUAV's rendezvous point once silent
+        self._link = np.zeros(3)
         noise = tracking if tracking is not None else TrackingNoise.for_airframe()
         self.tracker = NeighbourTracker(u, accel_std=noise.accel_std_m_s2 / self.unit_m,
                                         pos_std=noise.pos_std_m / self.unit_m,
@@ -318,6 +328,8 @@ class Perception:
             self.tracker.stale += 1
             return      # an older copy overtaken by a newer one: the filter holds a later state
         self.tracker.update(j, sample_s, (msg.x, msg.y), (msg.vx, msg.vy))
+        self.heard_step = self.t
+        self._pos_when_heard[:] = self.pos
         self.mates_time_s[j] = sample_s
         self.mates_pos[j] = (msg.x, msg.y)
         self.mates_alt[j] = msg.z
@@ -329,6 +341,26 @@ class Perception:
         if j < self.n_muav:
             self.team_energy[j] = (msg.energy_remaining, msg.energy_charged)
             self.team_ok[j] = bool(msg.alive)
+
+    def team_link(self) -> np.ndarray:
+        """(3,) the team link as this UAV knows it, ``[rendezvous, dx, dy]`` (``Observation.link``'s
+        row, read by the shield's rendezvous): 1 once a mate has been heard and none for
+        ``LINK_SILENT_STEPS`` mission steps, with the offset in units to the rendezvous point: the
+        nearest CUAV mate's last reported position (a MUAV; no CUAV mate known: zeros, no
+        rendezvous) or where this UAV was when it last heard a mate (a CUAV). Zeros while the
+        link is live."""
+        out = self._link
+        out[:] = 0.0
+        if self.heard_step == -math.inf or self.t - self.heard_step < LINK_SILENT_STEPS:
+            return out
+        if self.role == "cuav":
+            out[:] = (1.0, *(self._pos_when_heard - self.pos))
+            return out
+        cuavs = np.flatnonzero(self.mates_ok & (self.mates_role == ROLE_CUAV))
+        if len(cuavs):
+            offsets = self.mates_pos[cuavs] - self.pos
+            out[:] = (1.0, *offsets[np.argmin(np.hypot(offsets[:, 0], offsets[:, 1]))])
+        return out
 
     def step_ready(self, after_step: int) -> int | None:
         """The mission step of the last HGAM_MISSION_STATUS when it is later than ``after_step``

@@ -140,6 +140,7 @@ class ExportedActorPolicy:
         self._graph = np.zeros((1, self._slots, self._feats), np.float32)
         self._mask = np.zeros((1, self._slots), bool)
         self._fast = None
+        self.perception = None
         self.runs_on = "torch"
         if f"{self.role}.npz" in manifest.get("files", {}):
             self._fast = load_numpy_actor(verified_file(folder, manifest, f"{self.role}.npz"))
@@ -160,6 +161,11 @@ class ExportedActorPolicy:
         self._fast = numpy_actor(self._actor, size, self._feats, slots=self._slots)
         self.runs_on = "torch" if self._fast is None else "numba (pt)"
 
+    def bind(self, perception) -> None:
+        """The :class:`~hgam_fly.agent.perception.Perception` whose team link (``team_link()``) the
+        shield's rendezvous reads at each decision; unbound, the stage never acts."""
+        self.perception = perception
+
     def act(self, obs: np.ndarray, graph: np.ndarray, mask: np.ndarray) -> np.ndarray:
         self._obs[0] = obs
         self._graph[0] = graph
@@ -170,7 +176,10 @@ class ExportedActorPolicy:
             with self._torch.inference_mode():
                 out = self._actor(*self._inputs).numpy().astype(np.float64)
         # the action shield the manifest names, as ExportedActors.act_role applies it
-        return (out if self.shield is None else self.shield(self._obs.astype(np.float64), out, self.role))[0]
+        if self.shield is None:
+            return out[0]
+        link = None if self.perception is None else self.perception.team_link()[None]
+        return self.shield(self._obs.astype(np.float64), out, self.role, link)[0]
 
 
 class PlannerAgentPolicy:

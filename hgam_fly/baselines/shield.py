@@ -1,12 +1,23 @@
 """The action shield: fixed last stages behind a learned actor, from what the UAV itself senses.
 
     shield = Shield.from_profile(profile)                 # steering only: how the actors train
-    shield = Shield.from_profile(profile, flight=True)    # + brake and battery hold: how they fly
+    shield = Shield.from_profile(profile, flight=True)    # + rendezvous, brake, battery hold: how they fly
     headings = shield(obs, actions, role="muav")          # obs (..., D), actions (..., 2)
+    headings = shield(obs, actions, "muav", link=link)    # link (..., 3): the team link's state
 
-Stages, in order (each reads only the UAV's own observation, so the flying agent applies the
-same code as the batched evaluation):
+Stages, in order (each reads only what the UAV itself knows: its observation and, for the first,
+the state of its team link, so the flying agent applies the same code as the batched evaluation):
 
+0. **rendezvous** (a team-link failsafe): while the team link is silent, nobody knows where their
+   mates are, and a CUAV that goes on looking for the MUAVs it charges flies away from them.
+   A CUAV therefore keeps station where it was when the link went silent, and a MUAV below
+   ``return_below`` of a full battery flies to the nearest CUAV's last-known position (every
+   UAV holds the same last report), hovering ``stop`` units from it; a MUAV within ``near`` of
+   that point stays there until charged to ``charge_to``. The actors fly again as soon as the link
+   is back. ``link`` rows are ``[rendezvous, dx, dy]``: 1 while the link is silent and the UAV
+   has a rendezvous point, and the offset in units from the UAV to it (a MUAV: that CUAV's
+   last-known position, none when no CUAV is known; a CUAV: its own position when the link went
+   silent). Without ``link`` the stage does nothing.
 1. **steering** (:func:`hgam_fly.baselines.steering.steer`): the actor's heading turned off
    obstacles closer than ``safe`` units, its magnitude kept (hovering stays hovering);
 2. **battery hold** (MUAVs): below ``hold_below`` of a full battery the MUAV hovers where it is
@@ -26,7 +37,7 @@ same code as the batched evaluation):
    touches what it hovers beside.
 
 The stages a policy flies with are written in its manifest (``action.shield``, :meth:`to_dict`);
-a manifest without ``brake`` or ``battery_hold`` flies without them.
+a manifest without ``rendezvous``, ``brake`` or ``battery_hold`` flies without them.
 """
 
 from __future__ import annotations
@@ -44,6 +55,9 @@ BRAKE_MARGIN = 0.08       # units of clearance beyond the UAV radius the brake k
 HOLD_BELOW = 0.05         # battery fraction under which a MUAV holds position (chosen on validation seeds)
 BRAKE_BACK_OFF = True     # a hover inside the margin steps away (chosen on validation seeds of the windy world)
 BRAKE_SCALES = (1.0, 0.5, 0.25)
+# the rendezvous stage's thresholds: battery fractions, and units from the rendezvous point
+# (chosen on validation seeds of the blackout world: docs/learning.md)
+RENDEZVOUS = {"return_below": 0.3, "charge_to": 0.95, "near": 1.0, "stop": 0.8}
 STAGES = ("flight", "steering")   # what an exported policy flies with: every stage, or the steering alone
 
 
@@ -106,6 +120,18 @@ def _brake_rows(actions, ranges, dirs, view, radius, step, hover, full, margin, 
 
 
 BRAKE_KEYS = ("radius", "step_length", "hover_below_norm", "full_step_norm", "margin")
+RAMP_KEYS = ("step_length", "hover_below_norm", "full_step_norm")
+RENDEZVOUS_KEYS = (*RAMP_KEYS, *RENDEZVOUS, "energy_at")
+
+
+def heading_to(offset: np.ndarray, stop: float | np.ndarray, step: float, hover: float, full: float) -> np.ndarray:
+    """Actions (..., 2) that fly towards ``offset`` (..., 2) units and stop ``stop`` units short
+    of it: a full step while farther than a step, then the action norm whose step ends there
+    (the kinematic ramp: no step below ``hover``, a full one from ``full``); a hover once there."""
+    dist = np.linalg.norm(offset, axis=-1, keepdims=True)
+    frac = np.clip((dist - stop) / step, 0.0, 1.0)
+    norm = np.where(frac > 0.0, hover + frac * (full - hover), 0.0)
+    return offset / np.maximum(dist, 1e-12) * norm
 
 
 def _require(stage: dict | None, keys: tuple[str, ...], name: str) -> None:
@@ -125,7 +151,7 @@ class Shield:
     of the remaining-energy feature in the MUAV observation."""
 
     def __init__(self, laser_beams: int, view_range: float, safe: float, brake: dict | None = None,
-                 battery_hold: dict | None = None):
+                 battery_hold: dict | None = None, rendezvous: dict | None = None):
         from hgam_fly.world.geometry import beam_directions
 
         self.beams = int(laser_beams)
@@ -134,27 +160,32 @@ class Shield:
         self.dirs = beam_directions(self.beams)
         _require(brake, BRAKE_KEYS, "brake")
         _require(battery_hold, ("below", "energy_at"), "battery_hold")
+        _require(rendezvous, RENDEZVOUS_KEYS, "rendezvous")
+        self.rendezvous = None if rendezvous is None else {k: float(rendezvous[k]) for k in RENDEZVOUS_KEYS}
         self.brake = None if brake is None else {k: float(brake[k]) for k in BRAKE_KEYS}
         self.back_off = brake is not None and bool(brake.get("back_off", False))
         self.hold = None if battery_hold is None else (float(battery_hold["below"]), int(battery_hold["energy_at"]))
 
     @classmethod
     def from_profile(cls, profile, flight: bool = False) -> Shield:
-        """Steering for ``profile``; with ``flight``, the brake and the battery hold too."""
-        brake = hold = None
+        """Steering for ``profile``; with ``flight``, the rendezvous, the brake and the battery hold too."""
+        brake = hold = rendezvous = None
         if flight:
             from hgam_fly.world.observation import observation_specs
 
             u = profile.uav
             brake = {"radius": u.radius, "step_length": u.step_length, "hover_below_norm": u.hover_below_norm,
                      "full_step_norm": u.full_step_norm, "margin": BRAKE_MARGIN, "back_off": BRAKE_BACK_OFF}
-            hold = {"below": HOLD_BELOW, "energy_at": observation_specs(profile)["muav"].offset("energy")}
+            energy_at = observation_specs(profile)["muav"].offset("energy")
+            hold = {"below": HOLD_BELOW, "energy_at": energy_at}
+            rendezvous = {**{k: brake[k] for k in RAMP_KEYS}, **RENDEZVOUS, "energy_at": energy_at}
         return cls(profile.sensors.laser_beams, profile.view_range, 2.5 * profile.uav.radius + profile.uav.step_length,
-                   brake, hold)
+                   brake, hold, rendezvous)
 
     @classmethod
     def from_dict(cls, d: dict) -> Shield:
-        return cls(d["laser_beams"], d["view_range"], d["safe"], d.get("brake"), d.get("battery_hold"))
+        return cls(d["laser_beams"], d["view_range"], d["safe"], d.get("brake"), d.get("battery_hold"),
+                   d.get("rendezvous"))
 
     def to_dict(self) -> dict:
         d = {"laser_beams": self.beams, "view_range": self.view, "safe": self.safe,
@@ -164,6 +195,12 @@ class Shield:
             d["battery_hold"] = {"below": self.hold[0], "energy_at": self.hold[1],
                                  "meaning": "a MUAV whose observation[energy_at] (remaining / battery_max) is "
                                             "below `below` hovers"}
+        if self.rendezvous is not None:
+            d["rendezvous"] = {**{k: (int(v) if k == "energy_at" else v) for k, v in self.rendezvous.items()},
+                               "meaning": "while the team link is silent a CUAV keeps station where it was when it "
+                                          "went silent; a MUAV whose observation[energy_at] is below `return_below` "
+                                          "flies to the nearest CUAV's last-known position and hovers `stop` units "
+                                          "from it, and one within `near` of it stays until charged to `charge_to`"}
         if self.brake is not None:
             d["brake"] = {**self.brake, "meaning": "the step is shortened to 1/2, 1/4 or hover until its end keeps "
                                                    "every laser hit point farther than radius + margin"}
@@ -174,7 +211,10 @@ class Shield:
                                           "hit point, if farther than the hover point")
         return d
 
-    def __call__(self, obs: np.ndarray, actions: np.ndarray, role: str = "muav") -> np.ndarray:
+    def __call__(self, obs: np.ndarray, actions: np.ndarray, role: str = "muav",
+                 link: np.ndarray | None = None) -> np.ndarray:
+        if self.rendezvous is not None and link is not None:
+            actions = self._rendezvous(obs, actions, role, np.asarray(link, np.float64))
         ranges = obs[..., : self.beams] * self.view
         mag = np.minimum(np.linalg.norm(actions, axis=-1, keepdims=True), 1.0)
         out = steer(actions, ranges, self.dirs, self.safe) * mag
@@ -191,14 +231,33 @@ class Shield:
             out = braked.reshape(*lead, 2)
         return out
 
+    def _rendezvous(self, obs: np.ndarray, actions: np.ndarray, role: str, link: np.ndarray) -> np.ndarray:
+        """Stage 0 of the module docstring: the rows whose link is silent fly to their rendezvous point."""
+        silent = link[..., 0] > 0.5
+        if not silent.any():
+            return actions
+        r = self.rendezvous
+        offset = link[..., 1:3]
+        if role == "cuav":
+            go, stop = silent, 0.0
+        else:
+            batt = obs[..., int(r["energy_at"])]
+            near = np.linalg.norm(offset, axis=-1) < r["near"]
+            go = silent & ((batt < r["return_below"]) | (near & (batt < r["charge_to"])))
+            stop = r["stop"]
+        heading = heading_to(offset, stop, r["step_length"], r["hover_below_norm"], r["full_step_norm"])
+        return np.where(go[..., None], heading, actions)
+
     def team(self, obs, actions: np.ndarray) -> np.ndarray:
-        """Shield a whole team's actions (B, U, 2) from an env Observation (MUAVs first)."""
+        """Shield a whole team's actions (B, U, 2) from an env Observation (MUAVs first; its
+        ``link``, when it has one, for the rendezvous)."""
         m = obs.muav.shape[1]
+        link = getattr(obs, "link", None)
         out = np.empty_like(actions, dtype=np.float64)
-        out[:, :m] = self(obs.muav, actions[:, :m], "muav")
+        out[:, :m] = self(obs.muav, actions[:, :m], "muav", None if link is None else link[:, :m])
         if actions.shape[1] > m:
-            out[:, m:] = self(obs.cuav, actions[:, m:], "cuav")
+            out[:, m:] = self(obs.cuav, actions[:, m:], "cuav", None if link is None else link[:, m:])
         return out
 
 
-__all__ = ["BRAKE_BACK_OFF", "BRAKE_MARGIN", "HOLD_BELOW", "STAGES", "Shield"]
+__all__ = ["BRAKE_BACK_OFF", "BRAKE_MARGIN", "HOLD_BELOW", "RENDEZVOUS", "STAGES", "Shield", "heading_to"]

@@ -266,8 +266,8 @@ def add_commands(sub) -> None:
                     help="the largest team a set-layout policy is exported for (recorded in the manifest; a larger "
                          "team is refused)")
     ex.add_argument("--shield", choices=SHIELD_STAGES, default="flight",
-                    help="the action shield the policy flies with: flight (steering, brake and battery hold) "
-                         "or steering alone, as it trained")
+                    help="the action shield the policy flies with: flight (the team-link rendezvous, steering, brake "
+                         "with back-off, and battery hold) or steering alone, as it trained")
     ex.set_defaults(func=cmd_export)
 
     se = sub.add_parser("select", help="choose the checkpoint to ship, on validation seeds only")
@@ -283,8 +283,9 @@ def add_commands(sub) -> None:
     se.add_argument("--export", default=None, metavar="FOLDER", help="export the chosen checkpoint's actors here")
     se.add_argument("--max-uavs", type=positive_int, default=12, help="as export's, for a set-layout policy")
     se.add_argument("--shield", choices=SHIELD_STAGES, default="flight",
-                    help="the action shield the candidates (and the export) fly with: flight (steering, brake "
-                         "and battery hold) or steering alone, as they trained")
+                    help="the action shield the candidates (and the export) fly with: flight (the team-link "
+                         "rendezvous, steering, brake with back-off, and battery hold) or steering alone, as they "
+                         "trained")
     se.set_defaults(func=cmd_select)
 
     cu = sub.add_parser("curves", help="training curves of run folders (C, episode length, reward; paper Fig. 6)")

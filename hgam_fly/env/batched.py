@@ -56,6 +56,9 @@ class Observation:
     graph: np.ndarray       # (B, U, 2, Dn) float32
     graph_mask: np.ndarray  # (B, U, 2) bool
     alive: np.ndarray       # (B, U) bool
+    # (B, U, 3) float64, the team link as each UAV knows it: [1 while it is silent and the UAV
+    # has a rendezvous point, else 0; then dx, dy in units to that point] (hgam_fly.baselines.shield)
+    link: np.ndarray | None = None
 
 
 @dataclass
@@ -234,9 +237,29 @@ class BatchedEnv:
         o = self.out
         if rows is None:
             return Observation(o.obs_muav.copy(), o.obs_cuav.copy(), o.graph.copy(),
-                               o.graph_mask.copy(), self.state.alive.copy())
+                               o.graph_mask.copy(), self.state.alive.copy(), self._link(self._all))
         return Observation(o.obs_muav[rows], o.obs_cuav[rows], o.graph[rows], o.graph_mask[rows],
-                           self.state.alive[rows])
+                           self.state.alive[rows], self._link(rows))
+
+    def _link(self, rows: np.ndarray) -> np.ndarray:
+        """(len(rows), U, 3) :attr:`Observation.link` of the worlds ``rows``: while a dropout lasts,
+        a CUAV's offset to where it was when the link dropped, a MUAV's to the nearest CUAV alive
+        as the link last placed it (a MUAV of a team with no CUAV alive has no rendezvous: zeros)."""
+        s, m = self.state, self.n_muav
+        out = np.zeros((len(rows), self.n_uav, 3))
+        for i, b in enumerate(rows):
+            if not s.t[b] < s.link_until[b]:
+                continue
+            out[i, m:, 0] = 1.0
+            out[i, m:, 1:] = s.stale_pos[b, m:] - s.pos[b, m:]
+            cuavs = np.flatnonzero(s.alive[b, m:]) + m
+            if len(cuavs) == 0:
+                continue
+            out[i, :m, 0] = 1.0
+            to_cuav = s.stale_pos[b, cuavs][None, :, :] - s.pos[b, :m, None, :]       # (M, C alive, 2)
+            nearest = np.argmin(np.linalg.norm(to_cuav, axis=-1), axis=1)
+            out[i, :m, 1:] = to_cuav[np.arange(m), nearest]
+        return out
 
     def _records(self, ended: np.ndarray, terminated, collided, depleted) -> list[EpisodeRecord]:
         s = self.state

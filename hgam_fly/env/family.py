@@ -20,7 +20,7 @@ drawn from ``(seed, group, r)`` and its worlds take the next episodes of the run
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from itertools import pairwise
 
 import numpy as np
@@ -29,6 +29,8 @@ from hgam_fly.env.batched import BatchedEnv, EpisodeRecord, Observation, StepRes
 from hgam_fly.errors import EnvUsageError
 from hgam_fly.family import Family
 from hgam_fly.world.observation import learner_sizes, observation_specs
+
+OBSERVATION_FIELDS = tuple(f.name for f in fields(Observation))
 
 
 @dataclass
@@ -117,7 +119,7 @@ class FamilyEnv:
         if finals:
             result.final_envs = np.concatenate([f[0] for f in finals])
             result.final = Observation(*(np.concatenate([getattr(f[1], k) for f in finals])
-                                         for k in ("muav", "cuav", "graph", "graph_mask", "alive")))
+                                         for k in OBSERVATION_FIELDS))
         for g in self.groups:
             if self.fixed is None and self._waiting[g.rows].all():
                 self._new_mission(g)
@@ -164,17 +166,19 @@ class FamilyEnv:
         graph = np.zeros((k, U, self._slots, self._node), np.float32)
         mask = np.zeros((k, U, self._slots), bool)
         alive = np.zeros((k, U), bool)
+        link = np.zeros((k, U, 3))
         own = self._own_columns(m, c)
         s = obs.graph.shape[2]
         muav[:, :m], cuav[:, :c] = obs.muav, obs.cuav
         graph[:, own, :s], mask[:, own, :s] = obs.graph, obs.graph_mask
         alive[:, own] = obs.alive
-        return Observation(muav, cuav, graph, mask, alive)
+        if obs.link is not None:
+            link[:, own] = obs.link
+        return Observation(muav, cuav, graph, mask, alive, link)
 
     def _padded(self) -> Observation:
         parts = [self._pad(g.obs, g.env.n_muav, g.env.n_cuav) for g in self.groups]
-        out = Observation(*(np.concatenate([getattr(p, k) for p in parts])
-                            for k in ("muav", "cuav", "graph", "graph_mask", "alive")))
+        out = Observation(*(np.concatenate([getattr(p, k) for p in parts]) for k in OBSERVATION_FIELDS))
         out.alive[self._waiting] = False        # a world waiting for its group counts for nothing
         return out
 

@@ -422,6 +422,12 @@ class MissionWorld:
             role=ROLE_CUAV, charge_rate=float(out.stored[0, i - m]) if target >= 0 else 0.0,
             charging_state=CHARGING_GIVING if target >= 0 else CHARGING_IDLE, charge_partner=target, **common)
 
+    @property
+    def link_silent(self) -> bool:
+        """True while a team-link dropout of the profile's events lasts (the world's mates are stale)."""
+        s = self.env.state
+        return bool(s.t[0] < s.link_until[0])
+
     def shared_state(self, i: int, time_s: float) -> SharedState:
         """What vehicle ``i`` tells its team mates (mission frame; battery as the mission sees it)."""
         self._check(i)
@@ -475,7 +481,9 @@ class MissionPayloadProvider:
         return self.mission.payload(i)
 
     def shared_state(self, i: int, time_s: float) -> SharedState | None:
-        if self.mission.first_sync_s is None:
+        """None before the mission's first sync and while a team-link dropout (the profile's
+        ``link_dropout`` event) lasts: the vehicle's state does not reach its mates."""
+        if self.mission.first_sync_s is None or self.mission.link_silent:
             return None
         return self.mission.shared_state(i, time_s)
 

@@ -110,9 +110,11 @@ class ExportedActors:
         shield = manifest.get("action", {}).get("shield")
         self.shield = None if shield is None else Shield.from_dict(shield)
 
-    def act_role(self, role: str, obs: np.ndarray, nbr: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Headings (K, 2) for K UAVs of one role; inputs as in the module docstring. Behind the
-        actor, the action shield its manifest names (if any)."""
+    def act_role(self, role: str, obs: np.ndarray, nbr: np.ndarray, mask: np.ndarray,
+                 link: np.ndarray | None = None) -> np.ndarray:
+        """Headings (K, 2) for K UAVs of one role; inputs as in the module docstring, ``link``
+        (K, 3) the team link as each knows it (``Observation.link``). Behind the actor, the action
+        shield its manifest names (if any)."""
         import torch
 
         with torch.no_grad():
@@ -120,7 +122,7 @@ class ExportedActors:
                                     torch.from_numpy(np.ascontiguousarray(nbr, np.float32)),
                                     torch.from_numpy(np.ascontiguousarray(mask, bool)))
         out = out.numpy().astype(np.float64)
-        return out if self.shield is None else self.shield(np.asarray(obs, np.float64), out, role)
+        return out if self.shield is None else self.shield(np.asarray(obs, np.float64), out, role, link)
 
 
 def read_manifest(folder: str | Path, profile) -> dict:
@@ -220,12 +222,15 @@ class ActorPolicy:
         out = np.zeros((b, self.m + self.c, 2))
         m = self.m
         s, dn = obs.graph.shape[2], obs.graph.shape[3]
+        link = obs.link
         out[:, :m] = self.bundle.act_role(
             "muav", obs.muav.reshape(b * m, -1), obs.graph[:, :m].reshape(b * m, s, dn),
-            obs.graph_mask[:, :m].reshape(b * m, s)).reshape(b, m, 2)
+            obs.graph_mask[:, :m].reshape(b * m, s),
+            None if link is None else link[:, :m].reshape(b * m, 3)).reshape(b, m, 2)
         if self.c:
             c = self.c
             out[:, m:] = self.bundle.act_role(
                 "cuav", obs.cuav.reshape(b * c, -1), obs.graph[:, m:].reshape(b * c, s, dn),
-                obs.graph_mask[:, m:].reshape(b * c, s)).reshape(b, c, 2)
+                obs.graph_mask[:, m:].reshape(b * c, s),
+                None if link is None else link[:, m:].reshape(b * c, 3)).reshape(b, c, 2)
         return out

@@ -199,3 +199,60 @@ def test_an_agent_compiles_only_its_layouts_encoder(tmp_path, layout, unused):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))     # a cold cache: every kernel compiles here
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+class _Msg:   # a message as pymavlink decodes it
+    def __init__(self, kind, **fields):
+        self.kind = kind
+        self.__dict__.update(fields)
+
+    def get_type(self):
+        return self.kind
+
+
+def _status(step):
+    return _Msg("HGAM_MISSION_STATUS", step=step, alive=1, energy_remaining=20.0, energy_charged=0.0,
+                energy_consumed=0.0, time_usec=step * 500_000)
+
+
+def _mate(system, role, x, y, step):
+    return _Msg("HGAM_TEAM_STATE", time_usec=step * 500_000, x=x, y=y, z=1.0, vx=0.0, vy=0.0, battery=0.5,
+                energy_remaining=50.0, energy_charged=0.0, role=role, alive=1, mate_system=system)
+
+
+def _own_position(per, x, y, step):
+    # mission x east, y north; 20 m per unit in the paper world
+    per.handle(_Msg("LOCAL_POSITION_NED", time_boot_ms=step * 500, x=y * 20.0, y=x * 20.0, z=-20.0,
+                    vx=0.0, vy=0.0, vz=0.0))
+
+
+def test_the_team_link_is_silent_after_three_steps_without_a_mate(profile):
+    muav = Perception(profile, 0, MissionWorld(profile, 0).scale)
+    cuav = Perception(profile, 2, MissionWorld(profile, 0).scale)
+    np.testing.assert_array_equal(muav.team_link(), 0.0)           # nobody heard yet: no rendezvous
+    for per, (x, y) in ((muav, (2.0, 3.0)), (cuav, (5.0, 5.0))):
+        per.handle(_status(10))
+        _own_position(per, x, y, 10)
+    muav.handle(_mate(3, 1, 6.0, 7.0, 10))                         # the CUAV at (6, 7)
+    muav.handle(_mate(2, 0, 9.0, 9.0, 10))                         # the other MUAV
+    cuav.handle(_mate(1, 0, 2.0, 3.0, 10))
+    for step in (11, 12):                                          # two quiet steps: still live
+        for per in (muav, cuav):
+            per.handle(_status(step))
+            np.testing.assert_array_equal(per.team_link(), 0.0)
+    for per in (muav, cuav):
+        per.handle(_status(13))
+    _own_position(cuav, 4.0, 5.5, 13)                              # the CUAV flew on after it last heard
+    np.testing.assert_allclose(muav.team_link(), [1.0, 4.0, 4.0])  # to the CUAV's last report
+    np.testing.assert_allclose(cuav.team_link(), [1.0, 1.0, -0.5])  # back to where it was
+    muav.handle(_mate(3, 1, 6.5, 7.0, 13))                         # a report: live again
+    np.testing.assert_array_equal(muav.team_link(), 0.0)
+
+
+def test_a_muav_that_knows_no_cuav_has_no_rendezvous(profile):
+    per = Perception(profile, 0, MissionWorld(profile, 0).scale)
+    per.handle(_status(0))
+    _own_position(per, 2.0, 3.0, 0)
+    per.handle(_mate(2, 0, 9.0, 9.0, 0))
+    per.handle(_status(5))
+    np.testing.assert_array_equal(per.team_link(), 0.0)

@@ -88,3 +88,41 @@ def observation_slice(profile, name):
     from hgam_fly.world.observation import observation_specs
 
     return observation_specs(profile)["muav"].slice(name)
+
+
+def test_an_agents_actor_flies_the_rendezvous_as_the_batched_policy_does():
+    # the generalist on the blackout world while the link is down: each UAV's agent policy, given
+    # its row of the env's observation and the same team-link row, picks the batched policy's heading
+    from hgam_fly.agent.policy import ExportedActorPolicy
+    from hgam_fly.resources import resource_dir
+    from hgam_fly.runtime.actors import ActorPolicy
+
+    prof = load_profile("paper-2m1c-blackout", layout="set")
+    folder = resource_dir("policies") / "generalist-hgam"
+    env = BatchedEnv(prof, num_envs=8, seed=0, auto_reset=False)
+    obs = env.reset(seeds=np.arange(8) + 10_000)
+    batch = ActorPolicy(folder, prof)
+    for _ in range(110):                                   # the link drops at step 100
+        obs = env.step(batch.act(env, obs)).obs
+    assert obs.link[:, :, 0].all()
+    want = batch.act(env, obs)
+
+    class _Link:                                           # a perception that knows only its link row
+        def __init__(self, row):
+            self.row = row
+
+        def team_link(self):
+            return self.row
+
+    m = prof.team.muavs
+    for i in range(prof.team.size):
+        agent = ExportedActorPolicy(folder, prof, i)
+        for b in range(8):
+            agent.bind(_Link(obs.link[b, i]))
+            rows = obs.muav[b, i] if i < m else obs.cuav[b, i - m]
+            got = agent.act(rows, obs.graph[b, i], obs.graph_mask[b, i])
+            np.testing.assert_allclose(got, want[b, i], atol=1e-5)
+    cuav_rows = want[:, m]
+    heading = obs.link[:, m, 1:]                            # the CUAVs keep station: towards where they were
+    moving = np.linalg.norm(heading, axis=1) > 1e-9
+    assert np.all((cuav_rows[moving] * heading[moving]).sum(1) > 0)

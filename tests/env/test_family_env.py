@@ -34,7 +34,23 @@ def test_absent_uavs_are_never_alive_and_earn_nothing():
             assert not obs.alive[rows, m : env.n_muav].any() and not obs.alive[rows, env.n_muav + c :].any()
             assert (res.reward[rows, m : env.n_muav] == 0).all() and (res.reward[rows, env.n_muav + c :] == 0).all()
             assert (obs.muav[rows, m:] == 0).all() and not obs.graph_mask[rows, m : env.n_muav].any()
-    assert obs.graph.shape == (6, 6, 5, obs.graph.shape[-1])
+    assert obs.graph.shape == (6, 6, 5, obs.graph.shape[-1]) and obs.link.shape == (6, 6, 3)
+
+
+def test_padding_puts_each_uavs_team_link_in_its_own_column():
+    from hgam_fly.env.batched import Observation
+
+    env = FamilyEnv(load_family("generalist"), num_envs=2, seed=0, groups=1)
+    env.reset()
+    m, c = 1, 1                                                    # a 1m1c world in the family's 4m2c
+    link = np.array([[[1.0, 2.0, 3.0], [1.0, -0.5, 0.25]]])
+    one = Observation(np.zeros((1, 1, 4), np.float32), np.zeros((1, 1, 4), np.float32),
+                      np.zeros((1, 2, 1, env._node), np.float32), np.zeros((1, 2, 1), bool), np.ones((1, 2), bool),
+                      link)
+    padded = env._pad(one, m, c).link                              # (1, 6, 3): MUAVs 0..3, CUAVs 4..5
+    np.testing.assert_array_equal(padded[0, 0], link[0, 0])
+    np.testing.assert_array_equal(padded[0, env.n_muav], link[0, 1])
+    assert not np.delete(padded[0], [0, env.n_muav], axis=0).any()
 
 
 def test_a_group_waits_for_its_worlds_then_draws_its_next_mission():

@@ -287,3 +287,19 @@ def test_each_new_step_is_pushed_whole_lasers_and_pois_before_its_status(profile
         before = [m.get_type() for m in msgs[max(k - 2, 0):k] if m.time_usec == stamp]
         # (the periodic streams go in DEFAULT_STREAM_HZ order, status before PoIs: never this sequence)
         assert (before == ["OBSTACLE_DISTANCE", "HGAM_POIS_IN_VIEW"]) == push, (step, before)
+
+
+def test_the_team_radio_is_silent_while_a_link_dropout_lasts():
+    from hgam_fly.profile import _revalidate, load_profile
+
+    prof = _revalidate(load_profile("paper-2m1c"), {"events": ({"kind": "link_dropout", "step": 3, "duration": 2},)})
+    mission = MissionWorld(prof, episode_seed=0)
+    provider = mission.payload_provider()
+    mission.begin(0.0, mission.start_xy)
+    sent = []
+    for _ in range(7):
+        mission.advance(mission.start_xy, np.zeros(mission.n_uav))
+        sent.append((mission.step, provider.shared_state(0, 0.0) is not None, mission.link_silent))
+    # the dropout's steps 3 and 4: nothing leaves a vehicle; before and after, its state does
+    assert sent == [(1, True, False), (2, True, False), (3, False, True), (4, False, True), (5, True, False),
+                    (6, True, False), (7, True, False)]
