@@ -1,8 +1,8 @@
 """The generalist HGAM against the baselines on worlds and teams it was not trained on, in one file.
 
-    python benchmarks/generalist_eval.py --episodes 100 --seed 200 --json docs/figures/generalist-eval.json
-    python benchmarks/generalist_eval.py --episodes 100 --seed 300 --json docs/figures/generalist-eval-300.json \
-        --case-dir docs/figures/generalist-300        # a second, fresh block of evaluation seeds
+    python benchmarks/generalist_eval.py --episodes 100 --seed 400 --json docs/figures/generalist-eval.json
+    python benchmarks/generalist_eval.py --episodes 100 --seed 500 --json docs/figures/generalist-eval-500.json \
+        --case-dir docs/figures/generalist-500        # a second, fresh block of evaluation seeds
 
 Every case is one ``hgam-fly eval`` (evaluation seeds ``--seed`` ..; each case's own JSON next to
 the aggregate, in ``docs/figures/generalist/`` or ``--case-dir``), policies by the names a user types: ``hgam``

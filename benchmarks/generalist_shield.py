@@ -26,8 +26,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from generalist_eval import CASES  # noqa: E402
 from shield_variants import variant_folder  # noqa: E402
 
-from hgam_fly.baselines.shield import RENDEZVOUS  # noqa: E402
+from hgam_fly.baselines.shield import Shield  # noqa: E402
 from hgam_fly.jsonio import write_json  # noqa: E402
+from hgam_fly.profile import load_profile  # noqa: E402
 from hgam_fly.provenance import provenance  # noqa: E402
 
 # name: (brake margin or None, battery hold fraction or None, back-off, rendezvous: None without it,
@@ -37,8 +38,8 @@ VARIANTS = {
     "brake 0.08, hold 5%": (0.08, 0.05, False, None),
     "brake 0.08, hold 5%, back-off": (0.08, 0.05, True, None),
     "+ rendezvous (shipped)": (0.08, 0.05, True, {}),
+    "+ rendezvous, stay within 1.0, stop 0.8": (0.08, 0.05, True, {"near": 1.0, "stop": 0.8}),
     "+ rendezvous, return below 20%": (0.08, 0.05, True, {"return_below": 0.2}),
-    "+ rendezvous, charge to 90%": (0.08, 0.05, True, {"charge_to": 0.9}),
 }
 
 
@@ -74,10 +75,11 @@ def main() -> int:
                               for v, s in {**cases[name]["variants"], **cases[name]["baselines"]}.items())
             print(f"{name}: {cells}", flush=True)
     if args.json:
+        stages = Shield.from_profile(load_profile("paper-2m1c"), flight=True)
         command = " ".join(["python", "benchmarks/generalist_shield.py", *sys.argv[1:]])
         write_json(args.json, {"policy": "generalist-hgam", "episodes": args.episodes, "seed": args.seed,
                                "variants": {k: {"brake_margin": m, "hold_below": h, "back_off": b,
-                                                "rendezvous": None if r is None else {**RENDEZVOUS, **r}}
+                                                "rendezvous": None if r is None else {**stages.rendezvous, **r}}
                                             for k, (m, h, b, r) in VARIANTS.items()},
                                "cases": cases, "run": {**provenance([]), "command": command}})
     return 0

@@ -18,9 +18,9 @@ hgam-fly eval --profile paper-2m1c-dynamic --policy policies/paper-2m1c-hgam,gre
     --json $F/eval-paper-2m1c-dynamic.json --plot $F/paths-paper-2m1c-dynamic.png
 python benchmarks/table2_fresh.py --json $F/table2-fresh.json
 python benchmarks/shield_variants.py --json $F/shield-variants.json
-python benchmarks/generalist_eval.py --episodes 100 --seed 200 --json $F/generalist-eval.json
-python benchmarks/generalist_eval.py --episodes 100 --seed 300 --json $F/generalist-eval-300.json \
-    --case-dir $F/generalist-300
+python benchmarks/generalist_eval.py --episodes 100 --seed 400 --json $F/generalist-eval.json
+python benchmarks/generalist_eval.py --episodes 100 --seed 500 --json $F/generalist-eval-500.json \
+    --case-dir $F/generalist-500
 python benchmarks/generalist_shield.py --json $F/generalist-shield.json
 for policy in hgam planner-mission; do
     hgam-fly sim --profile paper-2m1c-dynamic --policy $policy --seed 100 --episodes 10 --tlog-dir runs/sim \

@@ -13,7 +13,8 @@ the state of its team link, so the flying agent applies the same code as the bat
    A CUAV therefore keeps station where it was when the link went silent, and a MUAV below
    ``return_below`` of a full battery flies to the nearest CUAV's last-known position (every
    UAV holds the same last report), hovering ``stop`` units from it; a MUAV within ``near`` of
-   that point stays there until charged to ``charge_to``. The actors fly again as soon as the link
+   that point (the CUAV's charging radius, from a profile) stays there until charged to
+   ``charge_to``. The actors fly again as soon as the link
    is back. ``link`` rows are ``[rendezvous, dx, dy]``: 1 while the link is silent and the UAV
    has a rendezvous point, and the offset in units from the UAV to it (a MUAV: that CUAV's
    last-known position, none when no CUAV is known; a CUAV: its own position when the link went
@@ -55,9 +56,12 @@ BRAKE_MARGIN = 0.08       # units of clearance beyond the UAV radius the brake k
 HOLD_BELOW = 0.05         # battery fraction under which a MUAV holds position (chosen on validation seeds)
 BRAKE_BACK_OFF = True     # a hover inside the margin steps away (chosen on validation seeds of the windy world)
 BRAKE_SCALES = (1.0, 0.5, 0.25)
-# the rendezvous stage's thresholds: battery fractions, and units from the rendezvous point
-# (chosen on validation seeds of the blackout world: docs/learning.md)
-RENDEZVOUS = {"return_below": 0.3, "charge_to": 0.95, "near": 1.0, "stop": 0.8}
+# the rendezvous stage's battery fractions (chosen on validation seeds of the blackout world:
+# docs/learning.md); a MUAV stays while within the CUAV's charging radius of the rendezvous point
+# and hovers RENDEZVOUS_STOP_INSIDE units inside it
+RENDEZVOUS = {"return_below": 0.3, "charge_to": 0.95}
+RENDEZVOUS_STOP_INSIDE = 0.4
+RENDEZVOUS_AT = ("near", "stop")
 STAGES = ("flight", "steering")   # what an exported policy flies with: every stage, or the steering alone
 
 
@@ -121,7 +125,7 @@ def _brake_rows(actions, ranges, dirs, view, radius, step, hover, full, margin, 
 
 BRAKE_KEYS = ("radius", "step_length", "hover_below_norm", "full_step_norm", "margin")
 RAMP_KEYS = ("step_length", "hover_below_norm", "full_step_norm")
-RENDEZVOUS_KEYS = (*RAMP_KEYS, *RENDEZVOUS, "energy_at")
+RENDEZVOUS_KEYS = (*RAMP_KEYS, *RENDEZVOUS, *RENDEZVOUS_AT, "energy_at")
 
 
 def heading_to(offset: np.ndarray, stop: float | np.ndarray, step: float, hover: float, full: float) -> np.ndarray:
@@ -178,7 +182,9 @@ class Shield:
                      "full_step_norm": u.full_step_norm, "margin": BRAKE_MARGIN, "back_off": BRAKE_BACK_OFF}
             energy_at = observation_specs(profile)["muav"].offset("energy")
             hold = {"below": HOLD_BELOW, "energy_at": energy_at}
-            rendezvous = {**{k: brake[k] for k in RAMP_KEYS}, **RENDEZVOUS, "energy_at": energy_at}
+            reach = profile.cuav.charging_radius
+            rendezvous = {**{k: brake[k] for k in RAMP_KEYS}, **RENDEZVOUS, "near": reach,
+                          "stop": reach - RENDEZVOUS_STOP_INSIDE, "energy_at": energy_at}
         return cls(profile.sensors.laser_beams, profile.view_range, 2.5 * profile.uav.radius + profile.uav.step_length,
                    brake, hold, rendezvous)
 
@@ -260,4 +266,5 @@ class Shield:
         return out
 
 
-__all__ = ["BRAKE_BACK_OFF", "BRAKE_MARGIN", "HOLD_BELOW", "RENDEZVOUS", "STAGES", "Shield", "heading_to"]
+__all__ = ["BRAKE_BACK_OFF", "BRAKE_MARGIN", "HOLD_BELOW", "RENDEZVOUS", "RENDEZVOUS_STOP_INSIDE", "STAGES", "Shield",
+           "heading_to"]

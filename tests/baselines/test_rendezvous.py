@@ -71,7 +71,8 @@ def test_rows_act_independently_in_a_batch():
 
 def test_the_flight_stages_carry_the_rendezvous_through_the_manifest():
     flight = Shield.from_profile(load_profile("paper-2m1c"), flight=True)
-    assert flight.rendezvous == {**RAMP, **RENDEZVOUS, "energy_at": 21}
+    # within the CUAV's charging radius (1.5) of the point, hovering 0.4 inside it
+    assert flight.rendezvous == {**RAMP, **RENDEZVOUS, "near": 1.5, "stop": 1.1, "energy_at": 21}
     back = Shield.from_dict(json.loads(json.dumps(flight.to_dict())))
     assert back.rendezvous == flight.rendezvous
     assert Shield.from_profile(load_profile("paper-2m1c")).rendezvous is None
