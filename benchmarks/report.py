@@ -267,8 +267,11 @@ def claim_generalist_shield(d):
         "collision + a MUAV run dry, beside greedy-cover and, in dynamic worlds, the planner.")
 
 
-def claim_loop_dynamic(d):
-    other = load("sim-dynamic-planner-mission.json")
+def claim_loop(d):
+    """An ``hgam-fly sim`` of the HGAM agents, beside the planner mission flown on the same profile and
+    seeds (``sim-<world>-planner-mission.json`` next to ``sim-<world>-hgam.json``)."""
+    world = d["profile"].removeprefix("paper-2m1c-")
+    other = load(f"sim-{world}-planner-mission.json")
     runs = {"hgam agents": d} | ({"planner mission": other} if other else {})
     header = ["flown by", *[lab for _, lab in METRICS], "collisions / depletions"]
     rows = []
@@ -279,8 +282,8 @@ def claim_loop_dynamic(d):
     seeds = [e["seed"] for e in d["episodes"]]
     return table(header, rows), (
         f"{d['profile']} over MAVLink, lockstep, seeds {min(seeds)}..{max(seeds)}: the HGAM agents beside the "
-        "pre-planned route flown as autopilot missions (`--policy planner-mission`, "
-        "`sim-dynamic-planner-mission.json`).")
+        f"pre-planned route flown as autopilot missions (`--policy planner-mission`, "
+        f"`sim-{world}-planner-mission.json`).")
 
 
 def claim_generalist_seeds(d):
@@ -482,7 +485,9 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("Does attention help? An ablation on the family", "ablation-family.json", claim_ablation, False),
     ("The pre-planned route flown as autopilot missions", "sim-planner-mission.json", claim_planner_mission, False),
     ("A changing world in the loop: HGAM agents and the planner mission", "sim-dynamic-hgam.json",
-     claim_loop_dynamic, True),
+     claim_loop, True),
+    ("The team link down in the loop: HGAM agents and the planner mission", "sim-blackout-hgam.json",
+     claim_loop, True),
     ("The front door: a whole mission over MAVLink", "sim-2m1c.json", claim_mission, False),
     ("The first run after an install", "first-run.json", claim_first_run, True),
     ("The loop flies as the batched world does", "gap-hgam.json", claim_gap, False),

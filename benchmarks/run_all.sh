@@ -22,9 +22,11 @@ python benchmarks/generalist_eval.py --episodes 100 --seed 400 --json $F/general
 python benchmarks/generalist_eval.py --episodes 100 --seed 500 --json $F/generalist-eval-500.json \
     --case-dir $F/generalist-500
 python benchmarks/generalist_shield.py --json $F/generalist-shield.json
-for policy in hgam planner-mission; do
-    hgam-fly sim --profile paper-2m1c-dynamic --policy $policy --seed 100 --episodes 10 --tlog-dir runs/sim \
-        --json $F/sim-dynamic-$policy.json
+for world in dynamic blackout; do
+    for policy in hgam planner-mission; do
+        hgam-fly sim --profile paper-2m1c-$world --policy $policy --seed 100 --episodes 10 --tlog-dir runs/sim \
+            --json $F/sim-$world-$policy.json
+    done
 done
 hgam-fly sim --policy planner-mission --seed 100 --episodes 20 --tlog-dir runs/sim --json $F/sim-planner-mission.json
 hgam-fly sim --uavs 2m1c --json $F/sim-2m1c.json

@@ -247,9 +247,8 @@ class BatchedEnv:
         as the link last placed it (a MUAV of a team with no CUAV alive has no rendezvous: zeros)."""
         s, m = self.state, self.n_muav
         out = np.zeros((len(rows), self.n_uav, 3))
-        for i, b in enumerate(rows):
-            if not s.t[b] < s.link_until[b]:
-                continue
+        for i in np.flatnonzero(s.t[rows] < s.link_until[rows]):
+            b = rows[i]
             out[i, m:, 0] = 1.0
             out[i, m:, 1:] = s.stale_pos[b, m:] - s.pos[b, m:]
             cuavs = np.flatnonzero(s.alive[b, m:]) + m
