@@ -30,6 +30,20 @@ LASER_ATOL = 0.005 / 20.0 / 4.0 + 1e-6
 EXACT_REPORTS = TrackingNoise(accel_std_m_s2=3.0, pos_std_m=1e-6, vel_std_m_s=1e-6)
 
 
+class _Msg:   # a message as pymavlink decodes it
+    def __init__(self, kind, **fields):
+        self.kind = kind
+        self.__dict__.update(fields)
+
+    def get_type(self):
+        return self.kind
+
+
+def _status(step, energy=50.0):
+    return _Msg("HGAM_MISSION_STATUS", step=step, alive=1, energy_remaining=energy, energy_charged=0.0,
+                energy_consumed=0.0, time_usec=step * 500_000)
+
+
 def _fly_and_perceive(profile, seed: int = 1, steps: int = 4):
     """Move the team ``steps`` world steps towards the workspace centre; after each step send every
     vehicle's messages and let its perception observe. Returns the mission and the perceptions."""
@@ -118,17 +132,7 @@ def test_the_coverage_map_marks_team_mates_once_a_step_from_what_arrives(profile
     per = Perception(profile, 0, MissionWorld(profile, 0).scale)
     assert not per.visited.any()
 
-    class Msg:   # messages as pymavlink decodes them
-        def __init__(self, kind, **fields):
-            self.kind = kind
-            self.__dict__.update(fields)
-
-        def get_type(self):
-            return self.kind
-
-    def status(step):
-        return Msg("HGAM_MISSION_STATUS", step=step, alive=1, energy_remaining=50.0, energy_charged=0.0,
-                   energy_consumed=0.0, time_usec=step * 500_000)
+    Msg, status = _Msg, _status   # messages as pymavlink decodes them
 
     def mate_at(time_s, y):   # UAV 1 (a MUAV) flying north at 4.4 units/s along x = 15.9
         return Msg("HGAM_TEAM_STATE", time_usec=round(time_s * 1e6), x=15.9, y=y, z=1.0, vx=0.0, vy=4.4,
@@ -201,20 +205,6 @@ def test_an_agent_compiles_only_its_layouts_encoder(tmp_path, layout, unused):
     assert done.returncode == 0, done.stderr[-2000:]
 
 
-class _Msg:   # a message as pymavlink decodes it
-    def __init__(self, kind, **fields):
-        self.kind = kind
-        self.__dict__.update(fields)
-
-    def get_type(self):
-        return self.kind
-
-
-def _status(step):
-    return _Msg("HGAM_MISSION_STATUS", step=step, alive=1, energy_remaining=20.0, energy_charged=0.0,
-                energy_consumed=0.0, time_usec=step * 500_000)
-
-
 def _mate(system, role, x, y, step):
     return _Msg("HGAM_TEAM_STATE", time_usec=step * 500_000, x=x, y=y, z=1.0, vx=0.0, vy=0.0, battery=0.5,
                 energy_remaining=50.0, energy_charged=0.0, role=role, alive=1, mate_system=system)
@@ -231,7 +221,7 @@ def test_the_team_link_is_silent_after_three_steps_without_a_mate(profile):
     cuav = Perception(profile, 2, MissionWorld(profile, 0).scale)
     np.testing.assert_array_equal(muav.team_link(), 0.0)           # nobody heard yet: no rendezvous
     for per, (x, y) in ((muav, (2.0, 3.0)), (cuav, (5.0, 5.0))):
-        per.handle(_status(10))
+        per.handle(_status(10, energy=20.0))
         _own_position(per, x, y, 10)
     muav.handle(_mate(3, 1, 6.0, 7.0, 10))                         # the CUAV at (6, 7)
     muav.handle(_mate(2, 0, 9.0, 9.0, 10))                         # the other MUAV
