@@ -63,6 +63,7 @@ from hgam_fly.mission.payload import LaserScan, MissionPayload
 from hgam_fly.profile import Profile
 from hgam_fly.world.observation import (
     CUAV_ENCODERS,
+    LINK_SILENT_STEPS,
     MUAV_ENCODERS,
     graph_shape,
     mark_cells,
@@ -70,8 +71,6 @@ from hgam_fly.world.observation import (
     observation_specs,
     scratch_size,
 )
-
-LINK_SILENT_STEPS = 3   # mission steps without any mate's state after which the team link counts as silent
 
 UINT16_MAX = 0xFFFF
 ROLE_MUAV, ROLE_CUAV = 0, 1
@@ -348,7 +347,7 @@ class Perception:
         ``LINK_SILENT_STEPS`` mission steps, with the offset in units to the rendezvous point: the
         nearest CUAV mate's last reported position (a MUAV; no CUAV mate known: zeros, no
         rendezvous) or where this UAV was when it last heard a mate (a CUAV). Zeros while the
-        link is live."""
+        link is live. The array is reused by the next call: copy to keep."""
         out = self._link
         out[:] = 0.0
         if self.heard_step == -math.inf or self.t - self.heard_step < LINK_SILENT_STEPS:

@@ -152,7 +152,9 @@ class Shield:
     """The stages of the module docstring. ``brake``: None or a dict with ``radius``,
     ``step_length``, ``hover_below_norm``, ``full_step_norm`` (the profile's ``uav`` block) and
     ``margin``; ``battery_hold``: None or ``{"below": fraction, "energy_at": index}``, the index
-    of the remaining-energy feature in the MUAV observation."""
+    of the remaining-energy feature in the MUAV observation; ``rendezvous``: None or a dict with the
+    kinematic ramp (``step_length``, ``hover_below_norm``, ``full_step_norm``), ``return_below`` and
+    ``charge_to`` (battery fractions), ``near`` and ``stop`` (units) and ``energy_at``."""
 
     def __init__(self, laser_beams: int, view_range: float, safe: float, brake: dict | None = None,
                  battery_hold: dict | None = None, rendezvous: dict | None = None):
@@ -220,7 +222,8 @@ class Shield:
     def __call__(self, obs: np.ndarray, actions: np.ndarray, role: str = "muav",
                  link: np.ndarray | None = None) -> np.ndarray:
         if self.rendezvous is not None and link is not None:
-            actions = self._rendezvous(obs, actions, role, np.asarray(link, np.float64))
+            link = np.asarray(link, np.float64).reshape(*np.shape(actions)[:-1], 3)
+            actions = self._rendezvous(obs, actions, role, link)
         ranges = obs[..., : self.beams] * self.view
         mag = np.minimum(np.linalg.norm(actions, axis=-1, keepdims=True), 1.0)
         out = steer(actions, ranges, self.dirs, self.safe) * mag

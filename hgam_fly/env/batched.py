@@ -6,7 +6,8 @@
 
 Observations (:class:`Observation`): ``muav`` (B, M, Dm) and ``cuav`` (B, C, Dc) float32, laid out
 as ``env.specs`` says; ``graph`` (B, U, 2, Dn) / ``graph_mask`` (B, U, 2), the HGAM actor's local
-graph (closest MUAV, closest CUAV in view); ``alive`` (B, U).
+graph (closest MUAV, closest CUAV in view); ``alive`` (B, U); ``link`` (B, U, 3), the team link as each
+UAV knows it during a ``link_dropout`` event, for the shield's rendezvous.
 
 Episodes are seeded one by one: the ``k``-th episode this env starts uses
 :func:`~hgam_fly.world.layout.training_episode_seed` ``(seed, k)``; ``reset(seeds=...)`` starts
@@ -34,7 +35,7 @@ from hgam_fly.world.layout import (
     training_episode_seed,
 )
 from hgam_fly.world.metrics import batch_episode_metrics
-from hgam_fly.world.observation import learner_sizes, mark_cells
+from hgam_fly.world.observation import LINK_SILENT_STEPS, learner_sizes, mark_cells
 from hgam_fly.world.step import (
     TERMS,
     World,
@@ -56,8 +57,9 @@ class Observation:
     graph: np.ndarray       # (B, U, 2, Dn) float32
     graph_mask: np.ndarray  # (B, U, 2) bool
     alive: np.ndarray       # (B, U) bool
-    # (B, U, 3) float64, the team link as each UAV knows it: [1 while it is silent and the UAV
-    # has a rendezvous point, else 0; then dx, dy in units to that point] (hgam_fly.baselines.shield)
+    # (B, U, 3) float64, the team link as each UAV knows it: [1 while it counts the link silent
+    # (hgam_fly.world.observation.LINK_SILENT_STEPS) and has a rendezvous point, else 0; then dx,
+    # dy in units to that point] (hgam_fly.baselines.shield)
     link: np.ndarray | None = None
 
 
@@ -137,6 +139,10 @@ class BatchedEnv:
         self._gust_steps = np.ones(num_envs)
         self._wind_until = np.zeros(num_envs, np.int64)
         self._drifts = motion == "kinematic"
+        # team-link dropout (events): its first step, and which UAVs were alive then (the team as
+        # the link last told it, for the rendezvous points of Observation.link)
+        self._link_from = np.zeros(num_envs, np.int64)
+        self._link_alive = np.zeros((num_envs, self.n_uav), bool)
 
     # --- public API --------------------------------------------------------------------
     def reset(self, seeds: list[int] | np.ndarray | None = None) -> Observation | None:
@@ -242,16 +248,19 @@ class BatchedEnv:
                            self.state.alive[rows], self._link(rows))
 
     def _link(self, rows: np.ndarray) -> np.ndarray:
-        """(len(rows), U, 3) :attr:`Observation.link` of the worlds ``rows``: while a dropout lasts,
-        a CUAV's offset to where it was when the link dropped, a MUAV's to the nearest CUAV alive
-        as the link last placed it (a MUAV of a team with no CUAV alive has no rendezvous: zeros)."""
+        """(len(rows), U, 3) :attr:`Observation.link` of the worlds ``rows``: from
+        ``LINK_SILENT_STEPS`` steps after the last step a mate was heard (the one before the
+        dropout) to its end, a CUAV's offset to where it was when the link dropped, a MUAV's to the
+        nearest CUAV that was alive then, as the link last placed it (a MUAV of a team with no such
+        CUAV has no rendezvous: zeros; a UAV lost since the drop is flagged too, and never flies)."""
         s, m = self.state, self.n_muav
         out = np.zeros((len(rows), self.n_uav, 3))
-        for i in np.flatnonzero(s.t[rows] < s.link_until[rows]):
+        t = s.t[rows]
+        for i in np.flatnonzero((t < s.link_until[rows]) & (t >= self._link_from[rows] - 1 + LINK_SILENT_STEPS)):
             b = rows[i]
             out[i, m:, 0] = 1.0
             out[i, m:, 1:] = s.stale_pos[b, m:] - s.pos[b, m:]
-            cuavs = np.flatnonzero(s.alive[b, m:]) + m
+            cuavs = np.flatnonzero(self._link_alive[b, m:]) + m
             if len(cuavs) == 0:
                 continue
             out[i, :m, 0] = 1.0
@@ -348,6 +357,7 @@ class BatchedEnv:
             self._wind_until[b] = np.iinfo(np.int64).max if event.duration is None else event.step + event.duration
         elif isinstance(event, LinkDropoutEvent):
             s.link_until[b] = event.step + event.duration
+            self._link_from[b], self._link_alive[b] = event.step, s.alive[b]
             s.stale_pos[b], s.stale_vel[b] = s.pos[b], s.vel[b]
             s.stale_rem[b], s.stale_chg[b] = s.e_rem[b], s.e_chg[b]
 

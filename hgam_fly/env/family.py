@@ -180,6 +180,7 @@ class FamilyEnv:
         parts = [self._pad(g.obs, g.env.n_muav, g.env.n_cuav) for g in self.groups]
         out = Observation(*(np.concatenate([getattr(p, k) for p in parts]) for k in OBSERVATION_FIELDS))
         out.alive[self._waiting] = False        # a world waiting for its group counts for nothing
+        out.link[self._waiting] = 0.0
         return out
 
     def _record(self, ep: EpisodeRecord, start: int, m: int, c: int) -> EpisodeRecord:

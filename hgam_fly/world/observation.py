@@ -56,6 +56,10 @@ GRAPH_SLOTS = ("closest_muav", "closest_cuav")
 NODE_FEATURES = ("dx", "dy", "dist", "near", "vx", "vy", "battery", "charged", "is_muav", "is_cuav",
                  "in_view", "present")
 LAYOUTS = ("slots", "set")
+# a UAV counts its team link silent once it has heard no mate for this many mission steps (the last
+# report at step S - 1, silent from S + 2): the batched env's Observation.link and the flying
+# agent's Perception.team_link alike
+LINK_SILENT_STEPS = 3
 N_NBR = len(NEIGHBOUR_FEATURES)
 N_NODE = len(NODE_FEATURES)
 N_POI = len(POI_FEATURES)

@@ -246,3 +246,21 @@ def test_a_muav_that_knows_no_cuav_has_no_rendezvous(profile):
     per.handle(_mate(2, 0, 9.0, 9.0, 0))
     per.handle(_status(5))
     np.testing.assert_array_equal(per.team_link(), 0.0)
+
+
+def test_a_muav_meets_the_nearest_cuav_reported_alive():
+    from hgam_fly.profile import load_profile
+
+    prof = load_profile("paper-2m1c", team="2m2c")               # MUAVs 0, 1; CUAVs 2, 3
+    per = Perception(prof, 0, MissionWorld(prof, 0).scale)
+    per.handle(_status(0))
+    _own_position(per, 2.0, 3.0, 0)
+    per.handle(_mate(3, 1, 3.0, 3.0, 0))                         # CUAV 2 one unit east...
+    per.handle(_mate(4, 1, 8.0, 3.0, 0))                         # ...CUAV 3 six units east
+    per.handle(_status(3))
+    np.testing.assert_allclose(per.team_link(), [1.0, 1.0, 0.0])
+    msg = _mate(3, 1, 3.0, 3.0, 0)
+    msg.alive, msg.time_usec = 0, 100_000                        # CUAV 2 reported lost
+    per.handle(msg)
+    per.handle(_status(6))
+    np.testing.assert_allclose(per.team_link(), [1.0, 6.0, 0.0])

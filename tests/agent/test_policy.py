@@ -102,7 +102,9 @@ def test_an_agents_actor_flies_the_rendezvous_as_the_batched_policy_does():
     env = BatchedEnv(prof, num_envs=8, seed=0, auto_reset=False)
     obs = env.reset(seeds=np.arange(8) + 10_000)
     batch = ActorPolicy(folder, prof)
-    for _ in range(110):                                   # the link drops at step 100
+    for _ in range(102):                                   # the link drops at step 100, silent from t = 102
+        if env.state.t[0] == 101:
+            env.state.e_rem[:, 0] = 20.0                   # MUAV 0 at 20%: it flies to the CUAV
         obs = env.step(batch.act(env, obs)).obs
     assert obs.link[:, :, 0].all()
     want = batch.act(env, obs)
@@ -122,7 +124,10 @@ def test_an_agents_actor_flies_the_rendezvous_as_the_batched_policy_does():
             rows = obs.muav[b, i] if i < m else obs.cuav[b, i - m]
             got = agent.act(rows, obs.graph[b, i], obs.graph_mask[b, i])
             np.testing.assert_allclose(got, want[b, i], atol=1e-5)
-    cuav_rows = want[:, m]
-    heading = obs.link[:, m, 1:]                            # the CUAVs keep station: towards where they were
-    moving = np.linalg.norm(heading, axis=1) > 1e-9
-    assert np.all((cuav_rows[moving] * heading[moving]).sum(1) > 0)
+    # the CUAVs keep station (towards where they were, 2 steps back) and MUAV 0 heads for the CUAV
+    for j in (m, 0):
+        to = obs.link[:, j, 1:]
+        far = np.linalg.norm(to, axis=1) > 0.2 + (0.0 if j == m else 1.1)
+        assert far.sum() >= 4
+        cos = (want[far, j] * to[far]).sum(1) / np.linalg.norm(want[far, j], axis=1) / np.linalg.norm(to[far], axis=1)
+        assert np.all(cos > 0.5)

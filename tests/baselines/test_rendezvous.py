@@ -47,6 +47,8 @@ def test_heading_to_flies_whole_steps_then_the_step_that_ends_at_the_stop(offset
     ("muav", 0.5, (1.0, 5.0, 0.0), (-0.3, 0.7)),     # silent, but enough battery and far: the actor flies
     ("muav", 0.2, (1.0, 5.0, 0.0), (0.5, 0.0)),      # below 0.3: to the CUAV's last-known position
     ("muav", 0.9, (1.0, 0.6, 0.0), (0.0, 0.0)),      # within 1.0 and below 0.95: stays to be charged
+    # within 1.0 but 0.1 beyond the stop: flies the 0.1 in, norm 0.05 + 0.1 / 0.13 * 0.45
+    ("muav", 0.5, (1.0, 0.9, 0.0), (0.05 + 0.1 / 0.13 * 0.45, 0.0)),
     ("muav", 0.96, (1.0, 0.6, 0.0), (-0.3, 0.7)),    # charged: the actor flies again
     ("muav", 0.2, (0.0, 0.0, 0.0), (-0.3, 0.7)),     # no rendezvous point: the actor flies
 ])

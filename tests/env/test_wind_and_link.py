@@ -92,38 +92,55 @@ def test_event_fields_are_validated():
 
 
 def test_the_observation_tells_each_uav_its_rendezvous_point_while_the_link_is_down():
-    # as above: all fly east at 0.13 a step, the link drops at step 5 for 3 steps (t = 5, 6, 7)
-    profile = _with_events([{"kind": "link_dropout", "step": 5, "duration": 3}], team="2m1c")
+    # all fly east at 0.13 a step; the link drops at step 5 for 6 steps (stale at t = 5..10). A
+    # mate was last heard at t = 4, so each UAV counts the link silent from t = 4 + 3 = 7
+    profile = _with_events([{"kind": "link_dropout", "step": 5, "duration": 6}], team="2m1c")
     env = BatchedEnv(profile, num_envs=1, seed=0, auto_reset=False)
     obs = env.reset(seeds=[10_000])
     assert obs.link.shape == (1, 3, 3) and not obs.link.any()
     east = np.zeros((1, 3, 2))
     east[..., 0] = 1.0
     links, pos = [], []
-    for _ in range(9):
+    for _ in range(12):
         obs = env.step(east).obs
         links.append(obs.link[0].copy())
         pos.append(env.state.pos[0].copy())
-    links, pos = np.array(links), np.array(pos)            # (9 steps, 3 UAVs, 3), (9, 3, 2); row t - 1
-    silent = links[:, :, 0]
-    np.testing.assert_array_equal(silent, np.repeat([[0], [0], [0], [0], [1], [1], [1], [0], [0]], 3, 1))
-    assert not links[silent == 0].any()
+    links, pos = np.array(links), np.array(pos)            # (12 steps, 3 UAVs, 3), (12, 3, 2); row t - 1
+    flagged = [t for t in range(1, 13) if links[t - 1, :, 0].all()]
+    assert flagged == [7, 8, 9, 10]
+    assert not links[[t - 1 for t in range(1, 13) if t not in flagged]].any()
     step = profile.uav.step_length
     at_drop = pos[3]                                      # where every UAV was when the link dropped (t = 4)
-    for k, t in enumerate((5, 6, 7)):
-        # the CUAV: back to where it was, k + 1 steps west
-        np.testing.assert_allclose(links[t - 1, 2, 1:], [-step * (k + 1), 0.0], atol=1e-9)
+    for t in flagged:
+        # the CUAV: back to where it was, t - 4 steps west
+        np.testing.assert_allclose(links[t - 1, 2, 1:], [-step * (t - 4), 0.0], atol=1e-9)
         # each MUAV: to the CUAV as the link last placed it
         for j in (0, 1):
             np.testing.assert_allclose(links[t - 1, j, 1:], at_drop[2] - pos[t - 1, j], atol=1e-9)
 
 
-def test_a_muav_of_a_team_without_a_cuav_alive_has_no_rendezvous():
+def test_the_rendezvous_is_the_cuav_the_link_last_told_of():
+    # 2m2c: the link drops at step 2 for 8 steps (silent t = 4..9); cuav_0 is lost at step 6, which
+    # nobody can know: each MUAV keeps the nearest CUAV of those alive at the drop
+    profile = _with_events([{"kind": "link_dropout", "step": 2, "duration": 8},
+                            {"kind": "uav_lost", "step": 6, "uav": "cuav_0"}], team="2m2c")
+    env = BatchedEnv(profile, num_envs=1, seed=0, auto_reset=False)
+    env.reset(seeds=[10_000])
+    rows = []
+    for _ in range(9):
+        obs = env.step(np.zeros((1, 4, 2))).obs            # hovering: nobody moves
+        rows.append(obs.link[0].copy())
+    stale = env.state.stale_pos[0]
+    pos = env.state.pos[0]
+    for t in range(4, 10):
+        for j in (0, 1):
+            d = stale[2:] - pos[j]
+            np.testing.assert_allclose(rows[t - 1][j], [1.0, *d[np.argmin(np.linalg.norm(d, axis=1))]], atol=1e-12)
+    # with no CUAV alive at the drop a MUAV has no rendezvous: the actors fly on
     profile = _with_events([{"kind": "link_dropout", "step": 2, "duration": 5},
                             {"kind": "uav_lost", "step": 1, "uav": "cuav_0"}], team="2m1c")
     env = BatchedEnv(profile, num_envs=1, seed=0, auto_reset=False)
     env.reset(seeds=[10_000])
-    for _ in range(3):
+    for _ in range(5):
         obs = env.step(np.zeros((1, 3, 2))).obs
-    np.testing.assert_array_equal(obs.link[0, :2], 0.0)      # the MUAVs: no point to fly to, the actors fly on
-    assert obs.link[0, 2, 0] == 1.0                            # (the lost CUAV's row is never flown)
+    np.testing.assert_array_equal(obs.link[0, :2], 0.0)
