@@ -487,7 +487,7 @@ CLAIMS: list[tuple[str, str, Callable, bool]] = [
     ("A changing world in the loop: HGAM agents and the planner mission", "sim-dynamic-hgam.json",
      claim_loop, True),
     ("The team link down in the loop: HGAM agents and the planner mission", "sim-blackout-hgam.json",
-     claim_loop, True),
+     claim_loop, False),
     ("The front door: a whole mission over MAVLink", "sim-2m1c.json", claim_mission, False),
     ("The first run after an install", "first-run.json", claim_first_run, True),
     ("The loop flies as the batched world does", "gap-hgam.json", claim_gap, False),
